@@ -1,0 +1,1 @@
+"""annotator part of the ES-UAV toolkit."""

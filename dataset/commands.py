@@ -1,0 +1,107 @@
+"""``esuav info`` and ``esuav convert``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+import numpy as np
+
+from dataset.errors import EsuavError
+from dataset.eventfile import EventFileWriter
+from dataset.progress import progress
+from dataset.readers import open_recording
+from dataset.recording import DEFAULT_CHUNK
+
+
+def _add_reader_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", default=None, help="force the input format instead of sniffing it")
+    p.add_argument("--width", type=int, default=None, help="sensor width, px (RAW files without geometry)")
+    p.add_argument("--height", type=int, default=None, help="sensor height, px")
+
+
+def _reader_options(args) -> dict:
+    opts = {}
+    if args.width is not None or args.height is not None:
+        if args.width is None or args.height is None or args.width <= 0 or args.height <= 0:
+            raise EsuavError("--width and --height must be given together, as positive integers")
+        opts.update(width=args.width, height=args.height)
+    return opts
+
+
+def register(sub) -> None:
+    p = sub.add_parser("info", help="format, resolution, event count, duration, rate")
+    p.add_argument("file")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_reader_options(p)
+    p.set_defaults(handler=cmd_info)
+
+    p = sub.add_parser("convert", help="any supported format -> the event file (.h5)")
+    p.add_argument("input")
+    p.add_argument("output")
+    p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
+    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
+    _add_reader_options(p)
+    p.set_defaults(handler=cmd_convert)
+
+
+def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool = False) -> dict:
+    """Counts events and the time span by streaming the whole recording."""
+    n, t0, t1, n_on = 0, None, None, 0
+    for c in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="scan"):
+        if c.size == 0:
+            continue
+        n += c.size
+        n_on += int(np.count_nonzero(c.p))
+        lo, hi = int(c.t.min()), int(c.t.max())
+        t0 = lo if t0 is None else min(t0, lo)
+        t1 = hi if t1 is None else max(t1, hi)
+    return {"n_events": n, "t_start_us": t0, "t_end_us": t1, "n_on": n_on}
+
+
+def cmd_info(args) -> int:
+    rec = open_recording(args.file, format=args.format, **_reader_options(args))
+    info = rec.info
+    if info.n_events is not None and info.t_start_us is not None:
+        n, t0, t1 = info.n_events, info.t_start_us, info.t_end_us
+    else:
+        s = scan(rec, show_progress=True)
+        n, t0, t1 = s["n_events"], s["t_start_us"], s["t_end_us"]
+    duration = (t1 - t0) / 1e6 if n else 0.0
+    out = {
+        "file": info.source,
+        "format": info.format,
+        "width": info.width,
+        "height": info.height,
+        "events": n,
+        "t_start_us": t0,
+        "t_end_us": t1,
+        "duration_s": duration,
+        "rate_ev_per_s": (n / duration) if duration > 0 else None,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:>14}: {v}")
+    return 0
+
+
+def cmd_convert(args) -> int:
+    if args.chunk <= 0:
+        raise EsuavError(f"--chunk must be positive, got {args.chunk}")
+    if os.path.abspath(args.input) == os.path.abspath(args.output):
+        raise EsuavError("output would overwrite the input", path=args.output)
+    rec = open_recording(args.input, format=args.format, **_reader_options(args))
+    info = rec.info
+    compression = None if args.compression == "none" else args.compression
+    attrs = {"source": os.path.basename(info.source), "source_format": info.format}
+    with EventFileWriter(args.output, width=info.width, height=info.height, compression=compression,
+                         attrs=attrs) as w:
+        for chunk in progress(rec.chunks(args.chunk), rec, desc="convert"):
+            w.append(chunk)
+        if w.n == 0:
+            raise EsuavError("recording holds no events", path=args.input)
+    print(f"wrote {w.n} events to {args.output}")
+    return 0

@@ -1,0 +1,17 @@
+"""The one error type every command turns into a one-line message and a non-zero exit."""
+
+from __future__ import annotations
+
+import os
+
+
+class EsuavError(Exception):
+    """A problem with the user's input (file, parameter, project) that is reported in one line.
+
+    The message names the file when there is one: ``str(EsuavError(...))`` is what the command line prints.
+    """
+
+    def __init__(self, message: str, *, path: str | os.PathLike | None = None) -> None:
+        self.path = None if path is None else os.fspath(path)
+        text = " ".join(str(message).split())  # one line, always
+        super().__init__(f"{self.path}: {text}" if self.path else text)

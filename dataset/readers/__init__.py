@@ -1,0 +1,75 @@
+"""Readers: ``open_recording(path)`` sniffs the content (never trusts the extension) and returns a Recording.
+
+Each reader module registers a sniffer with :func:`register`. A sniffer takes the first bytes of the file and the
+path and returns True when it recognises the format.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable
+
+from dataset.errors import EsuavError
+from dataset.recording import Recording
+
+Sniffer = Callable[[bytes, str], bool]
+Opener = Callable[..., Recording]
+_REGISTRY: list[tuple[str, Sniffer, Opener]] = []
+SNIFF_BYTES = 4096
+
+
+def register(name: str, sniffer: Sniffer, opener: Opener) -> None:
+    """Adds a format; sniffers are tried in registration order."""
+    _REGISTRY.append((name, sniffer, opener))
+
+
+def formats() -> list[str]:
+    _load_builtin()
+    return [name for name, _, _ in _REGISTRY]
+
+
+def open_recording(path: str | os.PathLike, *, format: str | None = None, **options) -> Recording:
+    """Opens any supported recording.
+
+    Args:
+        path: the file.
+        format: force a format by name (see :func:`formats`); None sniffs the content.
+        options: reader options, e.g. ``width=``, ``height=`` (px) when a RAW header has no geometry.
+
+    Raises:
+        EsuavError: missing path, empty file, unknown or unreadable format.
+    """
+    _load_builtin()
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise EsuavError("no such file", path=path)
+    if os.path.isdir(path):
+        raise EsuavError("is a folder, not a recording", path=path)
+    if os.path.getsize(path) == 0:
+        raise EsuavError("empty file", path=path)
+    with open(path, "rb") as f:
+        head = f.read(SNIFF_BYTES)
+    if format is not None:
+        for name, _, opener in _REGISTRY:
+            if name == format:
+                return opener(path, **options)
+        raise EsuavError(f"unknown format {format!r} (known: {', '.join(formats())})")
+    for name, sniffer, opener in _REGISTRY:
+        if sniffer(head, path):
+            return opener(path, **options)
+    raise EsuavError(f"unrecognised recording format (supported: {', '.join(formats())})", path=path)
+
+
+_loaded = False
+
+
+def _load_builtin() -> None:
+    """Imports the built-in reader modules once (each registers itself)."""
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    import importlib
+
+    for mod in ("hdf5",):  # reader modules, in sniffing order
+        importlib.import_module(f"dataset.readers.{mod}")

@@ -1,0 +1,1 @@
+"""eval part of the ES-UAV toolkit."""

@@ -1,0 +1,1 @@
+"""tracker part of the ES-UAV toolkit."""
