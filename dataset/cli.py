@@ -14,7 +14,7 @@ import sys
 from dataset.errors import EsuavError
 
 # (module, description) in the order shown by --help
-COMMAND_MODULES = ("dataset.commands", "tracker.cli", "annotator.cli", "eval.cli")
+COMMAND_MODULES = ("dataset.commands", "tracker.cli", "annotator.cli", "eval.cli", "eval.bench.cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

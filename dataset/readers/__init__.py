@@ -56,8 +56,25 @@ def open_recording(path: str | os.PathLike, *, format: str | None = None, **opti
         raise EsuavError(f"unknown format {format!r} (known: {', '.join(formats())})")
     for name, sniffer, opener in _REGISTRY:
         if sniffer(head, path):
+            _check_extension(name, path)
             return opener(path, **options)
     raise EsuavError(f"unrecognised recording format (supported: {', '.join(formats())})", path=path)
+
+
+# file extensions and the sniffed formats they may hold; a known extension over other content is an error
+EXTENSION_FORMATS = {
+    ".raw": ("raw",), ".dat": ("dat",), ".h5": ("hdf5", "metavision-hdf5"), ".hdf5": ("hdf5", "metavision-hdf5"),
+    ".hdf": ("hdf5", "metavision-hdf5"), ".npz": ("npz",), ".aedat4": ("aedat4",), ".csv": ("csv",),
+    ".txt": ("csv",),
+}
+
+
+def _check_extension(name: str, path: str) -> None:
+    ext = os.path.splitext(path)[1].lower()
+    allowed = EXTENSION_FORMATS.get(ext)
+    if allowed is not None and name not in allowed:
+        raise EsuavError(f"the extension says {ext} but the content is {name}; rename the file or pass "
+                         f"--format {name}", path=path)
 
 
 _loaded = False
@@ -71,5 +88,5 @@ def _load_builtin() -> None:
     _loaded = True
     import importlib
 
-    for mod in ("hdf5",):  # reader modules, in sniffing order
+    for mod in ("metavision_h5", "hdf5", "npz", "aedat4", "dat", "prophesee_raw", "text"):  # in sniffing order
         importlib.import_module(f"dataset.readers.{mod}")

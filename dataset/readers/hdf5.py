@@ -12,4 +12,12 @@ def _is_hdf5(head: bytes, path: str) -> bool:
     return head.startswith(HDF5_MAGIC)
 
 
-register("hdf5", _is_hdf5, lambda path, **_: EventFile(path))
+def _open(path: str, **_options) -> EventFile:
+    try:  # registers blosc / zstd / lz4 filters that DSEC-style files often use, when installed
+        import hdf5plugin  # type: ignore  # noqa: F401
+    except ImportError:
+        pass
+    return EventFile(path)
+
+
+register("hdf5", _is_hdf5, _open)

@@ -1,0 +1,187 @@
+"""The view: the events of a time window drawn as an image at sensor resolution, with the trackers on top.
+
+Each event paints its pixel: ON events light grey, OFF events blue, events labelled for a UAV in that UAV's
+colour (painted last, so background activity never hides a drone). A zoom ``z`` shows the sub-rectangle
+``[x0, x0 + W / z) x [y0, y0 + H / z)`` with every sensor pixel as a ``z x z`` block (nearest neighbour), so
+1 px drones stay visible. Trackers are drawn as their support ellipse (``d^2 = (w1/l1)^2 + (w2/l2)^2 <= gate``,
+semi-axes ``sqrt(gate) l`` px), their id, and the trail of their recent positions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+BACKGROUND = (22, 22, 26)
+ON_RGB = (235, 235, 235)
+OFF_RGB = (70, 125, 235)
+# saturated, none of them grey or blue-ish like the polarity colours
+UAV_PALETTE = np.array([
+    (255, 64, 64), (60, 220, 60), (255, 205, 0), (255, 0, 220), (0, 230, 210), (255, 130, 0),
+    (170, 255, 80), (255, 110, 170), (160, 90, 255), (120, 255, 200), (230, 160, 60), (255, 255, 120),
+], np.uint8)
+
+
+def uav_colour(target: int) -> tuple[int, int, int]:
+    """The colour of UAV ``target`` (>= 1), RGB."""
+    return tuple(int(c) for c in UAV_PALETTE[(int(target) - 1) % len(UAV_PALETTE)])
+
+
+@dataclass(frozen=True)
+class Viewport:
+    """Which part of the sensor the image shows: zoom factor and top-left sensor pixel (px)."""
+
+    zoom: int = 1
+    x0: int = 0
+    y0: int = 0
+    scale: int = 1  # display upscaling: the image has ``scale`` x the sensor size (sharp pixels on small sensors)
+
+    def clamp(self, width: int, height: int) -> "Viewport":
+        z = max(1, int(self.zoom))
+        vw, vh = -(-width // z), -(-height // z)
+        x0 = int(min(max(self.x0, 0), max(0, width - vw)))
+        y0 = int(min(max(self.y0, 0), max(0, height - vh)))
+        return Viewport(z, x0, y0, max(1, int(self.scale)))
+
+    def centred(self, cx: float, cy: float, width: int, height: int, zoom: int | None = None) -> "Viewport":
+        z = max(1, int(zoom if zoom is not None else self.zoom))
+        return Viewport(z, int(round(cx - width / z / 2)), int(round(cy - height / z / 2)),
+                        self.scale).clamp(width, height)
+
+    @property
+    def px(self) -> int:
+        """Image pixels per sensor pixel."""
+        return self.zoom * self.scale
+
+    def to_sensor(self, u: float, v: float) -> tuple[float, float]:
+        """Point ``(u, v)`` on the image plane (in sensor-size units, px) -> sensor pixel."""
+        return self.x0 + u / self.zoom, self.y0 + v / self.zoom
+
+    def to_image(self, x, y):
+        """Sensor pixel -> image pixel (centre of its block)."""
+        return (np.asarray(x, np.float64) - self.x0 + 0.5) * self.px - 0.5, \
+               (np.asarray(y, np.float64) - self.y0 + 0.5) * self.px - 0.5
+
+
+@njit(cache=True, nogil=True)
+def splat_events(img, x, y, p, target, palette, on_rgb, off_rgb, x0, y0, zoom):
+    """Paints events into ``img`` (H x W x 3 uint8): polarity colours first, labelled events on top."""
+    h, w = img.shape[0], img.shape[1]
+    n = x.shape[0]
+    npal = palette.shape[0]
+    for rnd in range(2):
+        for i in range(n):
+            tg = target[i]
+            if (rnd == 0) == (tg > 0):
+                continue
+            u0 = (np.int64(x[i]) - x0) * zoom
+            v0 = (np.int64(y[i]) - y0) * zoom
+            if u0 < 0 or v0 < 0 or u0 >= w or v0 >= h:
+                continue
+            if tg > 0:
+                k = (tg - 1) % npal
+                r, g, b = palette[k, 0], palette[k, 1], palette[k, 2]
+            elif p[i] > 0:
+                r, g, b = on_rgb[0], on_rgb[1], on_rgb[2]
+            else:
+                r, g, b = off_rgb[0], off_rgb[1], off_rgb[2]
+            for dv in range(zoom):
+                vv = v0 + dv
+                if vv >= h:
+                    break
+                for du in range(zoom):
+                    uu = u0 + du
+                    if uu >= w:
+                        break
+                    img[vv, uu, 0] = r
+                    img[vv, uu, 1] = g
+                    img[vv, uu, 2] = b
+
+
+_BG_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _background(shape: tuple) -> np.ndarray:
+    bg = _BG_CACHE.get(shape)
+    if bg is None:
+        bg = np.empty(shape, np.uint8)
+        bg[...] = BACKGROUND
+        _BG_CACHE.clear()
+        _BG_CACHE[shape] = bg
+    return bg
+
+
+_ON = np.array(ON_RGB, np.uint8)
+_OFF = np.array(OFF_RGB, np.uint8)
+
+
+def render_events(x, y, p, target, *, width: int, height: int, viewport: Viewport = Viewport(),
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """The event image (``scale * height x scale * width x 3`` uint8) of one window; ``target`` int32 per
+    event, 0 = none; ``width, height`` are the sensor's, px."""
+    vp = viewport.clamp(width, height)
+    shape = (height * vp.scale, width * vp.scale, 3)
+    img = out if out is not None and out.shape == shape else np.empty(shape, np.uint8)
+    np.copyto(img, _background(shape))
+    if target is None:
+        target = np.zeros(len(x), np.int32)
+    splat_events(img, np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(p),
+                 np.ascontiguousarray(target, dtype=np.int32), UAV_PALETTE, _ON, _OFF, vp.x0, vp.y0, vp.px)
+    return img
+
+
+@dataclass(frozen=True)
+class TrackerMark:
+    """A tracker to draw: its id, UAV, state at the view time (px, rad) and trail (px)."""
+
+    id: int
+    target: int
+    x: float
+    y: float
+    l1: float
+    l2: float
+    theta: float
+    lost: bool
+    trail_x: np.ndarray
+    trail_y: np.ndarray
+
+
+def draw_trackers(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,
+                  selected: int | None = None) -> np.ndarray:
+    """Draws ellipses, ids and trails onto ``img`` in place (OpenCV, anti-aliased)."""
+    import cv2
+
+    h, w = img.shape[:2]
+    vp = viewport.clamp(w // max(1, viewport.scale), h // max(1, viewport.scale))
+    sg = float(np.sqrt(gate))
+    for m in marks:
+        col = uav_colour(m.target)
+        if m.trail_x.size >= 2:
+            u, v = vp.to_image(m.trail_x, m.trail_y)
+            pts = np.stack([u, v], axis=1).round().astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [pts], False, tuple(int(c * 0.6) for c in col), 1, cv2.LINE_AA)
+        u, v = vp.to_image(m.x, m.y)
+        if not (np.isfinite(u) and np.isfinite(v)):
+            continue
+        ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px))))
+        thick = 2 if m.id == selected else 1
+        cv2.ellipse(img, (int(round(float(u))), int(round(float(v)))), ax, float(np.degrees(m.theta)), 0, 360,
+                    col, thick, cv2.LINE_AA)
+        if m.lost:
+            cv2.drawMarker(img, (int(round(float(u))), int(round(float(v)))), col, cv2.MARKER_TILTED_CROSS, 8, 1)
+        label = f"{m.id}" if not m.lost else f"{m.id} lost"
+        cv2.putText(img, label, (int(u + ax[0] + 3), int(v - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1,
+                    cv2.LINE_AA)
+    return img
+
+
+def encode_png(img: np.ndarray, level: int = 1) -> bytes:
+    """PNG bytes of an RGB image (fast setting; event images compress well)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, int(level)])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()

@@ -1,0 +1,164 @@
+"""Prophesee RAW EVT 3.0 decoder kernel (16-bit words), stateful across blocks and chunks.
+
+Time reconstruction: ``t = (n_wrap << 24) | (time_high << 12) | time_low`` us, where ``n_wrap`` counts the
+TIME_HIGH words that go back by at least half the 12-bit range (``old - new >= 2048``, i.e. the 24-bit counter
+wrapped; a smaller step back is sensor jitter, not a wrap). A TIME_LOW that goes back is *not* a wrap. Events
+before the first TIME_HIGH have no time base and are dropped (counted).
+
+Real Gen4.1 streams contain small TIME_LOW back-steps (a keep-alive TIME_HIGH followed by a TIME_LOW a few us
+ahead, then the stream resumes a few us earlier). With ``clamp`` set, an event's t is
+``max(t_decoded, t_max)`` where ``t_max`` is the largest t of the events emitted so far, so chunks are
+non-decreasing; TIME_LOW words whose time is below the previous TIME_LOW's (``S_N_BACKSTEP``, largest in ``S_MAX_BACK`` us) and events whose
+t was raised (``S_N_CLAMPED``) are counted.
+
+State (``int64[S_SIZE]``, see the ``S_*`` slots) carries everything between calls, so a block or chunk boundary
+may fall anywhere, including between a VECT_BASE_X and its VECT_12 / VECT_8 words.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+# state slots
+S_Y, S_XBASE, S_POL, S_HIGH, S_LOW, S_WRAP, S_HAVE_HIGH, S_T, S_TMAX = range(9)
+S_N_BACKSTEP, S_N_CLAMPED, S_MAX_BACK, S_MAX_X, S_MAX_Y, S_LAST_TYPE, S_N_OTHER, S_N_NO_TIME, S_CLAMP = range(9, 18)
+S_TPREV = 18  # decoded t at the previous TIME_LOW word
+S_SIZE = 19
+MAX_EVENTS_PER_WORD = 12
+WRAP_BACK_MIN = 2048  # TIME_HIGH steps back at least this much -> 24-bit wrap
+
+
+def new_state(*, clamp: bool = True) -> np.ndarray:
+    s = np.zeros(S_SIZE, np.int64)
+    s[S_MAX_X] = -1
+    s[S_MAX_Y] = -1
+    s[S_LAST_TYPE] = -1
+    s[S_CLAMP] = 1 if clamp else 0
+    return s
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def decode_evt3(words, i0, x, y, t, p, n0, state):
+    """Decodes ``words[i0:]`` into ``x, y, t, p[n0:]`` until the words end or fewer than 12 slots are left.
+
+    Returns ``(i, n)``: the next word to decode and the number of events now in the output arrays.
+    """
+    cap = t.shape[0]
+    nw = words.shape[0]
+    cy = state[S_Y]
+    xb = state[S_XBASE]
+    pol = state[S_POL]
+    high = state[S_HIGH]
+    low = state[S_LOW]
+    wrap = state[S_WRAP]
+    have = state[S_HAVE_HIGH]
+    tcur = state[S_T]  # decoded time of the current words, us
+    tmax = state[S_TMAX]
+    n_back = state[S_N_BACKSTEP]
+    n_clamped = state[S_N_CLAMPED]
+    max_back = state[S_MAX_BACK]
+    last_type = state[S_LAST_TYPE]
+    n_other = state[S_N_OTHER]
+    n_notime = state[S_N_NO_TIME]
+    clamp = state[S_CLAMP]
+    tprev = state[S_TPREV]
+    i = i0
+    n = n0
+    while i < nw and n + 12 <= cap:
+        w = np.int64(words[i])
+        i += 1
+        typ = w >> 12
+        if typ == 0x2:  # ADDR_X: one event
+            xv = w & 0x7FF
+            if have != 0:
+                te = tcur
+                if te < tmax and clamp != 0:
+                    te = tmax
+                    n_clamped += 1
+                else:
+                    tmax = te
+                x[n] = xv
+                y[n] = cy
+                t[n] = te
+                p[n] = (w >> 11) & 1
+                n += 1
+            else:
+                n_notime += 1
+        elif typ == 0x0:  # ADDR_Y
+            cy = w & 0x7FF
+        elif typ == 0x4 or typ == 0x5:  # VECT_12 / VECT_8
+            if typ == 0x4:
+                mask = w & 0xFFF
+                step = 12
+            else:
+                mask = w & 0xFF
+                step = 8
+            if have != 0 and mask != 0:
+                te = tcur
+                is_clamped = False
+                if te < tmax and clamp != 0:
+                    te = tmax
+                    is_clamped = True
+                else:
+                    tmax = te
+                m = mask
+                k = np.int64(0)
+                n_before = n
+                while m != 0:
+                    if m & 1:
+                        x[n] = xb + k
+                        y[n] = cy
+                        t[n] = te
+                        p[n] = pol
+                        n += 1
+                    m >>= 1
+                    k += 1
+                if is_clamped:
+                    n_clamped += n - n_before
+            elif have == 0:
+                while mask != 0:
+                    n_notime += mask & 1
+                    mask >>= 1
+            xb += step
+        elif typ == 0x6:  # TIME_LOW
+            low = w & 0xFFF
+            if have != 0:
+                traw = (wrap << 24) | (high << 12) | low
+                if traw < tprev:
+                    n_back += 1
+                    if tprev - traw > max_back:
+                        max_back = tprev - traw
+                tcur = traw
+                tprev = traw
+        elif typ == 0x3:  # VECT_BASE_X
+            xb = w & 0x7FF
+            pol = (w >> 11) & 1
+        elif typ == 0x8:  # TIME_HIGH
+            newhigh = w & 0xFFF
+            if have != 0 and high - newhigh >= WRAP_BACK_MIN:
+                wrap += 1
+            high = newhigh
+            traw = (wrap << 24) | (high << 12) | low
+            have = 1
+            tcur = traw
+        else:  # EXT_TRIGGER, IMU, OTHERS, CONTINUED_4 / _12, unknown: skipped
+            n_other += 1
+        last_type = typ
+    state[S_Y] = cy
+    state[S_XBASE] = xb
+    state[S_POL] = pol
+    state[S_HIGH] = high
+    state[S_LOW] = low
+    state[S_WRAP] = wrap
+    state[S_HAVE_HIGH] = have
+    state[S_T] = tcur
+    state[S_TMAX] = tmax
+    state[S_N_BACKSTEP] = n_back
+    state[S_N_CLAMPED] = n_clamped
+    state[S_MAX_BACK] = max_back
+    state[S_LAST_TYPE] = last_type
+    state[S_N_OTHER] = n_other
+    state[S_N_NO_TIME] = n_notime
+    state[S_TPREV] = tprev
+    return i, n

@@ -1,0 +1,219 @@
+"""EV-UAV ``.npz`` reader: events plus per-event ``label`` (1 = UAV) and ``id`` (instance, 0 = background).
+
+Two layouts are accepted:
+
+* one 2-D array (key ``events``, ``evs``, ``data``, ``arr_0`` or the only 2-D array) whose columns are
+  ``x, y, t (us), p (+1/-1 or 1/0)[, label[, id]]`` (the EV-UAV column order);
+* named 1-D arrays ``x``, ``y``, ``t`` (or ``ts`` / ``timestamp``), ``p`` (or ``polarity``), optional
+  ``label`` and ``id``.
+
+Members are streamed straight out of the zip archive (no full load, except Fortran-ordered 2-D arrays).
+Geometry: ``width`` / ``height`` given, else ``width`` / ``height`` members, else 346x260 (EV-UAV's DAVIS346) when
+the coordinates fit, else the largest coordinates plus one. ``id`` becomes the event file's ``target``.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from typing import Iterator
+
+import numpy as np
+
+from dataset.errors import EsuavError
+from dataset.events import Events
+from dataset.readers import register
+from dataset.recording import DEFAULT_CHUNK, RecordingInfo
+
+ZIP_MAGIC = b"PK\x03\x04"
+NAMES = {
+    "x": ("x",), "y": ("y",), "t": ("t", "ts", "timestamp", "timestamps", "time", "t_us"),
+    "p": ("p", "pol", "polarity", "polarities"), "label": ("label", "labels"), "id": ("id", "ids", "target", "instance"),
+}
+MATRIX_KEYS = ("events", "evs", "data", "arr_0")
+EVUAV_GEOMETRY = (346, 260)
+
+
+def _npy_header(fh, path: str, member: str):
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+        else:
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+    except ValueError as e:
+        raise EsuavError(f"npz member {member!r} is not a valid .npy array ({e})", path=path) from None
+    if dtype.hasobject:
+        raise EsuavError(f"npz member {member!r} holds Python objects; not supported", path=path)
+    return shape, fortran, dtype
+
+
+class NpzRecording:
+    """An EV-UAV style ``.npz`` as a :class:`~dataset.recording.Recording` with labels.
+
+    Attributes:
+        label_names: ``("label", "target")``, the subset present.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, width: int | None = None, height: int | None = None,
+                 **_ignored) -> None:
+        self.path = os.fspath(path)
+        try:
+            with zipfile.ZipFile(self.path) as zf:
+                members = {os.path.splitext(n)[0]: n for n in zf.namelist() if n.endswith(".npy")}
+                headers = {}
+                for key, member in members.items():
+                    with zf.open(member) as fh:
+                        headers[key] = _npy_header(fh, self.path, member)
+                scalars = {}
+                for key in ("width", "height"):
+                    if key in members and headers[key][0] in ((), (1,)):
+                        scalars[key] = int(np.load(zf.open(members[key])).reshape(-1)[0])
+        except zipfile.BadZipFile:
+            raise EsuavError("not a readable .npz (zip) archive", path=self.path) from None
+        self._members, self._headers = members, headers
+        self._layout = self._find_layout()
+        n = self._n
+        extra = {"layout": "matrix" if self._layout[0] == "matrix" else "columns"}
+        geo = None
+        if width is not None and height is not None:
+            geo = (int(width), int(height), "user")
+        elif "width" in scalars and "height" in scalars:
+            geo = (scalars["width"], scalars["height"], "npz")
+        self._check_geo = geo is not None
+        if geo is None:
+            mx = my = -1
+            for ev, _ in self._iter(DEFAULT_CHUNK):
+                if ev.size:
+                    mx, my = max(mx, int(ev.x.max())), max(my, int(ev.y.max()))
+            if mx < EVUAV_GEOMETRY[0] and my < EVUAV_GEOMETRY[1]:
+                geo = (*EVUAV_GEOMETRY, "EV-UAV default (DAVIS346)")
+            else:
+                geo = (mx + 1, my + 1, "data")
+        extra["geometry_from"] = geo[2]
+        self.info = RecordingInfo(geo[0], geo[1], "npz", self.path, n_events=n, extra=extra)
+
+    def _find_layout(self):
+        h = self._headers
+
+        def pick(role):
+            for k in NAMES[role]:
+                if k in h and len(h[k][0]) == 1:
+                    return k
+            return None
+
+        cols = {role: pick(role) for role in NAMES}
+        if all(cols[r] for r in "xytp"):
+            lengths = {h[cols[r]][0][0] for r in cols if cols[r]}
+            if len(lengths) != 1:
+                raise EsuavError(f"npz columns have different lengths {sorted(lengths)}", path=self.path)
+            self._n = lengths.pop()
+            return ("columns", {r: c for r, c in cols.items() if c})
+        if "evs_norm" in h or "ev_loc" in h:
+            raise EsuavError("this EV-UAV npz holds only normalised features (evs_norm / ev_loc), not pixel "
+                             "coordinates and microsecond times", path=self.path)
+        mats = [k for k in MATRIX_KEYS if k in h and len(h[k][0]) == 2]
+        if not mats:
+            mats = [k for k in h if len(h[k][0]) == 2]
+        if len(mats) != 1 and not any(k in MATRIX_KEYS for k in mats):
+            raise EsuavError("npz holds neither x/y/t/p arrays nor one N x (4..6) event matrix "
+                             f"(members: {', '.join(sorted(h)) or 'none'})", path=self.path)
+        key = mats[0]
+        shape = h[key][0]
+        if shape[1] < 4:
+            raise EsuavError(f"npz event matrix {key!r} has {shape[1]} columns; need x, y, t, p", path=self.path)
+        self._n = shape[0]
+        return ("matrix", key)
+
+    @property
+    def label_names(self) -> tuple[str, ...]:
+        if self._layout[0] == "columns":
+            cols = self._layout[1]
+            return tuple(name for role, name in (("label", "label"), ("id", "target")) if role in cols)
+        k = self._headers[self._layout[1]][0][1]
+        return ("label", "target")[: max(0, min(2, k - 4))]
+
+    def _iter(self, chunk_size: int) -> Iterator[tuple[Events, dict]]:
+        chunk_size = max(1, int(chunk_size))
+        with zipfile.ZipFile(self.path) as zf:
+            if self._layout[0] == "matrix":
+                key = self._layout[1]
+                shape, fortran, dtype = self._headers[key]
+                if fortran:
+                    mat = np.load(zf.open(self._members[key]))
+                    for s in range(0, shape[0], chunk_size):
+                        yield self._make(mat[s:s + chunk_size])
+                    return
+                row = shape[1] * dtype.itemsize
+                with zf.open(self._members[key]) as fh:
+                    _npy_header(fh, self.path, key)
+                    left = shape[0]
+                    while left > 0:
+                        m = min(left, chunk_size)
+                        b = fh.read(m * row)
+                        if len(b) != m * row:
+                            raise EsuavError(f"npz member {key!r} is truncated", path=self.path)
+                        yield self._make(np.frombuffer(b, dtype=dtype).reshape(m, shape[1]))
+                        left -= m
+                return
+            cols = self._layout[1]
+            handles = {}
+            try:
+                for role, key in cols.items():
+                    fh = zf.open(self._members[key])
+                    _npy_header(fh, self.path, key)
+                    handles[role] = (fh, self._headers[key][2])
+                left = self._n
+                while left > 0:
+                    m = min(left, chunk_size)
+                    arrs = {}
+                    for role, (fh, dtype) in handles.items():
+                        b = fh.read(m * dtype.itemsize)
+                        if len(b) != m * dtype.itemsize:
+                            raise EsuavError(f"npz member {cols[role]!r} is truncated", path=self.path)
+                        arrs[role] = np.frombuffer(b, dtype=dtype)
+                    yield self._events(arrs)
+                    left -= m
+            finally:
+                for fh, _ in handles.values():
+                    fh.close()
+
+    def _make(self, mat: np.ndarray):
+        arrs = {"x": mat[:, 0], "y": mat[:, 1], "t": mat[:, 2], "p": mat[:, 3]}
+        if mat.shape[1] > 4:
+            arrs["label"] = mat[:, 4]
+        if mat.shape[1] > 5:
+            arrs["id"] = mat[:, 5]
+        return self._events(arrs)
+
+    def _events(self, a: dict):
+        x, y, t = a["x"], a["y"], a["t"]
+        if x.size and (np.min(x) < 0 or np.min(y) < 0 or np.max(x) > 65535 or np.max(y) > 65535):
+            raise EsuavError("npz has negative or oversized pixel coordinates", path=self.path)
+        if t.dtype.kind == "f":
+            t = np.rint(t)
+        ev = Events.from_arrays(x, y, t, np.asarray(a["p"]) > 0)
+        if self._check_geo and ev.size and (int(ev.x.max()) >= self.info.width or int(ev.y.max()) >= self.info.height):
+            raise EsuavError(f"event coordinates outside the {self.info.width}x{self.info.height} sensor",
+                             path=self.path)
+        labels = {}
+        if "label" in a:
+            labels["label"] = (np.asarray(a["label"]) > 0).astype(np.uint8)
+        if "id" in a:
+            labels["target"] = np.asarray(a["id"]).astype(np.int32)
+        return ev, labels
+
+    def chunks(self, chunk_size: int = DEFAULT_CHUNK) -> Iterator[Events]:
+        for ev, _ in self._iter(chunk_size):
+            yield ev
+
+    def chunks_with_labels(self, chunk_size: int = DEFAULT_CHUNK) -> Iterator[tuple[Events, dict]]:
+        """Yields ``(events, {"label": uint8[N], "target": int32[N]})`` (the label arrays present)."""
+        return self._iter(chunk_size)
+
+
+def _is_npz(head: bytes, path: str) -> bool:
+    return head.startswith(ZIP_MAGIC)
+
+
+register("npz", _is_npz, lambda path, **o: NpzRecording(path, **o))

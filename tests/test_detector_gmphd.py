@@ -1,0 +1,120 @@
+"""Weighted GM-PHD: one-step posterior against Stone Soup (unit weights), fractional weights, labels."""
+
+from __future__ import annotations
+
+import datetime
+
+import numpy as np
+import pytest
+
+from tracker.detector.gmphd import BIRTH, GmPhd, cv_model
+
+H_POS = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+
+
+def _scene():
+    m = np.array([[100.0, 50.0, 20.0, -5.0], [300.0, 220.0, -10.0, 0.0], [200.0, 150.0, 0.0, 0.0]])
+    P = np.stack([np.diag([25.0, 25.0, 100.0, 100.0]), np.diag([16.0, 36.0, 50.0, 80.0]),
+                  np.diag([2500.0, 2500.0, 400.0, 400.0])])
+    w = np.array([0.9, 0.6, 0.3])
+    Z = np.array([[121.0, 46.0], [288.0, 223.0], [205.0, 140.0], [10.0, 10.0]])
+    return w, m, P, Z
+
+
+def _ours(beta=None, kappa=1e-5, pd=0.9):
+    w, m, P, Z = _scene()
+    f = GmPhd(H=H_POS, R=np.eye(2) * 4.0, p_survival=1.0, p_detection=pd, clutter_density=kappa)
+    f.add(w[:2], m[:2], P[:2], label=np.array([f.new_label(), f.new_label()]))
+    f.add(w[2:], m[2:], P[2:], label=BIRTH)
+    F, Q = cv_model(1.0, 3.0)
+    f.predict(F, Q)
+    owner = f.update(Z, beta)
+    return f, owner
+
+
+def _stonesoup(kappa=1e-5, pd=0.9):
+    ss = pytest.importorskip("stonesoup")  # noqa: F841
+    from stonesoup.hypothesiser.distance import DistanceHypothesiser
+    from stonesoup.hypothesiser.gaussianmixture import GaussianMixtureHypothesiser
+    from stonesoup.measures import Mahalanobis
+    from stonesoup.models.measurement.linear import LinearGaussian
+    from stonesoup.models.transition.linear import CombinedLinearGaussianTransitionModel, ConstantVelocity
+    from stonesoup.predictor.kalman import KalmanPredictor
+    from stonesoup.types.detection import Detection
+    from stonesoup.types.state import TaggedWeightedGaussianState
+    from stonesoup.updater.kalman import KalmanUpdater
+    from stonesoup.updater.pointprocess import PHDUpdater
+
+    t0 = datetime.datetime(2025, 1, 1)
+    t1 = t0 + datetime.timedelta(seconds=1)
+    trans = CombinedLinearGaussianTransitionModel((ConstantVelocity(9.0), ConstantVelocity(9.0)))
+    meas = LinearGaussian(ndim_state=4, mapping=(0, 2), noise_covar=np.eye(2) * 4.0)
+    hyp = GaussianMixtureHypothesiser(
+        DistanceHypothesiser(KalmanPredictor(trans), KalmanUpdater(meas), Mahalanobis(), missed_distance=1e9),
+        order_by_detection=True)
+    upd = PHDUpdater(KalmanUpdater(meas), clutter_spatial_density=kappa, prob_detection=pd, prob_survival=1.0)
+    w, m, P, Z = _scene()
+    perm = [0, 2, 1, 3]  # ours (x, y, vx, vy) -> Stone Soup (x, vx, y, vy)
+    comps = [TaggedWeightedGaussianState(m[j][perm].reshape(4, 1), P[j][np.ix_(perm, perm)], weight=w[j],
+                                         tag=("birth" if j == 2 else f"t{j}"), timestamp=t0) for j in range(3)]
+    dets = {Detection(z.reshape(2, 1), timestamp=t1, measurement_model=meas) for z in Z}
+    hyps = hyp.hypothesise(comps, dets, t1, order_by_detection=True)
+    out = upd.update(hyps)
+    inv = np.argsort(perm)
+    return [(float(c.weight), np.asarray(c.state_vector, float).ravel()[inv]) for c in out.components]
+
+
+def _sorted(pairs):
+    return sorted(pairs, key=lambda p: (round(p[1][0], 6), round(p[1][1], 6), round(p[0], 12)))
+
+
+def test_one_step_posterior_matches_stonesoup():
+    f, _ = _ours()
+    ours = _sorted(list(zip(f.w, f.m)))
+    theirs = _sorted(_stonesoup())
+    assert len(ours) == len(theirs)  # 2 missed + 4 x 3 detected (births' missed copies dropped in both)
+    for (wa, ma), (wb, mb) in zip(ours, theirs):
+        assert wa == pytest.approx(max(wb, 0.0), rel=1e-6, abs=1e-12)
+        np.testing.assert_allclose(ma, mb, rtol=1e-9, atol=1e-6)
+    # the expected target number matches too
+    assert f.n_expected == pytest.approx(sum(w for w, _ in theirs), rel=1e-6)
+
+
+def test_fractional_measurement_weight_scales_its_contribution():
+    f1, _ = _ours()
+    beta = np.array([0.5, 1.0, 1.0, 1.0])
+    fb, _ = _ours(beta)
+    M, J = 4, 3
+    det1 = f1.w[2:].reshape(M, J)
+    detb = fb.w[2:].reshape(M, J)
+    np.testing.assert_allclose(detb[0], 0.5 * det1[0])
+    np.testing.assert_allclose(detb[1:], det1[1:])
+    np.testing.assert_allclose(fb.w[:2], f1.w[:2])  # missed-detection terms unchanged
+
+
+def test_labels_follow_parents_births_get_fresh_labels_and_merge_keeps_heaviest():
+    f, owner = _ours()
+    # measurement 0 and 1 are explained by the two labelled tracks, measurement 2 by the birth
+    assert owner[0] == 1 and owner[1] == 2
+    assert owner[2] not in (1, 2, BIRTH, -1)
+    f.prune_merge()
+    labels, means, weights = f.extract()
+    assert set(labels.tolist()) >= {1, 2}
+    i1 = int(np.flatnonzero(labels == 1)[0])
+    np.testing.assert_allclose(means[i1][:2], [121, 46], atol=3.0)
+    assert len(set(labels.tolist())) == len(labels)
+
+
+def test_prune_merge_matches_hand_computation():
+    f = GmPhd(H=H_POS, R=np.eye(2), merge_threshold=4.0, prune_threshold=0.01)
+    P = np.eye(4)
+    f.add([0.6, 0.3, 0.005, 0.4], [[0, 0, 0, 0], [1, 0, 0, 0], [0.5, 0, 0, 0], [10, 0, 0, 0]], [P, P, P, P],
+          label=np.array([7, 8, 9, 10]))
+    f.prune_merge()
+    order = np.argsort(-f.w)
+    assert f.w[order].tolist() == pytest.approx([0.9, 0.4])
+    assert f.label[order].tolist() == [7, 10]
+    mt = (0.6 * 0 + 0.3 * 1) / 0.9
+    np.testing.assert_allclose(f.m[order[0]], [mt, 0, 0, 0])
+    spread = (0.6 * mt ** 2 + 0.3 * (1 - mt) ** 2) / 0.9
+    assert f.P[order[0]][0, 0] == pytest.approx(1.0 + spread)

@@ -1,0 +1,105 @@
+"""The detector end to end on small hand-made scenes (tracker.detector.toyscene), and its command line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dataset.eventfile import EventFile, write_event_file
+from tracker.detector.config import DetectorConfig
+from tracker.detector.pipeline import Detector
+from tracker.detector.toyscene import toy_scene
+
+
+def _run(scene, cfg, chunk=50_000):
+    det = Detector(width=scene.width, height=scene.height, config=cfg)
+    outs = [det.process(scene.events.slice(s, s + chunk)) for s in range(0, scene.events.size, chunk)]
+    lab, tgt, sc = (np.concatenate([o[i] for o in outs]) for i in range(3))
+    return det, lab, tgt, sc, det.finish()
+
+
+@pytest.fixture(scope="module")
+def clean_scene():
+    return toy_scene(seed=11, duration_s=0.8, drones=2, clutter=0, width=480, height=320)
+
+
+def _duplicates(tracks, gt, gate=25.0):
+    """Sum over frames and GT drones of (number of UAV tracks within ``gate`` px of the drone - 1)."""
+    dup = 0
+    for t in np.unique(tracks["t_us"]):
+        g = np.abs(gt["t_us"] - (t // 1000) * 1000) < 1
+        m = tracks["t_us"] == t
+        for cx, cy in zip(gt["cx"][g], gt["cy"][g]):
+            near = np.hypot(tracks["cx"][m] - cx, tracks["cy"][m] - cy) < gate
+            dup += max(0, int(near.sum()) - 1)
+    return dup
+
+
+def test_detects_drones_in_noise_with_labels_and_tracks(clean_scene):
+    det, lab, tgt, sc, tracks = _run(clean_scene, DetectorConfig(use_mt=False))
+    truth = clean_scene.label.astype(bool)
+    pred = lab.astype(bool)
+    precision = (pred & truth).sum() / max(1, pred.sum())
+    recall = (pred & truth).sum() / truth.sum()
+    assert precision > 0.9 and recall > 0.5
+    assert np.all((tgt > 0) == pred) and np.all(sc[pred] > 0)
+    # every drone is covered by a UAV track box in most of the frames after the first 0.2 s
+    gt = clean_scene.gt
+    hits = total = 0
+    for t in np.unique(tracks["t_us"][tracks["t_us"] > 200_000]):
+        m = tracks["t_us"] == t
+        g = gt["t_us"] == (t // 1000) * 1000
+        for cx, cy in zip(gt["cx"][g], gt["cy"][g]):
+            total += 1
+            hits += bool(np.any((tracks["x0"][m] - 3 <= cx) & (cx <= tracks["x1"][m] + 3)
+                                & (tracks["y0"][m] - 3 <= cy) & (cy <= tracks["y1"][m] + 3)))
+    assert total > 0 and hits / total > 0.6
+    steps = np.diff(np.unique(tracks["t_us"]))
+    assert np.allclose(steps[steps < 40_000], 33_333, atol=1)  # one row per frame of 33.33 ms
+
+
+def test_chunking_does_not_change_the_result(clean_scene):
+    cfg = DetectorConfig(use_mt=False)
+    _, lab1, tgt1, _, tr1 = _run(clean_scene, cfg, chunk=7_777)
+    _, lab2, tgt2, _, tr2 = _run(clean_scene, cfg, chunk=1 << 20)
+    assert np.array_equal(lab1, lab2) and np.array_equal(tgt1, tgt2)
+    assert np.array_equal(tr1["t_us"], tr2["t_us"]) and np.allclose(tr1["cx"], tr2["cx"])
+
+
+def test_mcc_gives_fewer_duplicate_uav_tracks_than_one_blob_one_object():
+    scene = toy_scene(seed=3, duration_s=0.8, drones=2, clutter=0, width=480, height=320, size=36.0, spread=True)
+    _, _, _, _, tr_mcc = _run(scene, DetectorConfig(use_mt=False))
+    _, _, _, _, tr_blob = _run(scene, DetectorConfig(use_mt=False, use_mcc=False))
+    d_mcc, d_blob = _duplicates(tr_mcc, scene.gt), _duplicates(tr_blob, scene.gt)
+    assert d_blob > 0 and d_mcc < d_blob
+
+
+def test_time_going_backwards_is_an_error(clean_scene):
+    from dataset.errors import EsuavError
+
+    det = Detector(width=clean_scene.width, height=clean_scene.height, config=DetectorConfig(use_mt=False))
+    det.process(clean_scene.events.slice(1000, 2000))
+    with pytest.raises(EsuavError, match="decrease"):
+        det.process(clean_scene.events.slice(0, 10))
+
+
+def test_cli_writes_labels_tracks_and_boxes_and_rejects_bad_input(tmp_path, clean_scene, capsys):
+    from tracker.detector.cli import main
+
+    src = tmp_path / "in.h5"
+    write_event_file(src, clean_scene.events, width=clean_scene.width, height=clean_scene.height)
+    out = tmp_path / "pred.h5"
+    assert main(["detect", str(src), "--out", str(out), "--no-mt"]) == 0
+    with EventFile(out) as ef:
+        assert ef.n_events == clean_scene.events.size
+        assert set(ef.label_names) == {"label", "target", "score"}
+        tabs = ef.tables
+        assert {"uav_tracks", "boxes"} <= set(tabs)
+        assert set(tabs["uav_tracks"]) >= {"t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1"}
+        assert tabs["uav_tracks"]["t_us"].size > 0 and ef.read_labels("label").sum() > 0
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(b"garbage")
+    out2 = tmp_path / "pred2.h5"
+    assert main(["detect", str(bad), "--out", str(out2)]) == 2
+    assert not out2.exists() and not list(tmp_path.glob(".*part"))
+    assert "bad.h5" in capsys.readouterr().err

@@ -1,0 +1,140 @@
+"""Standalone detector stages on hand-made inputs: SAE, MCE (C_k), the plane-fit trigger, MCC."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tracker.detector.config import DetectorConfig
+from tracker.detector.mcc import cluster
+from tracker.detector.mce import MotionConsistencyEstimator, consistency
+from tracker.detector.sae import NEVER, new_sae, sae_add, sae_image, sae_plane_fit
+
+W = H = 256
+
+
+def _edge(seed, *, length=48, speed=600.0, angle=0.4, n=6000, dur=30_000):
+    """Events of a straight edge of ``length`` px sweeping at ``speed`` px/s along ``angle``, ending at (128,128)."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, dur, n))
+    d = np.array([np.cos(angle), np.sin(angle)])
+    nrm = np.array([-d[1], d[0]])
+    s = rng.uniform(-length / 2, length / 2, n)
+    pos = (128.0 + (speed * (t - dur) * 1e-6)[:, None] * d[None] + s[:, None] * nrm[None]
+           + rng.normal(0, 0.7, (n, 2)))
+    return np.clip(pos[:, 0], 0, W - 1).astype(np.uint16), np.clip(pos[:, 1], 0, H - 1).astype(np.uint16), \
+        t.astype(np.int64)
+
+
+def _noise(seed, n=4000, dur=30_000):
+    rng = np.random.default_rng(seed)
+    return (rng.integers(0, W, n).astype(np.uint16), rng.integers(0, H, n).astype(np.uint16),
+            np.sort(rng.integers(0, dur, n)).astype(np.int64))
+
+
+def _sae(x, y, t, take=None):
+    s = new_sae(W, H, cell=32)
+    sae_add(*s, 32, x, y, t, np.ones(t.size, np.uint8) if take is None else take)
+    return s
+
+
+def test_sae_keeps_latest_unassociated_time_and_cell_counters():
+    x = np.array([5, 5, 40, 7], np.uint16)
+    y = np.array([6, 6, 3, 6], np.uint16)
+    t = np.array([10, 20, 30, 40], np.int64)
+    take = np.array([1, 1, 1, 0], np.uint8)  # the last event was associated: it must not enter the SAE
+    T, n, cx, cy, ct = _sae(x, y, t, take)
+    assert T[6, 5] == 20 and T[3, 40] == 30 and T[6, 7] == NEVER
+    assert n[0, 0] == 2 and n[0, 1] == 1 and ct[0, 0] == 20 and (cx[0, 1], cy[0, 1]) == (40, 3)
+    img = np.zeros((64, 64), np.uint8)
+    active = sae_image(T, 20, 6, 30, 0.0, 1000, 64, img)
+    assert active == 2 and img[32, 32 - 15] == 255 and img[32 - 3, 32 + 20] == 255 and int(img.sum()) == 510
+    assert sae_image(T, 20, 6, 30, 0.0, 5, 64, img) == 1  # the pixel written at t=20 is older than 5 us
+
+
+def test_consistency_formula_against_direct_computation():
+    theta = np.array([0.1, 0.2, np.pi + 0.15, 1.4])
+    alpha = np.array([1.0, 0.5, 0.8, 0.1])
+    c, d_ref = consistency(theta, alpha)
+    d = np.stack([np.cos(theta), np.sin(theta)], 1)
+    s = (alpha[:, None] * d).sum(0)
+    ref = s / np.linalg.norm(s)
+    assert c == pytest.approx((alpha * np.abs(d @ ref)).sum() / alpha.sum(), rel=1e-6)
+    # aligned orientations: C = 1; opposite ones count as consistent (|d . d_ref|)
+    assert consistency(np.array([0.3, 0.3, 0.3]), np.ones(3))[0] == pytest.approx(1.0, abs=1e-6)
+    assert consistency(np.array([0.0, 0.0, np.pi]), np.ones(3))[0] == pytest.approx(1.0, abs=1e-6)
+    assert consistency(np.zeros(0), np.zeros(0))[0] == 0.0
+
+
+def test_coherent_edge_gives_high_consistency_and_noise_low():
+    mce = MotionConsistencyEstimator(DetectorConfig())
+    c_edge, c_noise, trig_edge, trig_noise = [], [], 0, 0
+    for seed in range(6):
+        for gen, out in ((_edge, c_edge), (_noise, c_noise)):
+            x, y, t = gen(seed)
+            T = _sae(x, y, t)[0]
+            r = mce.evaluate(T, int(x[-1]), int(y[-1]), int(t[-1]))
+            out.append(r.consistency)
+            if gen is _edge:
+                trig_edge += r.trigger
+            else:
+                trig_noise += r.trigger
+    assert min(c_edge) > max(c_noise)
+    assert np.mean(c_edge) > 0.85 and np.mean(c_noise) < 0.75
+    assert trig_edge >= 5 and trig_noise == 0
+
+
+def test_plane_fit_recovers_a_planar_time_surface_and_triggers_no_mce_variant():
+    T = np.full((H, W), NEVER, np.int64)
+    yy, xx = np.mgrid[100:140, 100:140]
+    vx, vy = 500.0, -200.0  # px/s; the surface t = (v . x) / |v|^2
+    g = np.array([vx, vy]) / (vx ** 2 + vy ** 2) * 1e6
+    T[yy, xx] = (100_000 + g[0] * (xx - 120) + g[1] * (yy - 120)).astype(np.int64)
+    n, r2, ex, ey = sae_plane_fit(T, 120, 120, int(T.max()), 10**9, 64)
+    assert n == 1600 and r2 > 0.999
+    assert (ex, ey) == (pytest.approx(vx, rel=1e-2), pytest.approx(vy, rel=1e-2))
+    lr = MotionConsistencyEstimator(DetectorConfig(use_mce=False, sae_window_us=10**9))
+    assert lr.evaluate(T, 120, 120, int(T.max())).trigger
+    x, y, t = _noise(3)
+    assert not lr.evaluate(_sae(x, y, t)[0], int(x[-1]), int(y[-1]), int(t[-1])).trigger
+
+
+def _drone_fragments(rng, centre, vel, k=3):
+    p = centre + rng.normal(0, 4.0, (k, 2))
+    v = vel + rng.normal(0, 20.0, (k, 2))
+    return p, v
+
+
+def test_mcc_puts_the_fragments_of_one_drone_into_one_uav():
+    cfg = DetectorConfig()
+    rng = np.random.default_rng(0)
+    pa, va = _drone_fragments(rng, np.array([300.0, 200.0]), np.array([250.0, 0.0]), k=4)
+    pb, vb = _drone_fragments(rng, np.array([700.0, 400.0]), np.array([250.0, 0.0]), k=2)  # same speed, far away
+    p, v = np.concatenate([pa, pb]), np.concatenate([va, vb])
+    eta = np.array([0.9, 0.8, 0.7, 0.95, 0.85, 0.6])
+    none = np.zeros((0, 2))
+    g = cluster(p, v, eta, none, none, np.zeros(0), cfg)
+    assert len(set(g.blob_group[:4])) == 1 and len(set(g.blob_group[4:])) == 1
+    assert g.blob_group[0] != g.blob_group[4] and g.z.shape == (2, 4)
+    ga = g.blob_group[0]
+    za = (eta[:4, None] * np.concatenate([pa, va], 1)).sum(0) / eta[:4].sum()
+    np.testing.assert_allclose(g.z[ga], za, rtol=1e-6)
+    assert g.omega[ga] == pytest.approx(eta[:4].mean(), rel=1e-6)
+    # with a predicted track near drone B, B's fragments join it and A forms a new group
+    g2 = cluster(p, v, eta, np.array([[702.0, 398.0]]), np.array([[240.0, 5.0]]), np.array([0.01]), cfg)
+    assert g2.group_track[g2.blob_group[4]] == 0 and g2.group_track[g2.blob_group[0]] == -1
+    # the ablation: one blob, one object
+    g3 = cluster(p, v, eta, none, none, np.zeros(0), cfg.replace(use_mcc=False))
+    assert len(set(g3.blob_group.tolist())) == 6
+
+
+def test_mcc_stability_threshold_and_staleness():
+    cfg = DetectorConfig()
+    p = np.array([[100.0, 100.0]])
+    v = np.array([[0.0, 0.0]])
+    g = cluster(p, v, np.array([0.05]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), cfg)
+    assert not g.stable[0]  # omega = 0.05 < tau_omega
+    # a track not updated for a long time loses the blob (staleness term)
+    fresh = cluster(p, v, np.array([0.9]), p + 1, v, np.array([0.0]), cfg)
+    stale = cluster(p, v, np.array([0.9]), p + 1, v, np.array([2.0]), cfg)
+    assert fresh.group_track[0] == 0 and stale.group_track[0] == -1

@@ -1,0 +1,88 @@
+"""Verifier: the paper's loss, the decayed local-frame patch, weights round trip, FLOP count."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dataset.errors import EsuavError
+from tracker.detector.verifier import (VerifierNet, Verifier, flops_per_patch, load_weights, render_patch,
+                                       save_weights, verifier_loss)
+
+
+def test_loss_is_bce_plus_direction_term_on_positives_only():
+    out = torch.tensor([[2.0, 1.0, 1.0], [-1.0, 0.0, 3.0], [0.5, -2.0, 0.0]])
+    y = torch.tensor([1.0, 0.0, 1.0])
+    phi = torch.tensor([0.0, 1.0, np.pi / 2])
+    got = float(verifier_loss(out, y, phi, lambda_dir=0.7))
+    p = 1 / (1 + np.exp(-np.array([2.0, -1.0, 0.5])))
+    bce = -np.mean([np.log(p[0]), np.log(1 - p[1]), np.log(p[2])])
+    ang_hat = np.array([np.arctan2(1, 1), np.arctan2(3, 0), np.arctan2(0, -2)])
+    dir_term = np.mean(np.array([1, 0, 1]) * (1 - np.cos(ang_hat - phi.numpy())))
+    assert got == pytest.approx(bce + 0.7 * dir_term, rel=1e-5)
+    # a perfect direction on a confident positive costs (almost) nothing in the direction term
+    perfect = verifier_loss(torch.tensor([[20.0, 1.0, 0.0]]), torch.tensor([1.0]), torch.tensor([0.0]))
+    assert float(perfect) < 1e-5
+
+
+def test_patch_is_decayed_signed_sum_in_local_frame_normalised():
+    rx = np.array([100.0, 100.0, 103.0, 30.0], np.float32)
+    ry = np.array([50.0, 50.0, 48.0, 50.0], np.float32)
+    rt = np.array([1000, 2000, 3000, 3000], np.int64)
+    rs = np.array([1.0, 1.0, -1.0, 1.0], np.float32)
+    out = np.zeros((128, 128), np.float32)
+    inside = render_patch(rx, ry, rt, rs, 4, 101.0, 50.0, 3000, 1000.0, out)
+    assert inside == 3  # (30, 50) is 71 px left of the centre: outside the 128 px patch
+    ref = np.zeros((128, 128))
+    ref[64, 63] = np.exp(-2.0) + np.exp(-1.0)  # (100, 50) -> column 100 - 101 + 64
+    ref[62, 66] = -1.0
+    ref /= np.abs(ref).max()
+    np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-7)
+
+
+def test_weights_round_trip_and_bad_file(tmp_path):
+    torch.manual_seed(0)
+    net = VerifierNet()
+    path = tmp_path / "v.pt"
+    save_weights(net, path, note="x")
+    net2, meta = load_weights(path)
+    assert meta == {"note": "x"}
+    x = torch.randn(2, 1, 128, 128)
+    net.eval()
+    with torch.no_grad():
+        np.testing.assert_allclose(net(x).numpy(), net2.eval()(x).numpy(), rtol=1e-6)
+    v = Verifier(path)
+    y, phi = v(np.zeros((3, 128, 128), np.float32))
+    assert y.shape == (3,) and np.all((y >= 0) & (y <= 1)) and np.all(np.abs(phi) <= np.pi)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a torch file")
+    with pytest.raises(EsuavError, match="bad.pt"):
+        load_weights(bad)
+    with pytest.raises(EsuavError, match="no such"):
+        load_weights(tmp_path / "missing.pt")
+
+
+def test_flop_counter_matches_layer_by_layer_count():
+    net = VerifierNet(width=8)
+    expected = 0
+    size = {"stem": 64}
+    # stem: 1 -> 8, 3x3, output 64x64
+    expected += 2 * 8 * 64 * 64 * 1 * 9
+    cin, hw = 8, 64
+    for cout in (16, 32, 32):
+        hw //= 2
+        expected += 2 * cout * hw * hw * cin * 9      # conv1 (stride 2)
+        expected += 2 * cout * hw * hw * cout * 9     # conv2
+        expected += 2 * cout * hw * hw * cin          # 1x1 shortcut
+        cin = cout
+    expected += 2 * 32 * 3                            # head
+    assert size and flops_per_patch(net) == expected
+
+
+def test_packaged_default_weights_load_and_are_small():
+    from tracker.detector.verifier import DEFAULT_WEIGHTS
+
+    assert DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.stat().st_size < 2 * 1024 * 1024
+    net, meta = load_weights(DEFAULT_WEIGHTS)
+    assert meta.get("n_patches", 0) > 0

@@ -1,0 +1,71 @@
+"""Checkpoints: the complete tracker state copied out at an event boundary, and restored from it.
+
+A :class:`Checkpoint` holds a copy of every state array (:class:`tracker.state.BlobState`: states,
+covariances, ring buffers, grid, lifecycle times, the trajectory clock) plus the direction, the packed
+parameters and the number of trajectory samples taken so far. The kernels are deterministic and draw no random
+numbers, so restoring a checkpoint and feeding the same remaining events reproduces an uninterrupted run bit for
+bit (tests/test_tracker_checkpoint.py). Checkpoints can be saved to and loaded from ``.npz`` files.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from dataset.errors import EsuavError
+from tracker.state import BlobState, copy_state
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A frozen copy of a tracker's state.
+
+    Attributes:
+        state: copied :class:`BlobState`.
+        direction: +1 or -1. prm: packed parameters. width, height: sensor, px.
+        n_samples: trajectory rows taken when the checkpoint was made.
+        t_us: time of the last event processed before the checkpoint (None: none yet), us.
+    """
+
+    state: BlobState
+    direction: int
+    prm: np.ndarray
+    width: int
+    height: int
+    n_samples: int
+    t_us: int | None
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(a.nbytes for a in self.state))
+
+
+def make_checkpoint(state: BlobState, *, direction: int, prm: np.ndarray, width: int, height: int,
+                    n_samples: int, t_us: int | None) -> Checkpoint:
+    return Checkpoint(copy_state(state), int(direction), prm.copy(), int(width), int(height), int(n_samples),
+                      None if t_us is None else int(t_us))
+
+
+def save_checkpoint(path: str | os.PathLike, cp: Checkpoint) -> None:
+    """Writes ``cp`` to an ``.npz`` file atomically."""
+    path = os.fspath(path)
+    tmp = path + ".part.npz"
+    arrays = {f"state_{k}": v for k, v in zip(BlobState._fields, cp.state)}
+    np.savez(tmp, **arrays, direction=cp.direction, prm=cp.prm, width=cp.width, height=cp.height,
+             n_samples=cp.n_samples, t_us=np.int64(cp.t_us if cp.t_us is not None else np.iinfo(np.int64).min))
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
+    """Reads a checkpoint written by :func:`save_checkpoint`."""
+    path = os.fspath(path)
+    try:
+        with np.load(path) as z:
+            state = BlobState(*(np.array(z[f"state_{k}"]) for k in BlobState._fields))
+            t = int(z["t_us"])
+            return Checkpoint(state, int(z["direction"]), np.array(z["prm"]), int(z["width"]), int(z["height"]),
+                              int(z["n_samples"]), None if t == np.iinfo(np.int64).min else t)
+    except (OSError, KeyError, ValueError) as e:
+        raise EsuavError(f"not a tracker checkpoint ({e.__class__.__name__})", path=path) from None

@@ -1,0 +1,1 @@
+"""The ASUMOT detector on the shared tracker core (see docs/detector.md)."""

@@ -1,0 +1,109 @@
+"""Every threshold and weight of the ASUMOT detector in one typed, frozen dataclass.
+
+Each field's comment gives its unit and where the default comes from: ``[paper]`` the seed paper (ASUMOT),
+``[AEMOT]`` the AEMOT public code (reference/aeb_aemot.md §2), ``[Vo&Ma]`` the GM-PHD paper, ``[ours]`` a value
+chosen here (the paper leaves it open) and tuned on synthetic scenes with seeds 0-9 only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Configuration of :class:`tracker.detector.pipeline.Detector`. Units: px, us, s^-1 as stated."""
+
+    # -- switches (the paper's ablation) ----------------------------------------------------------------
+    use_mcc: bool = True           # motion-consistency clustering; False: every valid blob is its own UAV
+    use_mce: bool = True           # ORB motion-consistency trigger; False: linear-regression (plane fit) trigger
+    use_mt: bool = True            # learned verifier; False: AEMOT covariance/size promotion, zero-velocity start
+    tiny: bool = False             # ASUMOT-Tiny: intermittent motion estimation
+
+    # -- control loop --------------------------------------------------------------------------------------
+    step_us: int = 5_000           # us, period of the control layer (MCE, verifier, MCC, GM-PHD)   [ours]
+    frame_us: float = 33_333.33    # us, sampling of the uav_tracks table and the boxes           [paper: FRED 33.33 ms]
+
+    # -- Surface of Active Events and motion-consistency estimation (MCE) -----------------------------------
+    sae_patch: int = 64            # px, side of the SAE patch P_k around an unassociated event    [paper]
+    rho: float = 100.0             # s^-1, temporal decay of the keypoint weights alpha_j            [ours]
+    sae_window_us: int = 30_000    # us, SAE pixels older than this are inactive                    [ours]
+    tau_c: float = 0.8             # 1, consistency threshold on C_k                                 [ours]
+    n_min: int = 3                 # 1, |K_k| must exceed this                                       [paper symbol, ours value]
+    sae_blur: float = 1.0          # px, Gaussian sigma applied to the SAE image before ORB (0: none) [ours]
+    orb_fast_threshold: int = 8    # 8-bit grey levels, FAST threshold of ORB on the SAE image      [ours]
+    orb_patch_size: int = 11       # px, ORB orientation patch (intensity centroid)                 [ours]
+    orb_max_keypoints: int = 32    # 1, ORB nfeatures on one 64x64 patch                            [ours]
+    mce_cell: int = 32             # px, throttling grid: at most one MCE per cell per step          [ours]
+    mce_min_events: int = 8        # 1, unassociated events a cell needs in a step to run MCE       [ours, cf. AEMOT rate 10]
+    mce_max_per_step: int = 64     # 1, MCE evaluations per step at most                            [ours]
+    mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
+    lr_min_points: int = 12        # 1, --no-mce: active SAE pixels the plane fit needs              [ours]
+    lr_r2_threshold: float = 0.5   # 1, --no-mce: goodness of fit of the local time plane           [ours]
+    max_speed: float = 3000.0      # px/s, clamp of a speed estimated from the SAE plane fit        [ours]
+
+    # -- ASUMOT-Tiny ---------------------------------------------------------------------------------------
+    tiny_mce_every: int = 4        # steps; Tiny runs MCE on one step in this many                    [ours]
+    tiny_max_per_step: int = 16    # 1, MCE evaluations per MCE step in Tiny                         [ours]
+
+    # -- verifier (MT) -------------------------------------------------------------------------------------
+    patch_size: int = 128          # px, verifier input side                                        [paper]
+    patch_tau_us: float = 20_000.0 # us, exponential decay time constant of the event patch          [ours; AEMOT alpha=50/s]
+    ring_len: int = 512            # events per blob kept to render its patch                       [ours]
+    tau_y: float = 0.6             # 1, promotion threshold on the UAV confidence y_hat              [ours; AEMOT 0.9]
+    verify_min_events: int = 50    # 1, events between two verifications of a blob                  [AEMOT events_between_classification]
+    reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
+    verify_buffer: int = 3         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
+    reject_threshold: float = 0.3  # 1, a blob is deleted when all of its buffer is below this        [ours]
+    lambda_dir: float = 1.0        # 1, weight of the direction loss                                 [ours]
+
+    # -- --no-mt promotion (AEMOT no-classifier mode) --------------------------------------------------------
+    nomt_pos_cov: float = 15.0     # px^2, P_xx and P_yy below this                                  [AEMOT]
+    nomt_max_lambda: float = 10.0  # px, lambda_1 and lambda_2 below this                  [ours; AEMOT 3 for bees]
+    nomt_min_events: int = 50      # 1, events before the test applies                               [ours]
+
+    # -- per-event loop -----------------------------------------------------------------------------------
+    min_update_us: int = 20        # us, a blob takes an EKF update at most this often (0: every event) [ours]
+
+    # -- blob lifecycle ------------------------------------------------------------------------------------
+    candidate_timeout_us: int = 5_000   # us, a candidate with no event for this long is deleted    [AEMOT 0.5 x 10 ms]
+    valid_timeout_us: int = 50_000      # us, a valid blob with no event for this long is deleted   [ours; AEMOT 10 ms]
+    max_axis_ratio: float = 10.0        # 1, lambda_1/lambda_2 beyond this deletes the blob          [AEMOT]
+    max_blobs: int = 256                # 1, blob capacity                                           [ours]
+    max_lambda: float = 30.0            # px, a blob larger than this is deleted (not a small UAV)   [ours]
+
+    # -- motion-consistency clustering (MCC) -----------------------------------------------------------------
+    lambda_p: float = 1.0          # 1, weight of the position term                                   [ours]
+    lambda_v: float = 0.5          # 1, weight of the velocity term                                   [ours]
+    lambda_eta: float = 0.3        # 1, weight of the reliability eta = y_hat * C                     [ours]
+    lambda_t: float = 2.0          # s^-1, weight of the staleness dt_{i,m} (per second)              [ours]
+    sigma_p: float = 25.0          # px, position scale                                               [ours]
+    sigma_v: float = 150.0         # px/s, velocity scale                                             [ours]
+    tau_a: float = 1.0             # 1, affinity threshold (> lambda_v + lambda_eta: position must agree) [ours]
+    tau_omega: float = 0.15        # 1, stability threshold on omega                                  [ours]
+    uav_termination_us: int = 300_000  # us, a UAV track with no blob group for this long ends      [ours]
+
+    # -- weighted GM-PHD ------------------------------------------------------------------------------------
+    p_survival: float = 0.99       # 1, per step                                                       [Vo&Ma]
+    p_detection: float = 0.9       # 1                                                                 [ours]
+    clutter_density: float = 1e-9  # per (px^2 (px/s)^2), kappa of the 4-D measurement space         [ours]
+    birth_weight: float = 0.2      # 1, weight of a measurement-driven birth component                [ours]
+    birth_pos_std: float = 10.0    # px                                                                [ours]
+    birth_vel_std: float = 300.0   # px/s                                                              [ours]
+    accel_std: float = 300.0       # px/s^2, white-acceleration noise of the constant-velocity model [ours]
+    meas_pos_std: float = 4.0      # px, position noise of an aggregated measurement                  [ours]
+    meas_vel_std: float = 80.0     # px/s, velocity noise of an aggregated measurement                [ours]
+    prune_threshold: float = 1e-5  # 1                                                                 [Vo&Ma T]
+    merge_threshold: float = 4.0   # 1, squared Mahalanobis distance                                  [Vo&Ma U]
+    max_components: int = 100      # 1                                                                 [Vo&Ma J_max]
+    extract_threshold: float = 0.5 # 1, a component above this weight is a UAV track                 [Vo&Ma]
+
+    def replace(self, **changes) -> "DetectorConfig":
+        """A copy with some fields changed (unknown names raise TypeError)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def fields_table(cls) -> list[tuple[str, str, object]]:
+        """(name, type, default) of every field, for the docs."""
+        return [(f.name, str(f.type), f.default) for f in dataclasses.fields(cls)]

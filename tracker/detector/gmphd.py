@@ -1,0 +1,181 @@
+"""Weighted Gaussian-mixture PHD filter with labels (Vo & Ma 2006; labels after Clark, Panta & Vo 2006), the
+UAV-level backend of ASUMOT (reference/aeb_aemot.md §4).
+
+Intensity D(x) = sum_j w_j N(x; m_j, P_j) over the state x = (px, py, vx, vy) (px, px/s). Constant velocity
+with white acceleration of density sigma_a^2 over a step of dt s::
+
+    F = [[I, dt I], [0, I]],   Q = sigma_a^2 [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]
+
+Predict:  w <- p_S w,  m <- F m,  P <- F P F^T + Q.
+Update with measurements z_i (z = H x + v, v ~ N(0, R)) of stability weights beta_i in [0, 1]::
+
+    missed:    w_j (1 - p_D)                     (birth components' missed copies are dropped)
+    detected:  w_ij = beta_i p_D w_j q_j(z_i) / (kappa + sum_l p_D w_l q_l(z_i)),   q_j(z) = N(z; H m_j, S_j)
+               m_ij = m_j + K_j (z_i - H m_j),   P_ij = (I - K_j H) P_j
+
+beta_i is the MCC stability weight omega_{k,m} (the "fractional measurement" reading: a measurement adds at most
+beta_i to the expected number of targets); beta = 1 is the standard filter.
+
+Labels: an updated or missed copy keeps its parent's label; a birth component (label 0) that a measurement
+updates gets a fresh label per measurement; merging keeps the label of the heaviest member; extraction gives
+each label at most once (a heavier duplicate keeps it, the lighter gets a fresh one).
+
+Prune / merge / cap (Vo & Ma Table II): drop w < T; repeatedly take the heaviest j, merge every i with
+(m_i - m_j)^T P_i^-1 (m_i - m_j) <= U; keep the J_max heaviest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BIRTH = 0  # label of a birth component not yet confirmed by a measurement
+
+
+def cv_model(dt_s: float, accel_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """(F, Q) of the 2-D constant-velocity model for a step of ``dt_s`` s, state (px, py, vx, vy)."""
+    dt = float(dt_s)
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = dt
+    q = float(accel_std) ** 2
+    Q = np.zeros((4, 4))
+    Q[0, 0] = Q[1, 1] = q * dt ** 3 / 3.0
+    Q[0, 2] = Q[2, 0] = Q[1, 3] = Q[3, 1] = q * dt ** 2 / 2.0
+    Q[2, 2] = Q[3, 3] = q * dt
+    return F, Q
+
+
+class GmPhd:
+    """Weighted, labelled GM-PHD over (px, py, vx, vy).
+
+    Args (keyword-only):
+        H: measurement matrix ``[m, 4]``; R: measurement covariance ``[m, m]``.
+        p_survival, p_detection: probabilities per step.
+        clutter_density: kappa, per unit volume of the measurement space.
+        prune_threshold, merge_threshold (squared Mahalanobis), max_components, extract_threshold.
+    """
+
+    def __init__(self, *, H: np.ndarray, R: np.ndarray, p_survival: float = 0.99, p_detection: float = 0.9,
+                 clutter_density: float = 1e-9, prune_threshold: float = 1e-5, merge_threshold: float = 4.0,
+                 max_components: int = 100, extract_threshold: float = 0.5) -> None:
+        self.H = np.asarray(H, np.float64)
+        self.R = np.asarray(R, np.float64)
+        self.p_s, self.p_d = float(p_survival), float(p_detection)
+        self.kappa = float(clutter_density)
+        self.prune_t, self.merge_u = float(prune_threshold), float(merge_threshold)
+        self.j_max, self.extract_t = int(max_components), float(extract_threshold)
+        self.w = np.zeros(0)
+        self.m = np.zeros((0, 4))
+        self.P = np.zeros((0, 4, 4))
+        self.label = np.zeros(0, np.int64)
+        self._next_label = 1
+
+    # -- bookkeeping ------------------------------------------------------------------------------------
+    def new_label(self) -> int:
+        lab = self._next_label
+        self._next_label += 1
+        return lab
+
+    def add(self, w, m, P, label=BIRTH) -> None:
+        """Appends components (``w[K]``, ``m[K,4]``, ``P[K,4,4]``, labels scalar or ``[K]``)."""
+        w = np.atleast_1d(np.asarray(w, np.float64))
+        m = np.asarray(m, np.float64).reshape(-1, 4)
+        P = np.asarray(P, np.float64).reshape(-1, 4, 4)
+        lab = np.broadcast_to(np.asarray(label, np.int64), w.shape)
+        self.w = np.concatenate([self.w, w])
+        self.m = np.concatenate([self.m, m])
+        self.P = np.concatenate([self.P, P])
+        self.label = np.concatenate([self.label, lab])
+
+    def remove_label(self, label: int) -> None:
+        keep = self.label != label
+        self.w, self.m, self.P, self.label = self.w[keep], self.m[keep], self.P[keep], self.label[keep]
+
+    @property
+    def n_expected(self) -> float:
+        return float(self.w.sum())
+
+    # -- filter -------------------------------------------------------------------------------------------
+    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
+        self.w = self.w * self.p_s
+        self.m = self.m @ F.T
+        self.P = F @ self.P @ F.T + Q
+
+    def update(self, Z: np.ndarray, beta: np.ndarray | None = None) -> np.ndarray:
+        """Updates with measurements ``Z[M, m]`` of weights ``beta[M]`` (default 1).
+
+        Returns ``owner[M]``: the label of the heaviest updated component of each measurement (fresh labels for
+        births), or -1 when a measurement updated nothing of weight.
+        """
+        Z = np.asarray(Z, np.float64).reshape(-1, self.H.shape[0])
+        M, J = Z.shape[0], self.w.shape[0]
+        beta = np.ones(M) if beta is None else np.asarray(beta, np.float64)
+        if J == 0:
+            return np.full(M, -1, np.int64)
+        H, R = self.H, self.R
+        eta = self.m @ H.T                                   # [J, m]
+        S = H @ self.P @ H.T + R                             # [J, m, m]
+        S_inv = np.linalg.inv(S)
+        K = self.P @ H.T @ S_inv                             # [J, 4, m]
+        P_upd = (np.eye(4)[None] - K @ H) @ self.P           # [J, 4, 4]
+        d = Z[:, None, :] - eta[None, :, :]                  # [M, J, m]
+        maha = np.einsum("mja,jab,mjb->mj", d, S_inv, d)
+        det = np.linalg.det(S)
+        q = np.exp(-0.5 * maha) / np.sqrt((2 * np.pi) ** H.shape[0] * det)[None, :]
+        num = self.p_d * self.w[None, :] * q                 # [M, J]
+        w_det = beta[:, None] * num / (self.kappa + num.sum(axis=1, keepdims=True))
+        m_det = self.m[None] + np.einsum("jam,ijm->ija", K, d)
+        is_birth = self.label == BIRTH
+        # labels of detected copies: parent's; births get one fresh label per measurement
+        lab_det = np.broadcast_to(self.label[None, :], (M, J)).copy()
+        owner = np.full(M, -1, np.int64)
+        for i in range(M):
+            if is_birth.any() and w_det[i, is_birth].sum() > 0:
+                lab_det[i, is_birth] = self.new_label()
+            if w_det[i].max() > 0:
+                owner[i] = lab_det[i, int(np.argmax(w_det[i]))]
+        keep_missed = ~is_birth
+        self.w = np.concatenate([self.w[keep_missed] * (1.0 - self.p_d), w_det.ravel()])
+        self.m = np.concatenate([self.m[keep_missed], m_det.reshape(-1, 4)])
+        self.P = np.concatenate([self.P[keep_missed], np.broadcast_to(P_upd[None], (M, J, 4, 4)).reshape(-1, 4, 4)])
+        self.label = np.concatenate([self.label[keep_missed], lab_det.ravel()])
+        return owner
+
+    def prune_merge(self) -> None:
+        """Vo & Ma Table II with labels (merged component takes the heaviest member's label)."""
+        keep = self.w >= self.prune_t
+        w, m, P, lab = self.w[keep], self.m[keep], self.P[keep], self.label[keep]
+        if w.size == 0:
+            self.w, self.m, self.P, self.label = w, m, P, lab
+            return
+        P_inv = np.linalg.inv(P)
+        alive = np.ones(w.size, bool)
+        ow, om, oP, ol = [], [], [], []
+        while alive.any():
+            idx = np.flatnonzero(alive)
+            j = idx[np.argmax(w[idx])]
+            d = m[idx] - m[j]
+            dist = np.einsum("ia,iab,ib->i", d, P_inv[idx], d)
+            L = idx[dist <= self.merge_u]
+            wt = w[L].sum()
+            mt = (w[L, None] * m[L]).sum(axis=0) / wt
+            dm = mt[None] - m[L]
+            Pt = (w[L, None, None] * (P[L] + dm[:, :, None] * dm[:, None, :])).sum(axis=0) / wt
+            ow.append(wt); om.append(mt); oP.append(Pt); ol.append(lab[j])
+            alive[L] = False
+        w, m, P, lab = np.array(ow), np.array(om), np.array(oP), np.array(ol, np.int64)
+        if w.size > self.j_max:
+            top = np.argsort(-w, kind="stable")[: self.j_max]
+            w, m, P, lab = w[top], m[top], P[top], lab[top]
+        self.w, self.m, self.P, self.label = w, m, P, lab
+
+    def extract(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(labels[K], means[K,4], weights[K]) of components above the extraction threshold, one per label."""
+        sel = np.flatnonzero((self.w > self.extract_t) & (self.label != BIRTH))
+        sel = sel[np.argsort(-self.w[sel], kind="stable")]
+        seen: set[int] = set()
+        for j in sel:
+            lab = int(self.label[j])
+            if lab in seen:
+                self.label[j] = self.new_label()
+            seen.add(int(self.label[j]))
+        return self.label[sel].copy(), self.m[sel].copy(), self.w[sel].copy()

@@ -1,0 +1,113 @@
+"""Local motion-consistency estimation (MCE): the candidate trigger of ASUMOT (seed paper §Method, Eq. for C_k).
+
+For an unassociated event e_k at xi_k, ORB-oriented keypoints j in K_k are detected (OpenCV) on the SAE patch
+P_k (``sae_patch`` = 64 px square) centred on xi_k, rendered as the decayed surface 255 exp(-rho (t_k - T)).
+Each keypoint has an orientation theta_j (ORB's intensity centroid) and a temporal weight::
+
+    alpha_j = exp(-rho (t_k - T(xi_j)))                    (T: latest SAE time in the 3x3 around xi_j)
+    d_j     = (cos theta_j, sin theta_j)
+    d_ref   = sum_j alpha_j d_j / (|sum_j alpha_j d_j| + eps)
+    C_k     = sum_j alpha_j |d_j . d_ref| / (sum_j alpha_j + eps)
+
+A candidate spawns when C_k > tau_c and |K_k| > n_min. The orientation describes the dominant local event
+structure, not the physical motion; the speed that initialises a candidate comes from a least-squares plane
+fit of the same SAE patch (``sae.sae_plane_fit``), which is also the whole trigger of the ``--no-mce`` ablation
+(the paper's "linear regression": fit quality R^2 > ``lr_r2_threshold`` with enough active pixels).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from tracker.detector.config import DetectorConfig
+from tracker.detector.sae import sae_image, sae_plane_fit
+
+EPS = 1e-9
+
+
+def consistency(theta: np.ndarray, alpha: np.ndarray, eps: float = EPS) -> tuple[float, np.ndarray]:
+    """C_k and d_ref of keypoint orientations ``theta`` (rad) with temporal weights ``alpha``.
+
+    Returns (C, d_ref); C = 0 and d_ref = (0, 0) for no keypoints.
+    """
+    theta = np.asarray(theta, np.float64)
+    alpha = np.asarray(alpha, np.float64)
+    if theta.size == 0:
+        return 0.0, np.zeros(2)
+    d = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    s = (alpha[:, None] * d).sum(axis=0)
+    d_ref = s / (np.hypot(s[0], s[1]) + eps)
+    c = float((alpha * np.abs(d @ d_ref)).sum() / (alpha.sum() + eps))
+    return c, d_ref
+
+
+class MceResult(NamedTuple):
+    """One MCE evaluation at an unassociated event."""
+
+    consistency: float    # C_k, 1 (0 with --no-mce: R^2 is in r2)
+    n_keypoints: int      # |K_k|
+    trigger: bool         # spawn a candidate here
+    vx: float             # px/s, plane-fit velocity estimate (speed magnitude s_i of the paper)
+    vy: float             # px/s
+    r2: float             # goodness of the plane fit, 1
+    n_active: int         # active SAE pixels in the patch
+
+
+class MotionConsistencyEstimator:
+    """Evaluates C_k on the SAE at given events. Keyword-only options come from :class:`DetectorConfig`."""
+
+    def __init__(self, config: DetectorConfig | None = None) -> None:
+        self.cfg = cfg = config or DetectorConfig()
+        self._img = np.zeros((cfg.sae_patch, cfg.sae_patch), np.uint8)
+        ps = int(cfg.orb_patch_size)
+        self._orb = cv2.ORB_create(
+            nfeatures=int(cfg.orb_max_keypoints), scaleFactor=1.2, nlevels=1, edgeThreshold=ps // 2 + 1,
+            firstLevel=0, WTA_K=2, scoreType=cv2.ORB_FAST_SCORE, patchSize=ps,
+            fastThreshold=int(cfg.orb_fast_threshold),
+        )
+        self.n_calls = 0
+
+    def keypoints(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """ORB keypoints of the SAE patch at (x, y): (theta rad[K], alpha[K], active pixels)."""
+        cfg = self.cfg
+        rho_us = cfg.rho * 1e-6
+        n_active = sae_image(T, int(x), int(y), int(t_us), rho_us, int(cfg.sae_window_us), cfg.sae_patch, self._img)
+        if n_active < 3:
+            return np.zeros(0), np.zeros(0), n_active
+        img = cv2.GaussianBlur(self._img, (0, 0), self.cfg.sae_blur) if self.cfg.sae_blur > 0 else self._img
+        kps = self._orb.detect(img, None)
+        if not kps:
+            return np.zeros(0), np.zeros(0), n_active
+        half = cfg.sae_patch // 2
+        theta = np.empty(len(kps))
+        alpha = np.empty(len(kps))
+        h, w = T.shape
+        for j, kp in enumerate(kps):
+            theta[j] = np.deg2rad(kp.angle)
+            px = int(round(kp.pt[0])) + int(x) - half
+            py = int(round(kp.pt[1])) + int(y) - half
+            y0, y1 = max(py - 1, 0), min(py + 2, h)
+            x0, x1 = max(px - 1, 0), min(px + 2, w)
+            tj = int(T[y0:y1, x0:x1].max()) if (y1 > y0 and x1 > x0) else t_us - cfg.sae_window_us
+            dt = max(0, int(t_us) - tj)
+            alpha[j] = np.exp(-rho_us * min(dt, cfg.sae_window_us))
+        return theta, alpha, n_active
+
+    def evaluate(self, T: np.ndarray, x: int, y: int, t_us: int) -> MceResult:
+        """Runs the trigger of the configured variant (MCE, or the plane fit with ``use_mce=False``)."""
+        cfg = self.cfg
+        self.n_calls += 1
+        n_pts, r2, vx, vy = sae_plane_fit(T, int(x), int(y), int(t_us), int(cfg.sae_window_us), cfg.sae_patch)
+        sp = float(np.hypot(vx, vy))
+        if sp > cfg.max_speed:
+            vx, vy = vx * cfg.max_speed / sp, vy * cfg.max_speed / sp
+        if not cfg.use_mce:
+            trig = n_pts >= cfg.lr_min_points and r2 > cfg.lr_r2_threshold
+            return MceResult(0.0, 0, bool(trig), float(vx), float(vy), float(r2), int(n_pts))
+        theta, alpha, n_active = self.keypoints(T, x, y, t_us)
+        c, _ = consistency(theta, alpha)
+        trig = c > cfg.tau_c and theta.size > cfg.n_min
+        return MceResult(c, int(theta.size), bool(trig), float(vx), float(vy), float(r2), int(n_active))

@@ -1,0 +1,127 @@
+"""Surface of Active Events (SAE) fed by unassociated events, with the throttling grid of the MCE.
+
+The SAE holds, per pixel xi, the timestamp T(xi) of the latest event there that no blob took (Benosman et al.
+2013; AEMOT feeds it only unassociated events, reference/aeb_aemot.md §2.1 step 3). Beside it a coarse grid of
+``cell x cell`` px counts the unassociated events of the current control step and remembers the latest one per
+cell: the MCE runs at most once per cell and step, on that latest event ("run on unassociated events only,
+throttled").
+
+State (a tuple of preallocated arrays, house style)::
+
+    T          int64[H, W]   latest unassociated timestamp, us; NEVER = -2**62 where none yet
+    cell_n     int32[GH, GW] unassociated events in the current step
+    cell_x     int32[GH, GW] x of the cell's latest unassociated event, px
+    cell_y     int32[GH, GW] y of it, px
+    cell_t     int64[GH, GW] t of it, us
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+NEVER = -(2 ** 62)
+
+
+def new_sae(width: int, height: int, *, cell: int = 32):
+    """Fresh SAE state for a ``width x height`` px sensor and a throttling grid of ``cell`` px."""
+    gw, gh = (width + cell - 1) // cell, (height + cell - 1) // cell
+    return (
+        np.full((height, width), NEVER, np.int64),
+        np.zeros((gh, gw), np.int32),
+        np.zeros((gh, gw), np.int32),
+        np.zeros((gh, gw), np.int32),
+        np.zeros((gh, gw), np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def sae_add(T, cell_n, cell_x, cell_y, cell_t, cell, x, y, t, take):
+    """Writes the events with ``take[i] != 0`` into the SAE and the cell counters (no allocation)."""
+    for i in range(t.shape[0]):
+        if take[i] == 0:
+            continue
+        xi = np.int64(x[i])
+        yi = np.int64(y[i])
+        T[yi, xi] = t[i]
+        gy = yi // cell
+        gx = xi // cell
+        cell_n[gy, gx] += 1
+        cell_x[gy, gx] = xi
+        cell_y[gy, gx] = yi
+        cell_t[gy, gx] = t[i]
+
+
+@njit(cache=True, nogil=True)
+def sae_image(T, cx, cy, t_now, rho_per_us, window_us, size, out):
+    """Renders the decayed SAE patch of ``size x size`` px centred on (cx, cy) into ``out`` (uint8).
+
+    out[r, c] = 255 exp(-rho (t_now - T)) for pixels active within ``window_us``, else 0; pixels outside the
+    sensor are 0. Returns the number of active pixels.
+    """
+    h, w = T.shape
+    half = size // 2
+    n = 0
+    for r in range(size):
+        yy = cy - half + r
+        for c in range(size):
+            xx = cx - half + c
+            v = 0
+            if 0 <= yy < h and 0 <= xx < w:
+                dt = t_now - T[yy, xx]
+                if 0 <= dt <= window_us:
+                    v = int(255.0 * np.exp(-rho_per_us * dt) + 0.5)
+                    if v < 1:
+                        v = 1
+                    n += 1
+            out[r, c] = v
+    return n
+
+
+@njit(cache=True, nogil=True)
+def sae_plane_fit(T, cx, cy, t_now, window_us, size):
+    """Least-squares plane t = a x + b y + c through the active SAE pixels of the patch (the linear-regression
+    motion estimate of the --no-mce ablation, and the MCE's speed estimate).
+
+    Returns (n_points, r2, vx, vy): active pixels, coefficient of determination, and the normal flow
+    velocity in px/s (grad t / |grad t|^2, converted from us); vx = vy = 0 when the plane is degenerate.
+    """
+    h, w = T.shape
+    half = size // 2
+    sx = sy = st = sxx = syy = sxy = sxt = syt = stt = 0.0
+    n = 0
+    for r in range(size):
+        yy = cy - half + r
+        if yy < 0 or yy >= h:
+            continue
+        for c in range(size):
+            xx = cx - half + c
+            if xx < 0 or xx >= w:
+                continue
+            dt = t_now - T[yy, xx]
+            if dt < 0 or dt > window_us:
+                continue
+            fx = float(c - half)
+            fy = float(r - half)
+            ft = -float(dt)
+            n += 1
+            sx += fx; sy += fy; st += ft
+            sxx += fx * fx; syy += fy * fy; sxy += fx * fy
+            sxt += fx * ft; syt += fy * ft; stt += ft * ft
+    if n < 3:
+        return n, 0.0, 0.0, 0.0
+    # centred normal equations
+    mx = sx / n; my = sy / n; mt = st / n
+    cxx = sxx / n - mx * mx; cyy = syy / n - my * my; cxy = sxy / n - mx * my
+    cxt = sxt / n - mx * mt; cyt = syt / n - my * mt; ctt = stt / n - mt * mt
+    det = cxx * cyy - cxy * cxy
+    if det <= 1e-9 or ctt <= 1e-9:
+        return n, 0.0, 0.0, 0.0
+    a = (cyy * cxt - cxy * cyt) / det   # us per px
+    b = (cxx * cyt - cxy * cxt) / det
+    r2 = (a * cxt + b * cyt) / ctt
+    g2 = a * a + b * b
+    if g2 <= 1e-12:
+        return n, r2, 0.0, 0.0
+    # t increases along the motion: velocity = grad / |grad|^2 px/us -> px/s
+    return n, r2, a / g2 * 1e6, b / g2 * 1e6

@@ -1,0 +1,215 @@
+"""Training data and training of the verifier (``esuav train-verifier LABELLED.h5 ... --out WEIGHTS``).
+
+Patch extraction uses the detector itself, so training patches are rendered exactly as at inference: the
+detector runs on the labelled recording with the verifier switched off (``use_mt=False``, every MCE candidate
+kept), and each time a blob has taken ``verify_min_events`` new events its 128x128 patch is rendered. A patch is
+a UAV sample (y = 1) when the blob centre lies inside a ground-truth box of a target (grown by ``box_margin``
+px); it is a non-UAV sample (y = 0) when it is at least ``neg_margin`` px away from every box; patches in
+between are ambiguous and not used. The direction label phi is the direction of the target's ground-truth
+motion at that time (centre difference over +-``dir_window_us``).
+
+Ground truth per target and millisecond comes from the file's ``/tracks/gt_drones`` table when it has one (the
+synthetic scenes), otherwise from the labelled events themselves (:func:`gt_from_labels`: centroid and extent of
+each target's events in ``bin_us`` bins). Classes are balanced by subsampling the larger one.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dataset.errors import EsuavError
+from dataset.eventfile import EventFile
+from dataset.events import Events
+from tracker.detector.config import DetectorConfig
+from tracker.detector.verifier import VerifierNet, save_weights, verifier_loss
+
+GT_COLUMNS = ("t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1")
+
+
+def gt_from_labels(t: np.ndarray, x: np.ndarray, y: np.ndarray, target: np.ndarray, *,
+                   bin_us: int = 5000) -> dict[str, np.ndarray]:
+    """A per-target table (t_us = bin centre, centroid cx, cy, extent x0..y1, px) from labelled events."""
+    keep = target > 0
+    t, x, y, target = t[keep], x[keep].astype(np.float64), y[keep].astype(np.float64), target[keep]
+    out = {k: [] for k in GT_COLUMNS}
+    if t.size == 0:
+        return {k: np.zeros(0) for k in GT_COLUMNS}
+    b = (t // bin_us).astype(np.int64)
+    key = b * 100_000 + target.astype(np.int64)
+    order = np.argsort(key, kind="stable")
+    key_s = key[order]
+    starts = np.flatnonzero(np.r_[True, key_s[1:] != key_s[:-1]])
+    ends = np.r_[starts[1:], key_s.size]
+    for s0, s1 in zip(starts, ends):
+        idx = order[s0:s1]
+        if idx.size < 3:
+            continue
+        out["t_us"].append(int(b[idx[0]]) * bin_us + bin_us // 2)
+        out["target"].append(int(target[idx[0]]))
+        out["cx"].append(x[idx].mean()); out["cy"].append(y[idx].mean())
+        out["x0"].append(np.percentile(x[idx], 2)); out["x1"].append(np.percentile(x[idx], 98))
+        out["y0"].append(np.percentile(y[idx], 2)); out["y1"].append(np.percentile(y[idx], 98))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+class _GtLookup:
+    """Boxes and motion direction of each target at a time, from a per-target table."""
+
+    def __init__(self, gt: dict[str, np.ndarray], dir_window_us: int) -> None:
+        self.by_target = {}
+        for k in np.unique(gt["target"]).astype(int):
+            m = gt["target"] == k
+            o = np.argsort(gt["t_us"][m])
+            self.by_target[k] = {c: np.asarray(gt[c])[m][o] for c in GT_COLUMNS}
+        self.win = dir_window_us
+
+    def at(self, t_us: int):
+        """[(target, x0, y0, x1, y1, phi or nan)] of targets present within 5 ms of t_us."""
+        out = []
+        for k, g in self.by_target.items():
+            ts = g["t_us"]
+            j = int(np.searchsorted(ts, t_us))
+            cand = [i for i in (j - 1, j) if 0 <= i < ts.size]
+            if not cand:
+                continue
+            i = min(cand, key=lambda i: abs(int(ts[i]) - t_us))
+            if abs(int(ts[i]) - t_us) > 5000:
+                continue
+            a = int(np.searchsorted(ts, t_us - self.win))
+            b = min(int(np.searchsorted(ts, t_us + self.win)), ts.size - 1)
+            phi = np.nan
+            if b > a and ts[b] > ts[a]:
+                dx, dy = g["cx"][b] - g["cx"][a], g["cy"][b] - g["cy"][a]
+                if np.hypot(dx, dy) > 1.0:
+                    phi = float(np.arctan2(dy, dx))
+            out.append((k, g["x0"][i], g["y0"][i], g["x1"][i], g["y1"][i], phi))
+        return out
+
+
+def collect_patches(events_iter, width: int, height: int, gt: dict[str, np.ndarray], *,
+                    config: DetectorConfig | None = None, box_margin: float = 4.0, neg_margin: float = 20.0,
+                    dir_window_us: int = 20_000, max_per_class: int = 3000, seed: int = 0):
+    """Runs the detector (verifier off) over ``events_iter`` and returns (patches float16[N,128,128], y, phi)."""
+    from tracker.detector.pipeline import Detector
+
+    cfg = (config or DetectorConfig()).replace(use_mt=False, use_mcc=True)
+    det = Detector(width=width, height=height, config=cfg)
+    look = _GtLookup(gt, dir_window_us)
+    rng = np.random.default_rng(seed)
+    pos, neg = [], []
+    n_pos = n_neg = 0
+
+    def hook(t_b, slots, cx, cy, patches):
+        nonlocal n_pos, n_neg
+        boxes = look.at(int(t_b))
+        for k in range(slots.size):
+            best_in, best_d, phi = False, np.inf, np.nan
+            for (_, x0, y0, x1, y1, ph) in boxes:
+                dx = max(x0 - cx[k], 0.0, cx[k] - x1)
+                dy = max(y0 - cy[k], 0.0, cy[k] - y1)
+                d = float(np.hypot(dx, dy))
+                if d < best_d:
+                    best_d, phi = d, ph
+            if best_d <= box_margin and np.isfinite(phi):
+                n_pos += 1
+                _reservoir(pos, n_pos, (patches[k].astype(np.float16), 1.0, phi), max_per_class, rng)
+            elif best_d >= neg_margin:
+                n_neg += 1
+                _reservoir(neg, n_neg, (patches[k].astype(np.float16), 0.0, 0.0), max_per_class, rng)
+
+    det.patch_hook = hook
+    for chunk in events_iter:
+        det.process(chunk)
+    m = min(len(pos), len(neg))
+    if m == 0:
+        raise EsuavError(f"no balanced training patches ({len(pos)} UAV, {len(neg)} non-UAV)")
+    sel = [pos[i] for i in rng.permutation(len(pos))[:m]] + [neg[i] for i in rng.permutation(len(neg))[:m]]
+    return (np.stack([s[0] for s in sel]), np.array([s[1] for s in sel], np.float32),
+            np.array([s[2] for s in sel], np.float32))
+
+
+def _reservoir(buf, n_seen, item, cap, rng):
+    if len(buf) < cap:
+        buf.append(item)
+    else:
+        j = int(rng.integers(0, n_seen))
+        if j < cap:
+            buf[j] = item
+
+
+def patches_from_file(path: str | os.PathLike, **kw):
+    """:func:`collect_patches` on a labelled event file (``labels/target`` or a ``gt_drones`` table)."""
+    ef = EventFile(path)
+    try:
+        tables = ef.tables
+        if "gt_drones" in tables:
+            gt = {k: np.asarray(tables["gt_drones"][k]) for k in GT_COLUMNS}
+        elif "target" in ef.label_names:
+            ev = ef.read()
+            gt = gt_from_labels(ev.t, ev.x, ev.y, ef.read_labels("target"))
+        else:
+            raise EsuavError("labelled file needs labels/target or a /tracks/gt_drones table", path=path)
+        return collect_patches(ef.chunks(), ef.info.width, ef.info.height, gt, **kw)
+    finally:
+        ef.close()
+
+
+def augment(p: np.ndarray, phi: np.ndarray, rng: np.random.Generator):
+    """Random flips and 90-degree rotations, with the direction label transformed alike (image rows = +y)."""
+    k = int(rng.integers(0, 4))
+    p = np.rot90(p, k, axes=(-2, -1))  # rot90 counter-clockwise in (row, col) = rotation by -90 deg in (x, y)
+    phi = phi - k * np.pi / 2
+    if rng.random() < 0.5:
+        p = p[..., ::-1]
+        phi = np.pi - phi
+    return np.ascontiguousarray(p), phi
+
+
+def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epochs: int = 8, lr: float = 5e-4,
+                   batch: int = 64, lambda_dir: float = 1.0, seed: int = 0, width: int = 8,
+                   log=print) -> VerifierNet:
+    """Adam on the paper's loss (lr 5e-4 as in the paper); returns the trained network (eval mode)."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    net = VerifierNet(width=width)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    n = patches.shape[0]
+    for ep in range(epochs):
+        net.train()
+        order = rng.permutation(n)
+        tot, acc = 0.0, 0
+        for s in range(0, n, batch):
+            idx = order[s:s + batch]
+            pb, phb = augment(patches[idx].astype(np.float32), phi[idx].astype(np.float64), rng)
+            xb = torch.from_numpy(pb)[:, None]
+            yb = torch.from_numpy(y[idx])
+            out = net(xb)
+            loss = verifier_loss(out, yb, torch.from_numpy(phb.astype(np.float32)), lambda_dir=lambda_dir)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * idx.size
+            acc += int(((out[:, 0] > 0).float() == yb).sum())
+        log(f"epoch {ep + 1}/{epochs}: loss {tot / n:.4f}, train accuracy {acc / n:.3f}")
+    net.eval()
+    return net
+
+
+def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 8, max_per_class: int = 3000,
+                     seed: int = 0, log=print, **kw) -> dict:
+    """Collects patches from every file, trains, writes the weights; returns the metadata stored with them."""
+    ps, ys, phs = [], [], []
+    for i, path in enumerate(paths):
+        p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=seed + i)
+        log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
+        ps.append(p); ys.append(y); phs.append(ph)
+    P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
+    net = train_verifier(P, Y, PH, epochs=epochs, seed=seed, log=log, **kw)
+    meta = {"files": [Path(p).name for p in paths], "n_patches": int(P.shape[0]), "epochs": int(epochs),
+            "seed": int(seed)}
+    save_weights(net, out, **meta)
+    return meta
