@@ -10,7 +10,11 @@ Results are valid for the blocks ``0 .. k_valid - 1``. A change of the seeds who
 time lies in block ``k`` drops the results of blocks ``>= k`` and resumes from the checkpoint at the start of
 block ``k`` -- the nearest checkpoint before the edit -- never from the start of the recording.
 
-A seed at processing time ``tau_s`` is placed after every event with ``tau < tau_s`` and before the others.
+Events go through :class:`tracker.replay.SeededRun`, the machinery ``esuav label`` replays a project with, so
+the labels equal ``tracker.label.replay_labels`` exactly: a seed at processing time ``tau_s`` is placed after
+every event with ``tau < tau_s`` and before the others, and a fresh tracker starts at the first seed (events
+before it are not fed: the tracker state, its background-density estimate included, does not depend on where
+the block of that seed begins).
 """
 
 from __future__ import annotations
@@ -22,8 +26,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from dataset.events import Events
-
-NO_TAU = 1 << 62
+from tracker.replay import NO_TAU, SeededRun
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,10 @@ class EngineSeed:
 class Tracker(Protocol):
     """What the engine needs of a blob tracker (``tracker.blobs.BlobTracker`` fits)."""
 
-    def seed(self, *, blob_id: int, target: int, t_us: int, x: float, y: float, end_us: int | None = None): ...
+    direction: int
+
+    def seed(self, *, blob_id: int, target: int, t_us: int, x: float, y: float, end_us: int | None = None,
+             l1: float | None = None, l2: float | None = None): ...
     def step(self, events: Events): ...
     def samples(self) -> dict: ...
     def checkpoint(self): ...
@@ -171,10 +177,14 @@ class PropagationEngine:
                         progress(1.0)
                     return True
             trk = self.make_tracker(self.direction)
+            tau_k = self.tau0 + k * self.block_us
             if k in self.checkpoints:
                 trk.restore(self.checkpoints[k])
-                self._apply_ends(trk, seeds, self.tau0 + k * self.block_us)
-            elif k != first:
+                self._apply_ends(trk, seeds, tau_k)
+                run = SeededRun(trk, seeds, tau_now=tau_k)
+            elif k == first:
+                run = SeededRun(trk, seeds)
+            else:
                 raise RuntimeError(f"no checkpoint at block {k}")
             t_lo, _ = self.block_t_range(k)
             _, t_hi = self.block_t_range(k_stop)
@@ -186,7 +196,7 @@ class PropagationEngine:
         for j in range(k, k_stop + 1):
             if cancel is not None and cancel.is_set():
                 return False
-            res = self._run_block(trk, j, seeds, cancel, lambda n: progress and progress(min(1.0, (done + n) / total)))
+            res = self._run_block(run, j, cancel, lambda n: progress and progress(min(1.0, (done + n) / total)))
             if res is None:
                 return False
             with self.lock:
@@ -215,17 +225,16 @@ class PropagationEngine:
                 else:
                     trk.end(s.id, self.direction * s.tau_end)
 
-    def _run_block(self, trk, k: int, seeds: list[EngineSeed], cancel, progress) -> BlockResult | None:
+    def _run_block(self, run: SeededRun, k: int, cancel, progress) -> BlockResult | None:
+        """Feeds the events of block ``k`` through ``run`` (the replay machinery of ``esuav label``)."""
         t0, t1 = self.block_t_range(k)
         i0, i1 = self.source.index_range(t0, t1)
-        a_tau, b_tau = self.tau0 + k * self.block_us, self.tau0 + (k + 1) * self.block_us
-        pending = [s for s in seeds if a_tau <= s.tau < b_tau]
+        b_tau = self.tau0 + (k + 1) * self.block_us
         idx_parts, tgt_parts, counts = [], [], {}
         sub = self.sub_chunk
         # processing order: forward = file order; backward = reversed file order
         starts = list(range(i0, i1, sub)) if self.direction == 1 else list(range(i1, i0, -sub))
         n_done = 0
-        pi = 0
         for s in starts:
             if cancel is not None and cancel.is_set():
                 return None
@@ -238,39 +247,21 @@ class PropagationEngine:
                 ev = self.source.read(a, b)
                 ev = Events(ev.x[::-1].copy(), ev.y[::-1].copy(), ev.t[::-1].copy(), ev.p[::-1].copy())
                 gidx = np.arange(b - 1, a - 1, -1, dtype=np.int64)
-            tau = ev.t if self.direction == 1 else -ev.t
-            pos = 0
-            while pi < len(pending) and (ev.size == 0 or pending[pi].tau <= int(tau[-1])):
-                cut = int(np.searchsorted(tau, pending[pi].tau, side="left"))
-                self._step(trk, ev, gidx, pos, cut, idx_parts, tgt_parts, counts)
-                pos = cut
-                sd = pending[pi]
-                trk.seed(blob_id=sd.id, target=sd.target, t_us=self.direction * sd.tau, x=sd.x, y=sd.y,
-                         end_us=None if sd.tau_end >= NO_TAU else self.direction * sd.tau_end)
-                pi += 1
-            self._step(trk, ev, gidx, pos, ev.size, idx_parts, tgt_parts, counts)
+            self._collect(run.feed(ev), gidx, idx_parts, tgt_parts, counts)
             n_done += ev.size
             progress(n_done)
-        while pi < len(pending):  # seeds in a block stretch with no later events
-            sd = pending[pi]
-            trk.seed(blob_id=sd.id, target=sd.target, t_us=self.direction * sd.tau, x=sd.x, y=sd.y,
-                     end_us=None if sd.tau_end >= NO_TAU else self.direction * sd.tau_end)
-            pi += 1
+        run.place_until(b_tau)  # seeds in a block stretch with no later events
         idx = np.concatenate(idx_parts) if idx_parts else np.empty(0, np.int64)
         tgt = np.concatenate(tgt_parts) if tgt_parts else np.empty(0, np.int32)
         order = np.argsort(idx, kind="stable")
-        samples = _take_samples(trk)
+        samples = _take_samples(run.tracker)
         return BlockResult(idx[order], tgt[order].astype(np.int32), samples, counts, n_done)
 
     @staticmethod
-    def _step(trk, ev: Events, gidx, a: int, b: int, idx_parts, tgt_parts, counts) -> None:
-        if b <= a:
-            return
-        part = ev.slice(a, b)
-        res = trk.step(part)
+    def _collect(res, gidx, idx_parts, tgt_parts, counts) -> None:
         lab = np.asarray(res.label).astype(bool)
         if lab.any():
-            idx_parts.append(gidx[a:b][lab])
+            idx_parts.append(gidx[lab])
             tgt_parts.append(np.asarray(res.target)[lab].astype(np.int32))
         assign = np.asarray(res.assign)
         assign = assign[assign > 0]

@@ -1,10 +1,10 @@
 """Synthetic scenes: generation speed and memory, and event statistics next to the real recordings.
 
-    python benchmarks/synth.py [--duration 10] [--dense-duration 5] [--dense-scale 4] [--skip-speed]
+    python benchmarks/synth.py [--duration 10] [--dense-duration 5] [--dense-scale 2.5] [--skip-speed]
 
 Speed: ``write_scene`` of the default scene (1280x720, seed 7, 3 drones) for ``--duration`` s and of the dense
-scene (``event_rate_scale = --dense-scale``, about 1e6 ev/s); next to the baseline measured in the same run:
-writing the same number of uniformly sprinkled, pre-sorted events with ``write_event_file`` (the I/O floor).
+scene (``event_rate_scale = --dense-scale``; 2.5 gives about 1e6 ev/s); next to the baseline measured in the same
+run: writing the same number of uniformly sprinkled, pre-sorted events with ``write_event_file`` (the I/O floor).
 Prints wall and CPU seconds, events generated per second, and peak resident memory.
 
 Statistics, the same estimators for synthetic and real recordings (decoded with ``dataset.readers``):
@@ -118,7 +118,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--dense-duration", type=float, default=5.0)
-    ap.add_argument("--dense-scale", type=float, default=4.0)
+    ap.add_argument("--dense-scale", type=float, default=2.5)
     ap.add_argument("--stats-duration", type=float, default=2.0)
     ap.add_argument("--iso-us", type=int, default=5000)
     ap.add_argument("--skip-speed", action="store_true")
@@ -130,7 +130,7 @@ def main() -> None:
     print(f"{'recording':<34} {'events':>9} {'span ms':>9} {'ev/s':>11} {'ev/px/s':>9} {'ON':>6} {'iso':>6} "
           f"{'iso Hz/px':>9} {'isoON':>6}")
     for name, kw in (("synth default (seed 7)", {}), ("synth no clutter", {"clutter": False}),
-                     ("synth dense x4", {"event_rate_scale": 4.0})):
+                     ("synth dense x2.5", {"event_rate_scale": 2.5})):
         sc = generate_scene(seed=7, duration_s=args.stats_duration, drones=3, **kw)
         print_stats(name, stats(sc.events, 1280, 720, args.iso_us))
         bg = sc.label == 0

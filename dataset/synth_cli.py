@@ -25,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--height", type=int, default=720, help="sensor height, px (default 720)")
     p.add_argument("--no-clutter", action="store_true", help="no cars, pedestrians, birds or trees")
     p.add_argument("--event-rate-scale", type=float, default=1.0,
-                   help="multiply clutter and noise (about 6 gives ~1e6 events/s at 1280x720)")
+                   help="multiply clutter and noise (2.5 gives about 1e6 events/s at 1280x720)")
     p.add_argument("--render-hz", type=int, default=1000, help="log-intensity render rate, Hz (default 1000)")
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")

@@ -234,13 +234,37 @@ def test_replayed_labels_equal_esuav_label(scene):
     ann.save()
     res = replay_labels(load_project(ann.project_path))
     mine = ann.labels(0, ev.size)
-    # Known gap (reported to the lead): with the current tracker core a few events (38 of 49 k here, mostly
-    # from the backward part) differ between the block-wise propagation and the single-pass replay; it was
-    # exactly 0 with the core of an hour earlier. Tighten back to equality once it is found.
-    n_diff = int((res.target != mine).sum())
-    assert n_diff <= max(2, int(2e-3 * res.n_labelled)), n_diff
+    # exactly equal: both feed the events through tracker.replay.SeededRun (same seed placement, and each
+    # direction's tracker starts at its first seed, not at the start of the block holding it)
+    assert np.array_equal(res.target, mine), int((res.target != mine).sum())
     assert np.array_equal(res.label, (res.target > 0).astype(np.uint8))
     assert (mine[(ev.t >= 150_000) & (ev.t < 300_000)] == 1).sum() > 1000  # the backward part labels
+    ann.close()
+
+
+def test_replay_equality_survives_edits_and_block_size(scene):
+    """Edits after a propagation resume from checkpoints; the result still equals a fresh ``esuav label``."""
+    from tracker.label import replay_labels
+    from tracker.project import load_project
+
+    path, ev, _ = scene
+    ann = open_ann(path, block_us=20_000)
+    a = seed_drone(ann, 1, 300_000)
+    b = seed_drone(ann, 2, 100_000)
+    ann.propagate(back_to_us=150_000).wait(60)
+    ann.propagate().wait(60)
+    ann.delete_from(a, 700_000)   # end moved: resumes from the checkpoint before 700 ms
+    uav2 = ann.spec.tracker(b).target
+    seed_drone(ann, 2, 520_000, target=uav2)  # a second tracker on drone 2, seeded mid-block
+    ann.delete_from(b, 450_000)
+    ann.wait(60)
+    ann.propagate().wait(60)
+    ann.save()
+    res = replay_labels(load_project(ann.project_path), chunk_size=7_777)
+    mine = ann.labels(0, ev.size)
+    assert np.array_equal(res.target, mine), int((res.target != mine).sum())
+    assert (mine[(ev.t >= 450_000) & (ev.t < 520_000)] == uav2).sum() == 0  # drone 2 untracked in the gap
+    assert (mine[ev.t >= 520_000] == uav2).sum() > 1000
     ann.close()
 
 

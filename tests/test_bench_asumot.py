@@ -35,12 +35,12 @@ def test_blob_and_ablation_rows(dataset, tmp_path):
         pytest.skip("ASUMOT detector not ready: " + "; ".join(str(r.get("error")) for r in res.results))
     det = {r["method"]: r for r in _rows(out, "detection")}
     assert list(det) == ["Blob-level tracker"]  # ablation variants go to the ablation table only
-    ref = evaluate([(dataset / "s0" / "labels.h5", out / "runs" / "blob" / "s0.pred.h5")]).metrics
+    ref = evaluate([(dataset / "s0" / "labels.h5", out / "runs" / "blob" / "s0.pred.h5")], field="label").metrics
     for k in ("pd", "acc", "iou"):
         assert det["Blob-level tracker"][k] == pytest.approx(ref[k], nan_ok=True)
     abl = _rows(out, "ablation")
     assert [(r["var"], r["mcc"], r["mce"], r["mt"]) for r in abl] == [(2, True, True, False)]
-    ref2 = evaluate([(dataset / "s0" / "labels.h5", out / "runs" / "asumot-no-mt" / "s0.pred.h5")]).metrics
+    ref2 = evaluate([(dataset / "s0" / "labels.h5", out / "runs" / "asumot-no-mt" / "s0.pred.h5")], field="label").metrics
     for k in ("mota", "idf1", "recall", "precision"):
         v = abl[0][k]
         assert (v is None and ref2[k] != ref2[k]) or v == pytest.approx(ref2[k])

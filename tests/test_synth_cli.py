@@ -49,6 +49,11 @@ def test_synth_command_missing_folder_and_same_raw_and_out(tmp_path, capsys):
     out = tmp_path / "x.h5"
     assert main(["synth", "--out", str(out), "--raw", str(out), "--duration", "0.05"]) == 2
     assert not list(tmp_path.iterdir())
+    capsys.readouterr()
+    assert main(["synth", "--out", str(out), "--raw", str(tmp_path / "no" / "x.raw"), "--duration", "0.05",
+                 "--width", "64", "--height", "64"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # the event file is not left behind either
 
 
 def test_demo_recording_is_generated_once_and_cached(tmp_path, monkeypatch):

@@ -20,16 +20,17 @@ from __future__ import annotations
 from numba import njit
 
 from tracker.params import (I_CAND_DIST, I_CAND_MAHAL_AFTER, I_COARSE, I_GATE, I_INACTIVE_US)
-from tracker.predict import predicted_residual
+from tracker.predict import residual_a
 from tracker.state import AMBIGUOUS, CANDIDATE, UNASSOCIATED, VALID
 
 
-@njit(cache=True, nogil=True)
-def cell_index(s, px, py):
-    """Grid cell of a position (px), clamped to the grid."""
-    cell = s.grid[0]
-    ncol = s.grid[1]
-    nrow = s.grid[2]
+# ``*_a`` functions work on the plain arrays they use and are inlined into the chunk kernel (no per-event call
+# passes the whole state tuple); the documented ``BlobState`` functions below wrap them.
+@njit(cache=True, nogil=True, inline="always")
+def cell_index_a(grid, px, py):
+    cell = grid[0]
+    ncol = grid[1]
+    nrow = grid[2]
     cx = int(px // cell) if px >= 0.0 else 0
     cy = int(py // cell) if py >= 0.0 else 0
     if cx >= ncol:
@@ -39,62 +40,56 @@ def cell_index(s, px, py):
     return cy * ncol + cx
 
 
-@njit(cache=True, nogil=True)
-def grid_remove(s, i):
-    """Takes slot ``i`` out of its grid cell (no-op when it is in none)."""
-    c = s.cell[i]
+@njit(cache=True, nogil=True, inline="always")
+def grid_remove_a(cell, nxt, prv, head, i):
+    c = cell[i]
     if c < 0:
         return
-    p = s.prv[i]
-    n = s.nxt[i]
+    p = prv[i]
+    n = nxt[i]
     if p >= 0:
-        s.nxt[p] = n
+        nxt[p] = n
     else:
-        s.head[c] = n
+        head[c] = n
     if n >= 0:
-        s.prv[n] = p
-    s.cell[i] = -1
-    s.nxt[i] = -1
-    s.prv[i] = -1
+        prv[n] = p
+    cell[i] = -1
+    nxt[i] = -1
+    prv[i] = -1
 
 
-@njit(cache=True, nogil=True)
-def grid_insert(s, i, c):
-    """Puts slot ``i`` at the head of cell ``c``."""
-    h = s.head[c]
-    s.nxt[i] = h
-    s.prv[i] = -1
+@njit(cache=True, nogil=True, inline="always")
+def grid_insert_a(cell, nxt, prv, head, i, c):
+    h = head[c]
+    nxt[i] = h
+    prv[i] = -1
     if h >= 0:
-        s.prv[h] = i
-    s.head[c] = i
-    s.cell[i] = c
+        prv[h] = i
+    head[c] = i
+    cell[i] = c
 
 
-@njit(cache=True, nogil=True)
-def grid_place(s, i):
-    """Moves slot ``i`` to the cell of its current centre when it changed."""
-    c = cell_index(s, s.x[i, 0], s.x[i, 1])
-    if c != s.cell[i]:
-        grid_remove(s, i)
-        grid_insert(s, i, c)
+@njit(cache=True, nogil=True, inline="always")
+def grid_place_a(X, grid, cell, nxt, prv, head, i):
+    c = cell_index_a(grid, X[i, 0], X[i, 1])
+    if c != cell[i]:
+        grid_remove_a(cell, nxt, prv, head, i)
+        grid_insert_a(cell, nxt, prv, head, i, c)
 
 
-@njit(cache=True, nogil=True)
-def gather(s, ex, ey, sg, t, prm, slots, dist):
-    """Active blobs near an event: fills ``slots[:n]`` (int32) and ``dist[:n]`` (squared Mahalanobis distance,
-    float64) and returns ``n``.
-
-    Kept: status CANDIDATE or VALID, ``t_start <= t < t_end``, updated within ``inactive_us``, stored centre within
-    ``coarse_gate_px`` of ``(ex, ey)`` px. ``t`` is internal time, us; ``sg`` the signed polarity.
-    """
-    cell = s.grid[0]
-    ncol = s.grid[1]
-    nrow = s.grid[2]
+@njit(cache=True, nogil=True, inline="always")
+def gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm, slots,
+             dist):
+    """:func:`gather` on the arrays of the state it uses."""
+    cell = grid[0]
+    ncol = grid[1]
+    nrow = grid[2]
     g = prm[I_COARSE]
     g2 = g * g
     inactive = prm[I_INACTIVE_US]
-    cx = int(ex // cell)
-    cy = int(ey // cell)
+    # integer division where it is exact (event pixels are >= 0): float floor division is slow
+    cx = int(ex) // cell if ex >= 0.0 else int(ex // cell)
+    cy = int(ey) // cell if ey >= 0.0 else int(ey // cell)
     n = 0
     for yy in range(cy - 1, cy + 2):
         if yy < 0 or yy >= nrow:
@@ -102,40 +97,35 @@ def gather(s, ex, ey, sg, t, prm, slots, dist):
         for xx in range(cx - 1, cx + 2):
             if xx < 0 or xx >= ncol:
                 continue
-            i = s.head[yy * ncol + xx]
+            i = head[yy * ncol + xx]
             while i >= 0:
-                dx = ex - s.x[i, 0]
-                dy = ey - s.x[i, 1]
+                dx = ex - X[i, 0]
+                dy = ey - X[i, 1]
                 if dx * dx + dy * dy < g2:
-                    st = s.status[i]
-                    if ((st == VALID or st == CANDIDATE) and s.t_start[i] <= t and t < s.t_end[i]
-                            and t - s.t_update[i] <= inactive):
-                        w0, w1, m = predicted_residual(s, i, ex, ey, sg, t)
-                        if st == CANDIDATE and s.n_events[i] < prm[I_CAND_MAHAL_AFTER]:
+                    st = status[i]
+                    if ((st == VALID or st == CANDIDATE) and t_start[i] <= t and t < t_end[i]
+                            and t - t_update[i] <= inactive):
+                        w0, w1, m = residual_a(X, t_pred, i, ex, ey, sg, t)
+                        if st == CANDIDATE and n_events[i] < prm[I_CAND_MAHAL_AFTER]:
                             # candidates still gate by Euclidean distance: store it scaled onto the gate
                             dc = prm[I_CAND_DIST]
                             m = (w0 * w0 + w1 * w1) / (dc * dc) * prm[I_GATE]
                         slots[n] = i
                         dist[n] = m
                         n += 1
-                i = s.nxt[i]
+                i = nxt[i]
     return n
 
 
-@njit(cache=True, nogil=True)
-def associate(s, prm, slots, dist, n):
-    """AEMOT decision over the ``n`` gathered blobs.
-
-    Returns ``(result, k)``: ``result`` is the slot (>= 0), ``AMBIGUOUS`` or ``UNASSOCIATED``; the ``k`` gated
-    blobs of the winning tier are moved to ``slots[:k]`` (for AMBIGUOUS these are the blobs to predict).
-    ``dist`` is reordered with ``slots``.
-    """
+@njit(cache=True, nogil=True, inline="always")
+def associate_a(status, prm, slots, dist, n):
+    """:func:`associate` on the state's ``status`` array."""
     gate = prm[I_GATE]
     for tier in (VALID, CANDIDATE):
         k = 0
         for j in range(n):
             i = slots[j]
-            if s.status[i] == tier and dist[j] < gate:
+            if status[i] == tier and dist[j] < gate:
                 # swap into the front
                 si = slots[k]
                 sd = dist[k]
@@ -149,3 +139,50 @@ def associate(s, prm, slots, dist, n):
         if k > 1:
             return AMBIGUOUS, k
     return UNASSOCIATED, 0
+
+
+@njit(cache=True, nogil=True)
+def cell_index(s, px, py):
+    """Grid cell of a position (px), clamped to the grid."""
+    return cell_index_a(s.grid, px, py)
+
+
+@njit(cache=True, nogil=True)
+def grid_remove(s, i):
+    """Takes slot ``i`` out of its grid cell (no-op when it is in none)."""
+    grid_remove_a(s.cell, s.nxt, s.prv, s.head, i)
+
+
+@njit(cache=True, nogil=True)
+def grid_insert(s, i, c):
+    """Puts slot ``i`` at the head of cell ``c``."""
+    grid_insert_a(s.cell, s.nxt, s.prv, s.head, i, c)
+
+
+@njit(cache=True, nogil=True)
+def grid_place(s, i):
+    """Moves slot ``i`` to the cell of its current centre when it changed."""
+    grid_place_a(s.x, s.grid, s.cell, s.nxt, s.prv, s.head, i)
+
+
+@njit(cache=True, nogil=True)
+def gather(s, ex, ey, sg, t, prm, slots, dist):
+    """Active blobs near an event: fills ``slots[:n]`` (int32) and ``dist[:n]`` (squared Mahalanobis distance,
+    float64) and returns ``n``.
+
+    Kept: status CANDIDATE or VALID, ``t_start <= t < t_end``, updated within ``inactive_us``, stored centre within
+    ``coarse_gate_px`` of ``(ex, ey)`` px. ``t`` is internal time, us; ``sg`` the signed polarity.
+    """
+    return gather_a(s.x, s.t_pred, s.status, s.t_start, s.t_end, s.t_update, s.n_events, s.head, s.nxt, s.grid,
+                    ex, ey, sg, t, prm, slots, dist)
+
+
+@njit(cache=True, nogil=True)
+def associate(s, prm, slots, dist, n):
+    """AEMOT decision over the ``n`` gathered blobs.
+
+    Returns ``(result, k)``: ``result`` is the slot (>= 0), ``AMBIGUOUS`` or ``UNASSOCIATED``; the ``k`` gated
+    blobs of the winning tier are moved to ``slots[:k]`` (for AMBIGUOUS these are the blobs to predict).
+    ``dist`` is reordered with ``slots``.
+    """
+    return associate_a(s.status, prm, slots, dist, n)

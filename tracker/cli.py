@@ -17,6 +17,7 @@ def register(sub) -> None:
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.set_defaults(handler=cmd_label)
+    __import__("tracker.detector.cli", fromlist=["register"]).register(sub)  # esuav detect, train-verifier
 
 
 def cmd_label(args) -> int:

@@ -9,6 +9,9 @@
 3. Forward pass over the whole recording in chunks: trackers are seeded when the stream reaches their seed
    time (so the active capacity stays small), each handles ``[seed, end_us)`` until lost. An event's label comes
    from the forward pass, or from the backward pass where the forward pass gave none.
+   Both passes feed events through :class:`tracker.replay.SeededRun`, the same code the annotator's block-wise
+   propagation uses: it fixes where each seed enters the stream and that a pass starts at its first seed, so
+   that the annotator's labels equal these exactly.
 4. Output: the event file with ``labels/label`` and ``labels/target`` and the table ``/tracks/blob_tracks``
    (one row per tracker per millisecond: ``blob_id, target, t_us, x, y, vx, vy, l1, l2, theta, status,
    direction``), written atomically.
@@ -32,6 +35,7 @@ from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
 from tracker.blobs import BlobTracker
 from tracker.project import Project, recording_fingerprint
+from tracker.replay import SeededRun, direction_seeds
 
 TRACK_COLUMNS = ("blob_id", "target", "t_us", "x", "y", "vx", "vy", "l1", "l2", "theta", "status", "direction")
 
@@ -128,12 +132,12 @@ def _count(assigned: dict, a: np.ndarray) -> None:
 
 def _backward(proj: Project, ef: EventFile, params, chunk_size: int, assigned: dict):
     """Backward pass: sparse labels (global index, target) and samples."""
+    seeds = direction_seeds(proj.trackers, -1)
     back = [t for t in proj.trackers if t.start_us is not None and t.start_us < t.seed_t_us]
     w, h = ef.info.width, ef.info.height
-    trk = BlobTracker(width=w, height=h, params=params, capacity=max(1, len(back)), direction=-1)
-    for t in back:
-        trk.seed(blob_id=t.id, target=t.target, t_us=t.seed_t_us - 1, x=t.seed_x, y=t.seed_y,
-                 end_us=t.start_us - 1, l1=t.l1, l2=t.l2)
+    run = SeededRun(BlobTracker(width=w, height=h, params=params, capacity=max(1, len(seeds)), direction=-1),
+                    seeds)
+    trk = run.tracker
     i0, _ = ef.index_range(min(t.start_us for t in back), min(t.start_us for t in back) + 1)
     i1, _ = ef.index_range(max(t.seed_t_us for t in back), max(t.seed_t_us for t in back) + 1)
     idx_parts, tgt_parts, smp_parts = [], [], []
@@ -142,7 +146,7 @@ def _backward(proj: Project, ef: EventFile, params, chunk_size: int, assigned: d
         start = max(i0, stop - chunk_size)
         ev = ef.read(start, stop)
         rev = Events(*(a[::-1] for a in ev))
-        res = trk.step(rev)
+        res = run.feed(rev)
         hit = np.flatnonzero(res.label)
         idx_parts.append(stop - 1 - hit)
         tgt_parts.append(res.target[hit])
@@ -193,9 +197,9 @@ def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_
             if ef is not rec:
                 ef.close()
 
-        trk = BlobTracker(width=w, height=h, params=params, capacity=16, direction=1)
-        pending = sorted(proj.trackers, key=lambda t: (t.seed_t_us, t.id))
-        nxt = 0
+        run = SeededRun(BlobTracker(width=w, height=h, params=params, capacity=16, direction=1),
+                        direction_seeds(proj.trackers, 1))
+        trk = run.tracker
         offset = 0
         n_lab = 0
         labels_mem, targets_mem = [], []
@@ -210,13 +214,7 @@ def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_
                 n = c.size
                 if n == 0:
                     continue
-                t_hi = int(c.t[-1])
-                while nxt < len(pending) and pending[nxt].seed_t_us <= t_hi:
-                    t = pending[nxt]
-                    trk.seed(blob_id=t.id, target=t.target, t_us=t.seed_t_us, x=t.seed_x, y=t.seed_y,
-                             end_us=t.end_us, l1=t.l1, l2=t.l2)
-                    nxt += 1
-                res = trk.step(c)
+                res = run.feed(c)
                 label, target = res.label, res.target
                 lo, hi = np.searchsorted(b_idx, [offset, offset + n])
                 if hi > lo:

@@ -16,31 +16,54 @@ from __future__ import annotations
 
 from numba import njit
 
-from tracker.associate import grid_remove
+from tracker.associate import grid_remove, grid_remove_a
 from tracker.params import I_AXIS_RATIO, I_BORDER, I_HEIGHT, I_INACTIVE_US, I_LAMBDA_MAX, I_WIDTH
-from tracker.predict import predicted_centre
+from tracker.predict import centre_a
 from tracker.state import (CANDIDATE, LOST, LOST_DEGENERATE, LOST_ENDED, LOST_INACTIVE, LOST_NONE,
                            LOST_OUT_OF_FRAME, VALID)
 
 
-@njit(cache=True, nogil=True)
-def lost_reason(s, i, t, prm):
-    """Why slot ``i`` should be lost at internal time ``t`` (``LOST_NONE`` when it lives on)."""
-    if t >= s.t_end[i]:
+@njit(cache=True, nogil=True, inline="always")
+def lost_reason_a(X, t_pred, t_end, t_update, i, t, prm):
+    """:func:`lost_reason` on the arrays of the state it uses."""
+    if t >= t_end[i]:
         return LOST_ENDED
-    if t - s.t_update[i] > prm[I_INACTIVE_US]:
+    if t - t_update[i] > prm[I_INACTIVE_US]:
         return LOST_INACTIVE
-    px, py = predicted_centre(s, i, t)
+    px, py = centre_a(X, t_pred, i, t)
     b = prm[I_BORDER]
     if px < b or py < b or px > prm[I_WIDTH] - 1.0 - b or py > prm[I_HEIGHT] - 1.0 - b:
         return LOST_OUT_OF_FRAME
-    l1 = s.x[i, 4]
-    l2 = s.x[i, 5]
+    l1 = X[i, 4]
+    l2 = X[i, 5]
     lo = min(l1, l2)
     hi = max(l1, l2)
     if hi > prm[I_LAMBDA_MAX] or hi > prm[I_AXIS_RATIO] * lo:
         return LOST_DEGENERATE
     return LOST_NONE
+
+
+@njit(cache=True, nogil=True, inline="always")
+def check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, i, t, prm):
+    """:func:`check_blob` on the arrays of the state it uses."""
+    st = status[i]
+    if st != VALID and st != CANDIDATE:
+        return False
+    if t < t_start[i]:
+        return True
+    r = lost_reason_a(X, t_pred, t_end, t_update, i, t, prm)
+    if r != LOST_NONE:
+        status[i] = LOST
+        reason[i] = r
+        grid_remove_a(cell, nxt, prv, head, i)
+        return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def lost_reason(s, i, t, prm):
+    """Why slot ``i`` should be lost at internal time ``t`` (``LOST_NONE`` when it lives on)."""
+    return lost_reason_a(s.x, s.t_pred, s.t_end, s.t_update, i, t, prm)
 
 
 @njit(cache=True, nogil=True)
@@ -54,13 +77,5 @@ def mark_lost(s, i, reason):
 @njit(cache=True, nogil=True)
 def check_blob(s, i, t, prm):
     """Applies :func:`lost_reason` to an active slot whose life has begun; returns True when it is still active."""
-    st = s.status[i]
-    if st != VALID and st != CANDIDATE:
-        return False
-    if t < s.t_start[i]:
-        return True
-    r = lost_reason(s, i, t, prm)
-    if r != LOST_NONE:
-        mark_lost(s, i, r)
-        return False
-    return True
+    return check_blob_a(s.x, s.t_pred, s.t_start, s.t_end, s.t_update, s.status, s.reason, s.cell, s.nxt, s.prv,
+                        s.head, i, t, prm)

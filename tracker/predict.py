@@ -25,15 +25,17 @@ from numba import njit
 from tracker.params import I_Q, I_Q_VEL, I_Q_VEL_RATIO, I_Q_VEL_SWITCH, N_STATE
 
 
-@njit(cache=True, nogil=True)
-def predict_blob(s, i, t, prm):
-    """Predicts slot ``i`` of state ``s`` in place to internal time ``t`` (us); no-op when ``t <= t_pred``."""
-    dt = (t - s.t_pred[i]) * 1e-6
+# The kernels come twice: ``*_a`` functions on the plain arrays they use (inlined into the chunk kernel, so
+# that no per-event call passes the whole state tuple) and the documented ``BlobState`` wrappers around them.
+@njit(cache=True, nogil=True, inline="always")
+def predict_a(X, Pc, t_pred, n_events, i, t, prm):
+    """:func:`predict_blob` on the arrays ``x, P, t_pred, n_events`` of the state."""
+    dt = (t - t_pred[i]) * 1e-6
     if dt <= 0.0:
         return
-    s.t_pred[i] = t
-    x = s.x[i]
-    P = s.P[i]
+    t_pred[i] = t
+    x = X[i]
+    P = Pc[i]
     x[0] += dt * x[2]
     x[1] += dt * x[3]
     x[6] += dt * x[7]
@@ -48,7 +50,7 @@ def predict_blob(s, i, t, prm):
         P[j, 6] += dt * P[j, 7]
     for j in range(N_STATE):
         P[j, j] += prm[I_Q + j] * dt
-    if s.n_events[i] >= prm[I_Q_VEL_SWITCH]:
+    if n_events[i] >= prm[I_Q_VEL_SWITCH]:
         # replace the isotropic initial velocity noise added above by the anisotropic one
         P[2, 2] -= prm[I_Q + 2] * dt
         P[3, 3] -= prm[I_Q + 3] * dt
@@ -68,6 +70,39 @@ def predict_blob(s, i, t, prm):
             P[3, 3] += 0.5 * q
 
 
+@njit(cache=True, nogil=True, inline="always")
+def residual_a(X, t_pred, i, ex, ey, sg, t):
+    """:func:`predicted_residual` on the arrays ``x, t_pred`` of the state."""
+    dt = (t - t_pred[i]) * 1e-6
+    if dt < 0.0:
+        dt = 0.0
+    px = X[i, 0] + dt * X[i, 2]
+    py = X[i, 1] + dt * X[i, 3]
+    th = X[i, 6] + dt * X[i, 7]
+    c = math.cos(th)
+    sn = math.sin(th)
+    rx = ex - sg * X[i, 8] - px
+    ry = ey - sg * X[i, 9] - py
+    w0 = c * rx + sn * ry
+    w1 = -sn * rx + c * ry
+    a = w0 / X[i, 4]
+    b = w1 / X[i, 5]
+    return w0, w1, a * a + b * b
+
+
+@njit(cache=True, nogil=True, inline="always")
+def centre_a(X, t_pred, i, t):
+    """:func:`predicted_centre` on the arrays ``x, t_pred`` of the state."""
+    dt = (t - t_pred[i]) * 1e-6
+    return X[i, 0] + dt * X[i, 2], X[i, 1] + dt * X[i, 3]
+
+
+@njit(cache=True, nogil=True)
+def predict_blob(s, i, t, prm):
+    """Predicts slot ``i`` of state ``s`` in place to internal time ``t`` (us); no-op when ``t <= t_pred``."""
+    predict_a(s.x, s.P, s.t_pred, s.n_events, i, t, prm)
+
+
 @njit(cache=True, nogil=True)
 def predicted_residual(s, i, ex, ey, sg, t):
     """Residual of an event to slot ``i`` predicted to internal time ``t``, without changing the state.
@@ -77,27 +112,10 @@ def predicted_residual(s, i, ex, ey, sg, t):
     Returns:
         ``(w0, w1, m)``: residual along the two principal axes, px, and the squared Mahalanobis distance.
     """
-    x = s.x[i]
-    dt = (t - s.t_pred[i]) * 1e-6
-    if dt < 0.0:
-        dt = 0.0
-    px = x[0] + dt * x[2]
-    py = x[1] + dt * x[3]
-    th = x[6] + dt * x[7]
-    c = math.cos(th)
-    sn = math.sin(th)
-    rx = ex - sg * x[8] - px
-    ry = ey - sg * x[9] - py
-    w0 = c * rx + sn * ry
-    w1 = -sn * rx + c * ry
-    a = w0 / x[4]
-    b = w1 / x[5]
-    return w0, w1, a * a + b * b
+    return residual_a(s.x, s.t_pred, i, ex, ey, sg, t)
 
 
 @njit(cache=True, nogil=True)
 def predicted_centre(s, i, t):
     """``(px, py)`` of slot ``i`` extrapolated to internal time ``t`` (us), without changing the state."""
-    x = s.x[i]
-    dt = (t - s.t_pred[i]) * 1e-6
-    return x[0] + dt * x[2], x[1] + dt * x[3]
+    return centre_a(s.x, s.t_pred, i, t)

@@ -24,13 +24,13 @@ import math
 import numpy as np
 from numba import njit
 
-from tracker.associate import associate, gather, grid_place
-from tracker.lifecycle import check_blob
+from tracker.associate import associate_a, gather_a, grid_place_a
+from tracker.lifecycle import check_blob_a
 from tracker.params import I_BG_TAU_US, I_HEIGHT, I_WIDTH
-from tracker.predict import predict_blob
+from tracker.predict import predict_a
 from tracker.state import AMBIGUOUS, CANDIDATE, NO_TICK, TICK_US, UNASSOCIATED, VALID
-from tracker.support import support_target
-from tracker.update import update_blob
+from tracker.support import support_target_a
+from tracker.update import update_a
 
 N_SAMPLE_VALUES = 7  # x, y, vx, vy, l1, l2, theta
 
@@ -69,43 +69,88 @@ def new_work(capacity: int):
     return np.zeros((3, 10, 3), np.float64), np.zeros(int(capacity), np.int32), np.zeros(int(capacity), np.float64)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def tick_background_a(clock, bg, prm):
+    clock[1] += 1
+    a = math.exp(-TICK_US / prm[I_BG_TAU_US])
+    warm = 1.0 - 1.0 / clock[1]
+    if warm < a:
+        a = warm
+    bg[0] = a * bg[0] + (1.0 - a) * bg[1] / (TICK_US * 1e-6 * prm[I_WIDTH] * prm[I_HEIGHT])
+    bg[1] = 0.0
+
+
 @njit(cache=True, nogil=True)
 def tick_background(s, prm):
     """Millisecond update of the background density estimate ``s.bg[0]`` (ev/px/s) from the unassociated events
     counted in ``s.bg[1]``: an exponential average with time constant ``bg_tau_us`` (a plain mean while warming up)."""
-    s.clock[1] += 1
-    a = math.exp(-TICK_US / prm[I_BG_TAU_US])
-    warm = 1.0 - 1.0 / s.clock[1]
-    if warm < a:
-        a = warm
-    s.bg[0] = a * s.bg[0] + (1.0 - a) * s.bg[1] / (TICK_US * 1e-6 * prm[I_WIDTH] * prm[I_HEIGHT])
-    s.bg[1] = 0.0
+    tick_background_a(s.clock, s.bg, prm)
 
 
 @njit(cache=True, nogil=True)
 def take_samples(s, tau, prm, smp, direction):
     """Lifecycle check and one sample per active blob at internal time ``tau`` (the buffer must have room for
     one row per slot)."""
-    tick_background(s, prm)
+    tick_background_a(s.clock, s.bg, prm)
+    X = s.x
+    t_pred = s.t_pred
+    status = s.status
+    t_start = s.t_start
+    t_end = s.t_end
+    t_update = s.t_update
+    reason = s.reason
+    cell = s.cell
+    nxt = s.nxt
+    prv = s.prv
+    head = s.head
+    blob_id = s.blob_id
     n = smp.n[0]
-    for i in range(s.status.shape[0]):
-        st = s.status[i]
-        if (st == VALID or st == CANDIDATE) and s.t_start[i] <= tau:
-            if check_blob(s, i, tau, prm):
-                x = s.x[i]
-                dt = (tau - s.t_pred[i]) * 1e-6
-                smp.blob_id[n] = s.blob_id[i]
+    for i in range(status.shape[0]):
+        st = status[i]
+        if (st == VALID or st == CANDIDATE) and t_start[i] <= tau:
+            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, i, tau,
+                            prm):
+                dt = (tau - t_pred[i]) * 1e-6
+                smp.blob_id[n] = blob_id[i]
                 smp.t_us[n] = direction * tau
-                smp.val[n, 0] = x[0] + dt * x[2]
-                smp.val[n, 1] = x[1] + dt * x[3]
-                smp.val[n, 2] = direction * x[2]
-                smp.val[n, 3] = direction * x[3]
-                smp.val[n, 4] = x[4]
-                smp.val[n, 5] = x[5]
-                smp.val[n, 6] = x[6] + dt * x[7]
+                smp.val[n, 0] = X[i, 0] + dt * X[i, 2]
+                smp.val[n, 1] = X[i, 1] + dt * X[i, 3]
+                smp.val[n, 2] = direction * X[i, 2]
+                smp.val[n, 3] = direction * X[i, 3]
+                smp.val[n, 4] = X[i, 4]
+                smp.val[n, 5] = X[i, 5]
+                smp.val[n, 6] = X[i, 6] + dt * X[i, 7]
                 smp.status[n] = st
                 n += 1
     smp.n[0] = n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
+            ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist):
+    """:func:`process_event` on the unpacked state arrays (inlined into :func:`process_chunk`)."""
+    n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
+                 slots, dist)
+    if n == 0:
+        bg[1] += 1.0
+        return UNASSOCIATED, 0
+    tgt = support_target_a(status, target, prm, slots, dist, n)
+    res, k = associate_a(status, prm, slots, dist, n)
+    if res >= 0:
+        predict_a(X, Pc, t_pred, n_events, res, t, prm)
+        update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t, prm,
+                 work)
+        if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t, prm):
+            grid_place_a(X, grid, cell, nxt, prv, head, res)
+    elif res == AMBIGUOUS:
+        for j in range(k):
+            i = slots[j]
+            predict_a(X, Pc, t_pred, n_events, i, t, prm)
+            n_ambiguous[i] += 1
+            grid_place_a(X, grid, cell, nxt, prv, head, i)
+    else:
+        bg[1] += 1.0
+    return res, tgt
 
 
 @njit(cache=True, nogil=True)
@@ -115,29 +160,12 @@ def process_event(s, prm, ex, ey, sg, t, work, slots, dist):
     Returns ``(result, target)``: the slot it updated (>= 0), ``AMBIGUOUS`` or ``UNASSOCIATED``, and the target
     of the annotated support holding it (0 = none). For use inside other kernels (the detector's loop).
     """
-    n = gather(s, ex, ey, sg, t, prm, slots, dist)
-    if n == 0:
-        s.bg[1] += 1.0
-        return UNASSOCIATED, 0
-    tgt = support_target(s, prm, slots, dist, n)
-    res, k = associate(s, prm, slots, dist, n)
-    if res >= 0:
-        predict_blob(s, res, t, prm)
-        update_blob(s, res, ex, ey, sg, t, prm, work)
-        if check_blob(s, res, t, prm):
-            grid_place(s, res)
-    elif res == AMBIGUOUS:
-        for j in range(k):
-            i = slots[j]
-            predict_blob(s, i, t, prm)
-            s.n_ambiguous[i] += 1
-            grid_place(s, i)
-    else:
-        s.bg[1] += 1.0
-    return res, tgt
+    return event_a(s.x, s.P, s.status, s.reason, s.target, s.t_start, s.t_pred, s.t_update, s.t_end, s.n_events,
+                   s.n_ambiguous, s.ring_w, s.ring_b, s.rate, s.ring_head, s.ring_n, s.cell, s.nxt, s.prv, s.head,
+                   s.grid, s.bg, prm, ex, ey, sg, t, work, slots, dist)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, target, smp, work, slots, dist):
     """Advances the state over events ``start..N-1`` of a chunk and writes the per-event outputs.
 
@@ -150,22 +178,71 @@ def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, targe
     Returns:
         Index of the first event not processed: ``N`` when done, less when the sample buffer needs to grow
         (grow it and call again with that ``start``).
+
+    Speed: the state's arrays are unpacked once per chunk and the per-event kernels (the ``*_a`` functions of
+    the role modules) are inlined, so that no per-event call passes (and reference-counts) the whole state
+    tuple; an event whose 3x3 grid neighbourhood holds no blob costs a few integer operations.
     """
-    cap = s.status.shape[0]
+    X = s.x
+    Pc = s.P
+    status = s.status
+    reason = s.reason
+    tgt_of = s.target
+    t_start = s.t_start
+    t_pred = s.t_pred
+    t_update = s.t_update
+    t_end = s.t_end
+    n_events = s.n_events
+    n_ambiguous = s.n_ambiguous
+    ring_w = s.ring_w
+    ring_b = s.ring_b
+    rate = s.rate
+    ring_head = s.ring_head
+    ring_n = s.ring_n
+    cell = s.cell
+    nxt = s.nxt
+    prv = s.prv
+    head = s.head
+    grid = s.grid
+    clock = s.clock
+    bg = s.bg
+    blob_id = s.blob_id
+    cap = status.shape[0]
     rows = smp.blob_id.shape[0]
+    csz = grid[0]
+    ncol = grid[1]
+    nrow = grid[2]
     for k in range(start, ts.shape[0]):
         t = direction * ts[k]
-        if s.clock[0] == NO_TICK:
-            s.clock[0] = -((-t) // TICK_US) * TICK_US
-        while s.clock[0] <= t:
+        if clock[0] == NO_TICK:
+            clock[0] = -((-t) // TICK_US) * TICK_US
+        while clock[0] <= t:
             if smp.n[0] + cap > rows:
                 return k
-            take_samples(s, s.clock[0], prm, smp, direction)
-            s.clock[0] += TICK_US
+            take_samples(s, clock[0], prm, smp, direction)
+            clock[0] += TICK_US
+        # early reject: no blob in the 3x3 grid cells around the event (the only cells gather looks at)
+        xi = np.int64(xs[k])
+        yi = np.int64(ys[k])
+        cx = xi // csz
+        cy = yi // csz
+        near = False
+        for yy in range(max(cy - 1, 0), min(cy + 2, nrow)):
+            for xx in range(max(cx - 1, 0), min(cx + 2, ncol)):
+                if head[yy * ncol + xx] >= 0:
+                    near = True
+        if not near:
+            bg[1] += 1.0
+            assign[k] = UNASSOCIATED
+            label[k] = 0
+            target[k] = 0
+            continue
         sg = 1.0 if ps[k] > 0 else -1.0
-        res, tgt = process_event(s, prm, np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
+        res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events, n_ambiguous,
+                           ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm,
+                           np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
         if res >= 0:
-            assign[k] = s.blob_id[res]
+            assign[k] = blob_id[res]
         else:
             assign[k] = res
         if tgt > 0:

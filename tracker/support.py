@@ -20,16 +20,22 @@ from tracker.params import I_SUPPORT_GATE
 from tracker.state import VALID
 
 
-@njit(cache=True, nogil=True)
-def support_target(s, prm, slots, dist, n):
-    """Target of the annotated VALID blob whose support holds the event (0: none), from the ``n`` blobs that
-    :func:`tracker.associate.gather` kept (``dist`` their squared Mahalanobis distances)."""
+@njit(cache=True, nogil=True, inline="always")
+def support_target_a(status, target, prm, slots, dist, n):
+    """:func:`support_target` on the state's ``status`` and ``target`` arrays."""
     gate = prm[I_SUPPORT_GATE]
     best = gate
     tgt = 0
     for j in range(n):
         i = slots[j]
-        if dist[j] < best and s.status[i] == VALID and s.target[i] >= 1:
+        if dist[j] < best and status[i] == VALID and target[i] >= 1:
             best = dist[j]
-            tgt = s.target[i]
+            tgt = target[i]
     return tgt
+
+
+@njit(cache=True, nogil=True)
+def support_target(s, prm, slots, dist, n):
+    """Target of the annotated VALID blob whose support holds the event (0: none), from the ``n`` blobs that
+    :func:`tracker.associate.gather` kept (``dist`` their squared Mahalanobis distances)."""
+    return support_target_a(s.status, s.target, prm, slots, dist, n)

@@ -35,12 +35,11 @@ from numba import njit
 from tracker.params import I_BG_DENSITY, I_LAMBDA_MIN, I_RATE_TAU_US, N_STATE
 
 
-@njit(cache=True, nogil=True)
-def update_blob(s, i, ex, ey, sg, t, prm, work):
-    """Measurement update of slot ``i`` (already predicted to internal time ``t``, us) with event ``(ex, ey)`` px
-    of signed polarity ``sg``; ``work`` is scratch ``float64[3, 10, 3]``. Returns the event's weight beta."""
-    x = s.x[i]
-    P = s.P[i]
+@njit(cache=True, nogil=True, inline="always")
+def update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, i, ex, ey, sg, t, prm, work):
+    """:func:`update_blob` on the arrays of the state it uses (inlined into the chunk kernel)."""
+    x = X[i]
+    P = Pc[i]
     c = math.cos(x[6])
     sn = math.sin(x[6])
     l1 = x[4]
@@ -63,13 +62,13 @@ def update_blob(s, i, ex, ey, sg, t, prm, work):
 
     # event rate of the blob (decaying count) and background weight
     tau = prm[I_RATE_TAU_US]
-    s.rate[i] = s.rate[i] * math.exp(-(t - s.t_update[i]) / tau) + 1e6 / tau
+    rate[i] = rate[i] * math.exp(-(t - t_update[i]) / tau) + 1e6 / tau
     rho = prm[I_BG_DENSITY]
     if rho < 0.0:
-        rho = s.bg[0]
+        rho = bg[0]
     beta = 1.0
     if rho > 0.0:
-        beta = s.rate[i] / (s.rate[i] + rho * 2.0 * math.pi * l1 * l2 * math.exp(0.5 * m))
+        beta = rate[i] / (rate[i] + rho * 2.0 * math.pi * l1 * l2 * math.exp(0.5 * m))
         if beta < 1e-6:
             beta = 1e-6
     ibeta = 1.0 / beta
@@ -97,16 +96,16 @@ def update_blob(s, i, ex, ey, sg, t, prm, work):
     Ct[9, 1] = -sg * A22
 
     # shape pseudo-measurement over the older ring entries
-    L = s.ring_w.shape[1]
-    M = s.ring_n[i]
+    L = ring_w.shape[1]
+    M = ring_n[i]
     h2 = 0.0
     g1 = 0.0
     g2 = 0.0
     B = 0.0
     for k in range(M):
-        bk = s.ring_b[i, k]
-        u0 = s.ring_w[i, k, 0]
-        u1 = s.ring_w[i, k, 1]
+        bk = ring_b[i, k]
+        u0 = ring_w[i, k, 0]
+        u1 = ring_w[i, k, 1]
         q0 = bk * u0 * u0 * il1 * il1
         q1 = bk * u1 * u1 * il2 * il2
         h2 += q0 + q1
@@ -186,13 +185,21 @@ def update_blob(s, i, ex, ey, sg, t, prm, work):
     if x[5] < lmin:
         x[5] = lmin
 
-    h = s.ring_head[i]
-    s.ring_w[i, h, 0] = w0
-    s.ring_w[i, h, 1] = w1
-    s.ring_b[i, h] = beta
-    s.ring_head[i] = (h + 1) % L
+    h = ring_head[i]
+    ring_w[i, h, 0] = w0
+    ring_w[i, h, 1] = w1
+    ring_b[i, h] = beta
+    ring_head[i] = (h + 1) % L
     if M < L:
-        s.ring_n[i] = M + 1
-    s.n_events[i] += 1
-    s.t_update[i] = t
+        ring_n[i] = M + 1
+    n_events[i] += 1
+    t_update[i] = t
     return beta
+
+
+@njit(cache=True, nogil=True)
+def update_blob(s, i, ex, ey, sg, t, prm, work):
+    """Measurement update of slot ``i`` (already predicted to internal time ``t``, us) with event ``(ex, ey)`` px
+    of signed polarity ``sg``; ``work`` is scratch ``float64[3, 10, 3]``. Returns the event's weight beta."""
+    return update_a(s.x, s.P, s.rate, s.t_update, s.ring_w, s.ring_b, s.ring_head, s.ring_n, s.n_events, s.bg,
+                    i, ex, ey, sg, t, prm, work)

@@ -1,4 +1,4 @@
-"""Public entry points: :func:`generate_scene` (in memory), :func:`write_scene` (streamed to disk), :func:`demo_recording`."""
+"""Public entry points: :func:`generate_scene` (in memory), :func:`write_scene` (streamed), :func:`demo_recording`."""
 
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def generate_scene(*, seed: int, duration_s: float, drones: int, width: int = 12
         drones: number of drones (targets 1..drones).
         width, height: sensor geometry, px.
         clutter: cars, pedestrians, birds, swaying trees (label 0).
-        event_rate_scale: multiplies clutter and noise (about 6 gives 1e6 events/s at 1280x720, docs/synth.md).
+        event_rate_scale: multiplies clutter and noise (2.5 gives about 1e6 events/s at 1280x720, docs/synth.md).
         render_hz: log-intensity render rate, Hz (>= 1000).
         drone_span_px: drone size range, px.
         sensor: pixel model parameters (thresholds, refractory period, noise); defaults when None.
@@ -93,8 +93,8 @@ def _tables(chunks: list[Chunk]) -> dict[str, dict[str, np.ndarray]]:
 
 TABLE_DOC = {
     "gt_drones": "one row per drone in view per millisecond [t_us, t_us + 1000): centre cx, cy (px, mean over the ms), "
-                 "inclusive pixel box x0..x1, y0..y1 of every pixel the drone covers in the ms, its event count, "
-                 "and its contrast factor (1 = full, 0 = faded out)",
+                 "velocity vx, vy (px/s), inclusive pixel box x0..x1, y0..y1 of every pixel the drone covers in the "
+                 "ms, its event count, and its contrast factor (1 = full, 0 = faded out)",
     "gt_parts": "one row per drone part that fired in the millisecond: part 0 body, 1-4 rotors, 5-8 arms; centre "
                 "cx, cy and radius_px (px), event count",
 }
@@ -183,6 +183,8 @@ def _write_raw(raw_out, chunks: Iterator[Events], width: int, height: int) -> st
     except ImportError:
         raise EsuavError("RAW EVT 3.0 output needs dataset.raw.evt3_encode, which is not installed") from None
     raw_out = os.fspath(raw_out)
+    if width > 2048 or height > 2048:
+        raise EsuavError(f"RAW EVT 3.0 cannot hold a {width}x{height} sensor (at most 2048x2048)", path=raw_out)
     folder = os.path.dirname(os.path.abspath(raw_out))
     if not os.path.isdir(folder):
         raise EsuavError("output folder does not exist", path=folder)

@@ -21,7 +21,7 @@ import numpy as np
 
 from dataset.synth import prims as P
 from dataset.synth.background import Layout, smooth_noise
-from dataset.synth.trajectory import Dropouts, Plan, dropouts, drone_plan, walker_plan
+from dataset.synth.trajectory import Dropouts, Plan, drone_plan, dropouts, walker_plan
 
 TWO_PI = 2.0 * math.pi
 
@@ -120,15 +120,14 @@ class _Passes:
     """A stream of crossings: pass k starts at ``t0[k]`` and lasts ``dur[k]`` (s); one at a time."""
 
     def __init__(self, rng: np.random.Generator, duration_s: float, make, gap: tuple[float, float]) -> None:
-        t = rng.uniform(-3.0, gap[1])  # a pass may already be under way at t = 0
-        rows = []
+        params, dur = make()  # the first pass may already be under way at t = 0
+        t = rng.uniform(-0.8 * dur, 0.3 * gap[1])
+        rows = [(t, dur, *params)]
+        t += dur + rng.uniform(*gap)
         while t < duration_s + 1.0:
             params, dur = make()
             rows.append((t, dur, *params))
             t += dur + rng.uniform(*gap)
-        if not rows:  # nothing within the scene: one pass after its end
-            params, dur = make()
-            rows.append((t, dur, *params))
         a = np.array(rows, np.float64)
         self.t0 = np.ascontiguousarray(a[:, 0])
         self.dur = np.ascontiguousarray(a[:, 1])
@@ -208,8 +207,9 @@ class Pedestrian:
         P.segment(out, 1, on, tag, self.legs, 1.0, x, hip_y, x - leg * np.sin(sw), hip_y + leg * np.cos(sw), 0.07 * h)
         P.segment(out, 2, on, tag, self.top, 1.0, x, sh_y, x, hip_y, 0.12 * h)
         arm = 0.34 * h
-        P.segment(out, 3, on, tag, self.top, 1.0, x, sh_y, x - 0.7 * arm * np.sin(sw), sh_y + arm * np.cos(0.7 * sw), 0.05 * h)
-        P.segment(out, 4, on, tag, self.top, 1.0, x, sh_y, x + 0.7 * arm * np.sin(sw), sh_y + arm * np.cos(0.7 * sw), 0.05 * h)
+        hand_x, hand_y = 0.7 * arm * np.sin(sw), sh_y + arm * np.cos(0.7 * sw)
+        P.segment(out, 3, on, tag, self.top, 1.0, x, sh_y, x - hand_x, hand_y, 0.05 * h)
+        P.segment(out, 4, on, tag, self.top, 1.0, x, sh_y, x + hand_x, hand_y, 0.05 * h)
         P.ellipse(out, 5, on, tag, self.skin, 1.0, x, yf - 0.91 * h, 0.075 * h, 0.09 * h)
         return out
 
@@ -236,7 +236,7 @@ class Bird:
             vx = abs(v * math.cos(head))
             return (s, v, head, y0, f, fg, ph, tone), (W + 4.0 * s) / max(vx, 1.0)
 
-        self.passes = _Passes(rng, duration_s, make, gap=(0.5, 5.0))
+        self.passes = _Passes(rng, duration_s, make, gap=(0.2, 2.5))
 
     def rows(self, t: np.ndarray) -> np.ndarray:
         S = t.shape[0]
@@ -293,7 +293,7 @@ class Tree:
         alpha *= np.clip(1.6 + holes, 0.0, 1.0)
         fine = smooth_noise(rng, self.tw, self.th, 3.5)
         mid = smooth_noise(rng, self.tw, self.th, 12.0)
-        inten = tone * np.clip(1.0 + 0.22 * fine + 0.2 * mid, 0.3, 2.0)
+        inten = tone * np.clip(1.0 + 0.4 * fine + 0.25 * mid, 0.3, 2.5)
         self.texture = np.concatenate((inten.ravel(), alpha.ravel())).astype(np.float32)
         self.offset = int(offset)
         self.amp = float(rng.uniform(0.8, 3.0)) * sway
@@ -304,7 +304,8 @@ class Tree:
         S = t.shape[0]
         out = P.empty(S, self.n_prims)
         g = 0.6 + 0.4 * np.sin(TWO_PI * 0.07 * t + self.ph[3])
-        dxt = self.amp * g * (np.sin(TWO_PI * self.f * t + self.ph[0]) + 0.4 * np.sin(TWO_PI * 2.7 * self.f * t + self.ph[1]))
+        w = TWO_PI * self.f * t
+        dxt = self.amp * g * (np.sin(w + self.ph[0]) + 0.4 * np.sin(2.7 * w + self.ph[1]))
         dy = 0.1 * self.amp * np.sin(TWO_PI * 1.3 * self.f * t + self.ph[2])
         P.texture(out, 0, np.ones(S, bool), P.TAG_CLUTTER, 1.0, self.x0, self.y0, self.tw, self.th, self.offset,
                   dxt, 0.15 * dxt, dy)

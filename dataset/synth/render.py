@@ -125,7 +125,8 @@ def render_steps(s_begin, times, prims, regions, margins, tex, ibg, lmem, ref, c
         ox, oy, ot, op, otag: output buffers; n: events already in them; cand: int64 (P,) scratch.
 
     Returns:
-        (next step to render, events in the buffers). The next step is S when all were rendered.
+        (next step to render, events in the buffers). The next step is S when all were rendered, -1 if the
+        buffers overflowed (a margin was too small; the state is then inconsistent).
     """
     S = prims.shape[0]
     P = prims.shape[1]
@@ -147,7 +148,8 @@ def render_steps(s_begin, times, prims, regions, margins, tex, ibg, lmem, ref, c
             for j in range(P):
                 if prims[s, j, KIND] == NONE:
                     continue
-                if prims[s, j, BX1] < rx0 or prims[s, j, BX0] >= rx1 or prims[s, j, BY1] < ry0 or prims[s, j, BY0] >= ry1:
+                if (prims[s, j, BX1] < rx0 or prims[s, j, BX0] >= rx1
+                        or prims[s, j, BY1] < ry0 or prims[s, j, BY0] >= ry1):
                     continue
                 cand[nc] = j
                 nc += 1
@@ -203,6 +205,8 @@ def render_steps(s_begin, times, prims, regions, margins, tex, ibg, lmem, ref, c
                                 delayed = True
                             if te >= t1:
                                 break
+                            if n >= cap:  # cannot happen while margins bound the events of a step
+                                return -1, n
                             ox[n] = x
                             oy[n] = y
                             ot[n] = te

@@ -26,12 +26,12 @@ from dataset.synth.render import render_steps
 from dataset.synth.sensor import C_MIN, Noise, SensorConfig, thresholds
 
 CHUNK_US = 100_000
-SYNTH_VERSION = 1
+SYNTH_VERSION = 1  # bump whenever the events for a given config change: cached demo scenes are keyed by it
 
 # roles of the random streams
 _BG, _SENSOR, _DRONE, _CAR, _PED, _BIRD, _TREE, _NOISE, _NOISEMAP, _INIT = range(1, 11)
 
-DRONE_COLUMNS = ("t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1", "n_events", "contrast")
+DRONE_COLUMNS = ("t_us", "target", "cx", "cy", "vx", "vy", "x0", "y0", "x1", "y1", "n_events", "contrast")
 PART_COLUMNS = ("t_us", "target", "part", "cx", "cy", "radius_px", "n_events")
 
 
@@ -246,7 +246,8 @@ class Simulator:
                     regions[s, i, :4] = self._clip(u)
                     regions[s, i, 4] = o.period * step
                 self._last_box[i] = prev
-            area = np.clip(regions[..., 2] - regions[..., 0], 0, None) * np.clip(regions[..., 3] - regions[..., 1], 0, None)
+            area = (np.clip(regions[..., 2] - regions[..., 0], 0, None)
+                    * np.clip(regions[..., 3] - regions[..., 1], 0, None))
             margins = (area * self._per_px(regions[..., 4])).sum(axis=1).astype(np.int64)
             need = int(margins.max()) if S else 0
             if need > cap:
@@ -310,6 +311,8 @@ class Simulator:
             rows_d.append(dict(
                 ms=ms[m], target=np.full(m.size, d.target, np.int32),
                 cx=(0.5 * (cx[m] + cx[m + 1])).astype(np.float32), cy=(0.5 * (cy[m] + cy[m + 1])).astype(np.float32),
+                vx=((cx[m + 1] - cx[m]) * 1000.0).astype(np.float32),
+                vy=((cy[m + 1] - cy[m]) * 1000.0).astype(np.float32),
                 x0=x0[m].astype(np.int32), y0=y0[m].astype(np.int32), x1=x1[m].astype(np.int32),
                 y1=y1[m].astype(np.int32), contrast=(0.5 * (con[m] + con[m + 1])).astype(np.float32)))
             rows_p.append(dict(
@@ -350,7 +353,8 @@ class Simulator:
         self._pending = {k: v[nd:] for k, v in pend.items()}
         self._pending_p = {k: v[nd:] for k, v in self._pending_p.items()}
         counts = fin["counts"]
-        drones = dict(t_us=fin["ms"] * 1000, target=fin["target"], cx=fin["cx"], cy=fin["cy"], x0=fin["x0"],
+        drones = dict(t_us=fin["ms"] * 1000, target=fin["target"], cx=fin["cx"], cy=fin["cy"], vx=fin["vx"],
+                  vy=fin["vy"], x0=fin["x0"],
                       y0=fin["y0"], x1=fin["x1"], y1=fin["y1"], n_events=counts.sum(axis=1).astype(np.int32),
                       contrast=fin["contrast"])
         r, part = np.nonzero(counts > 0)
@@ -362,7 +366,8 @@ class Simulator:
 
 def _empty_tables() -> tuple[dict, dict]:
     f, i = np.zeros(0, np.float32), np.zeros(0, np.int32)
-    drones = dict(t_us=np.zeros(0, np.int64), target=i, cx=f, cy=f, x0=i, y0=i, x1=i, y1=i, n_events=i, contrast=f)
+    drones = dict(t_us=np.zeros(0, np.int64), target=i, cx=f, cy=f, vx=f, vy=f, x0=i, y0=i, x1=i, y1=i, n_events=i,
+                  contrast=f)
     parts = dict(t_us=np.zeros(0, np.int64), target=i, part=np.zeros(0, np.int8), cx=f, cy=f, radius_px=f,
                  n_events=i)
     return drones, parts

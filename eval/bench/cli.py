@@ -23,6 +23,8 @@ def register(sub) -> None:
     p.add_argument("--sequences", nargs="+", default=None, metavar="SEQ", help="only these sequences")
     p.add_argument("--no-keep-predictions", action="store_true", help="delete each .pred.h5 once evaluated")
     p.add_argument("--threshold", type=float, default=None, help="score threshold of a positive event (0.9)")
+    p.add_argument("--field", choices=["auto", "score", "label"], default=None,
+                   help="prediction array to evaluate (default: label for ASUMOT rows, auto for the others)")
     p.add_argument("--bin-ms", type=float, default=None, help="Pd / Fa time bin, ms (50)")
     p.add_argument("--fa", default=None, help="Fa variant: evuav, evuav-official, event-rate")
     p.set_defaults(handler=cmd_bench)
@@ -34,6 +36,8 @@ def cmd_bench(args) -> int:
     ev = {}
     if args.threshold is not None:
         ev["threshold"] = args.threshold
+    if args.field is not None:
+        ev["field"] = args.field
     if args.bin_ms is not None:
         if args.bin_ms <= 0:
             raise EsuavError("--bin-ms must be positive")

@@ -59,6 +59,14 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
+def spec_eval_defaults(spec: DetectorSpec) -> dict:
+    """Evaluation options a detector's output needs: ASUMOT's ``labels/label`` is its decision (its
+    ``labels/score`` is the UAV's stability weight omega, not a probability to cut at 0.9, docs/detector.md),
+    so its rows evaluate ``field="label"``; other detectors use the evaluator's default (scores at the
+    threshold when present). Explicit evaluation options override these."""
+    return {"field": "label"} if spec.kind == "asumot" else {}
+
+
 def make_jobs(dataset_dir: str | os.PathLike, out_dir: str | os.PathLike, specs: list[DetectorSpec], *,
               eval_options: dict | None = None, keep_predictions: bool = True, sequences: list[str] | None = None,
               threads: int | None = None) -> list[dict]:
@@ -76,11 +84,12 @@ def make_jobs(dataset_dir: str | os.PathLike, out_dir: str | os.PathLike, specs:
     out = Path(out_dir).resolve()
     jobs = []
     for spec in specs:
+        ev = {**spec_eval_defaults(spec), **eval_options}
         for s in seqs:
             d = out / "runs" / _safe(spec.name)
             jobs.append({"sequence": s.name, "labels": str(s.labels.resolve()), "detector": spec.to_dict(),
-                         "eval": eval_options, "pred": str(d / f"{_safe(s.name)}.pred.h5"),
-                         "result": str(d / f"{_safe(s.name)}.json"), "key": _job_key(spec, s.labels, eval_options),
+                         "eval": ev, "pred": str(d / f"{_safe(s.name)}.pred.h5"),
+                         "result": str(d / f"{_safe(s.name)}.json"), "key": _job_key(spec, s.labels, ev),
                          "keep_pred": keep_predictions, "threads": threads})
     return jobs
 

@@ -38,9 +38,10 @@ class DetectorConfig:
     mce_cell: int = 32             # px, throttling grid: at most one MCE per cell per step          [ours]
     mce_min_events: int = 8        # 1, unassociated events a cell needs in a step to run MCE       [ours, cf. AEMOT rate 10]
     mce_max_per_step: int = 64     # 1, MCE evaluations per step at most                            [ours]
+    mce_cooldown_us: int = 10_000  # us, after an evaluation a cell waits this long for the next    [ours]
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
     lr_min_points: int = 12        # 1, --no-mce: active SAE pixels the plane fit needs              [ours]
-    lr_r2_threshold: float = 0.5   # 1, --no-mce: goodness of fit of the local time plane           [ours]
+    lr_r2_threshold: float = 0.3   # 1, --no-mce: goodness of fit of the local time plane           [ours]
     max_speed: float = 3000.0      # px/s, clamp of a speed estimated from the SAE plane fit        [ours]
 
     # -- ASUMOT-Tiny ---------------------------------------------------------------------------------------
@@ -51,10 +52,10 @@ class DetectorConfig:
     patch_size: int = 128          # px, verifier input side                                        [paper]
     patch_tau_us: float = 20_000.0 # us, exponential decay time constant of the event patch          [ours; AEMOT alpha=50/s]
     ring_len: int = 512            # events per blob kept to render its patch                       [ours]
-    tau_y: float = 0.6             # 1, promotion threshold on the UAV confidence y_hat              [ours; AEMOT 0.9]
+    tau_y: float = 0.5             # 1, promotion threshold on the UAV confidence y_hat              [ours; AEMOT 0.9]
     verify_min_events: int = 50    # 1, events between two verifications of a blob                  [AEMOT events_between_classification]
     reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
-    verify_buffer: int = 3         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
+    verify_buffer: int = 2         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
     reject_threshold: float = 0.3  # 1, a blob is deleted when all of its buffer is below this        [ours]
     lambda_dir: float = 1.0        # 1, weight of the direction loss                                 [ours]
 
@@ -71,7 +72,7 @@ class DetectorConfig:
     valid_timeout_us: int = 50_000      # us, a valid blob with no event for this long is deleted   [ours; AEMOT 10 ms]
     max_axis_ratio: float = 10.0        # 1, lambda_1/lambda_2 beyond this deletes the blob          [AEMOT]
     max_blobs: int = 256                # 1, blob capacity                                           [ours]
-    max_lambda: float = 30.0            # px, a blob larger than this is deleted (not a small UAV)   [ours]
+    max_lambda: float = 15.0            # px, a blob larger than this is deleted (not a small UAV)   [ours]
 
     # -- motion-consistency clustering (MCC) -----------------------------------------------------------------
     lambda_p: float = 1.0          # 1, weight of the position term                                   [ours]
@@ -86,7 +87,7 @@ class DetectorConfig:
 
     # -- weighted GM-PHD ------------------------------------------------------------------------------------
     p_survival: float = 0.99       # 1, per step                                                       [Vo&Ma]
-    p_detection: float = 0.9       # 1                                                                 [ours]
+    p_detection: float = 0.3       # 1, per 5 ms step (events are intermittent: a miss is common)     [ours]
     clutter_density: float = 1e-9  # per (px^2 (px/s)^2), kappa of the 4-D measurement space         [ours]
     birth_weight: float = 0.2      # 1, weight of a measurement-driven birth component                [ours]
     birth_pos_std: float = 10.0    # px                                                                [ours]

@@ -21,7 +21,9 @@ updates gets a fresh label per measurement; merging keeps the label of the heavi
 each label at most once (a heavier duplicate keeps it, the lighter gets a fresh one).
 
 Prune / merge / cap (Vo & Ma Table II): drop w < T; repeatedly take the heaviest j, merge every i with
-(m_i - m_j)^T P_i^-1 (m_i - m_j) <= U; keep the J_max heaviest.
+(m_i - m_j)^T P_i^-1 (m_i - m_j) <= U; keep the J_max heaviest. A merged component's weight is capped at
+``merged_weight_cap`` (1: one labelled component stands for at most one UAV; with a low p_D the missed copy
+plus the detected copy would otherwise sum to up to beta / p_D). Stone Soup caps merges at 1 the same way.
 """
 
 from __future__ import annotations
@@ -51,18 +53,20 @@ class GmPhd:
         H: measurement matrix ``[m, 4]``; R: measurement covariance ``[m, m]``.
         p_survival, p_detection: probabilities per step.
         clutter_density: kappa, per unit volume of the measurement space.
-        prune_threshold, merge_threshold (squared Mahalanobis), max_components, extract_threshold.
+        prune_threshold, merge_threshold (squared Mahalanobis), max_components, extract_threshold,
+        merged_weight_cap (``float("inf")``: Vo & Ma's plain sum).
     """
 
     def __init__(self, *, H: np.ndarray, R: np.ndarray, p_survival: float = 0.99, p_detection: float = 0.9,
                  clutter_density: float = 1e-9, prune_threshold: float = 1e-5, merge_threshold: float = 4.0,
-                 max_components: int = 100, extract_threshold: float = 0.5) -> None:
+                 max_components: int = 100, extract_threshold: float = 0.5, merged_weight_cap: float = 1.0) -> None:
         self.H = np.asarray(H, np.float64)
         self.R = np.asarray(R, np.float64)
         self.p_s, self.p_d = float(p_survival), float(p_detection)
         self.kappa = float(clutter_density)
         self.prune_t, self.merge_u = float(prune_threshold), float(merge_threshold)
         self.j_max, self.extract_t = int(max_components), float(extract_threshold)
+        self.w_cap = float(merged_weight_cap)
         self.w = np.zeros(0)
         self.m = np.zeros((0, 4))
         self.P = np.zeros((0, 4, 4))
@@ -160,7 +164,7 @@ class GmPhd:
             mt = (w[L, None] * m[L]).sum(axis=0) / wt
             dm = mt[None] - m[L]
             Pt = (w[L, None, None] * (P[L] + dm[:, :, None] * dm[:, None, :])).sum(axis=0) / wt
-            ow.append(wt); om.append(mt); oP.append(Pt); ol.append(lab[j])
+            ow.append(min(wt, self.w_cap)); om.append(mt); oP.append(Pt); ol.append(lab[j])
             alive[L] = False
         w, m, P, lab = np.array(ow), np.array(om), np.array(oP), np.array(ol, np.int64)
         if w.size > self.j_max:

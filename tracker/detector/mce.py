@@ -82,18 +82,19 @@ class MotionConsistencyEstimator:
         if not kps:
             return np.zeros(0), np.zeros(0), n_active
         half = cfg.sae_patch // 2
-        theta = np.empty(len(kps))
-        alpha = np.empty(len(kps))
+        theta = np.deg2rad(np.fromiter((kp.angle for kp in kps), np.float64, len(kps)))
+        pts = np.array([kp.pt for kp in kps], np.float64).reshape(-1, 2)
         h, w = T.shape
-        for j, kp in enumerate(kps):
-            theta[j] = np.deg2rad(kp.angle)
-            px = int(round(kp.pt[0])) + int(x) - half
-            py = int(round(kp.pt[1])) + int(y) - half
-            y0, y1 = max(py - 1, 0), min(py + 2, h)
-            x0, x1 = max(px - 1, 0), min(px + 2, w)
-            tj = int(T[y0:y1, x0:x1].max()) if (y1 > y0 and x1 > x0) else t_us - cfg.sae_window_us
-            dt = max(0, int(t_us) - tj)
-            alpha[j] = np.exp(-rho_us * min(dt, cfg.sae_window_us))
+        px = np.rint(pts[:, 0]).astype(np.int64) + int(x) - half
+        py = np.rint(pts[:, 1]).astype(np.int64) + int(y) - half
+        tj = np.full(px.shape, np.iinfo(np.int64).min, np.int64)
+        for dy in (-1, 0, 1):  # latest SAE time in the 3x3 around each keypoint
+            for dx in (-1, 0, 1):
+                qx = np.clip(px + dx, 0, w - 1)
+                qy = np.clip(py + dy, 0, h - 1)
+                tj = np.maximum(tj, T[qy, qx])
+        dt = np.clip(int(t_us) - tj, 0, cfg.sae_window_us)
+        alpha = np.exp(-rho_us * dt)
         return theta, alpha, n_active
 
     def evaluate(self, T: np.ndarray, x: int, y: int, t_us: int) -> MceResult:

@@ -9,7 +9,8 @@ Every ``step_us`` (5 ms) of event time, the control layer (Python, batched):
 1. blob lifecycle: the core's checks (inactive, out of frame, degenerate), candidates idle for
    ``candidate_timeout_us``, blobs larger than ``max_lambda``;
 2. MCE on the throttling grid (at most one evaluation per ``mce_cell`` cell with >= ``mce_min_events``
-   unassociated events in the step, at its latest event, far from existing blobs); a trigger spawns a CANDIDATE
+   unassociated events in the step and no evaluation in the last ``mce_cooldown_us``, at its latest event,
+   far from existing blobs); a trigger spawns a CANDIDATE
    (zero velocity; ``--tiny`` runs MCE on one step in ``tiny_mce_every``);
 3. verification (MT): blobs with ``verify_min_events`` new events get their 128x128 patch scored; a candidate
    whose last ``verify_buffer`` confidences all exceed ``tau_y`` becomes VALID and its velocity is set to
@@ -86,6 +87,7 @@ class Detector:
         C = self.trk.capacity
         R = int(cfg.ring_len)
         self.sae = new_sae(width, height, cell=cfg.mce_cell)
+        self._cell_quiet_until = np.zeros_like(self.sae[1], dtype=np.int64)  # per cell: no MCE before, us
         self.mce = MotionConsistencyEstimator(cfg)
         self.verifier = None
         if cfg.use_mt:
@@ -100,7 +102,7 @@ class Detector:
         self.conf = np.zeros((C, 2 * B))          # confidence history (ring of 2B)
         self.n_conf = np.zeros(C, np.int64)
         self.y_hat = np.zeros(C)
-        self.c_score = np.zeros(C)                 # C_k (or R^2 with --no-mce) at spawn
+        self.c_score = np.zeros(C)                 # C_k at spawn (1 with --no-mce)
         self.spawn_speed = np.zeros(C)
         self.verified_at = np.zeros(C, np.int64)   # n_events at the last verification
         self.verified_t = np.zeros(C, np.int64)    # time of the last verification, us
@@ -203,12 +205,13 @@ class Detector:
         check_all(s, t_b, self.trk.prm)
         act = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
         idle = t_b - s.t_update[act]
-        for i, dt in zip(act, idle):
-            st = s.status[i]
-            if (st == CANDIDATE and dt > cfg.candidate_timeout_us) or (st == VALID and dt > cfg.valid_timeout_us):
-                self._free(int(i))
-            elif max(s.x[i, 4], s.x[i, 5]) > cfg.max_lambda:
-                self._free(int(i), LOST_DEGENERATE)
+        st = s.status[act]
+        drop = ((st == CANDIDATE) & (idle > cfg.candidate_timeout_us)) | ((st == VALID) & (idle > cfg.valid_timeout_us))
+        big = ~drop & (np.maximum(s.x[act, 4], s.x[act, 5]) > cfg.max_lambda)
+        for i in act[drop]:
+            self._free(int(i))
+        for i in act[big]:
+            self._free(int(i), LOST_DEGENERATE)
         lost = np.flatnonzero(s.status == LOST)
         s.target[lost] = 0
         self.uav_of[lost] = 0
@@ -220,7 +223,7 @@ class Detector:
             cell_n[:] = 0
             return
         cap = cfg.tiny_max_per_step if cfg.tiny else cfg.mce_max_per_step
-        gy, gx = np.nonzero(cell_n >= cfg.mce_min_events)
+        gy, gx = np.nonzero((cell_n >= cfg.mce_min_events) & (self._cell_quiet_until <= t_b))
         if gy.size:
             order = np.argsort(-cell_n[gy, gx], kind="stable")[:cap]
             s = self.trk.state
@@ -232,6 +235,7 @@ class Detector:
                     continue
                 r = self.mce.evaluate(T, ex, ey, et)
                 self.stats.mce_calls += 1
+                self._cell_quiet_until[gy[j], gx[j]] = t_b + cfg.mce_cooldown_us
                 if not r.trigger:
                     continue
                 i = self._new_candidate(ex, ey, et, r)
@@ -249,7 +253,7 @@ class Detector:
         self.ring_head[i] = self.ring_n[i] = 0
         self.n_conf[i] = 0
         self.y_hat[i] = 0.0 if self.cfg.use_mt else 1.0
-        self.c_score[i] = r.consistency if self.cfg.use_mce else r.r2
+        self.c_score[i] = r.consistency if self.cfg.use_mce else 1.0  # --no-mce has no C_k: eta = y_hat
         self.spawn_speed[i] = float(np.hypot(r.vx, r.vy))
         self.verified_at[i] = 0
         self.verified_t[i] = t

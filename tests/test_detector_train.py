@@ -1,0 +1,61 @@
+"""Training data of the verifier: ground truth from labels, direction-preserving augmentation, balanced patches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tracker.detector.toyscene import toy_scene
+from tracker.detector.train import augment, collect_patches, gt_from_labels, train_verifier
+from tracker.detector.verifier import render_patch
+
+
+def test_gt_from_labels_is_the_per_bin_centroid_of_each_target():
+    t = np.array([100, 200, 300, 400, 6000, 6100, 6200, 150, 250, 350], np.int64)
+    x = np.array([10, 12, 14, 9, 50, 52, 54, 100, 101, 102], np.uint16)
+    y = np.array([5, 5, 6, 9, 7, 7, 7, 30, 31, 32], np.uint16)
+    tg = np.array([1, 1, 1, 0, 1, 1, 1, 2, 2, 2], np.int32)
+    g = gt_from_labels(t, x, y, tg, bin_us=5000)
+    rows = {(int(a), int(b)): (c, d) for a, b, c, d in zip(g["t_us"], g["target"], g["cx"], g["cy"])}
+    assert rows[(2500, 1)] == (pytest.approx(12.0), pytest.approx(16 / 3))
+    assert rows[(7500, 1)] == (pytest.approx(52.0), pytest.approx(7.0))
+    assert rows[(2500, 2)] == (pytest.approx(101.0), pytest.approx(31.0))
+    assert len(rows) == 3  # the background event (target 0) is not a target
+
+
+def _trail_direction(p):
+    """Direction from the old (dim) end of a decayed trail to its bright head, rad (x right, y down)."""
+    ys, xs = np.nonzero(np.abs(p) > 0)
+    w = np.abs(p[ys, xs])
+    head = np.array([xs[w > 0.8].mean(), ys[w > 0.8].mean()])
+    tail = np.array([xs[w < 0.3].mean(), ys[w < 0.3].mean()])
+    d = head - tail
+    return np.arctan2(d[1], d[0])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_augmentation_transforms_the_direction_label_with_the_patch(seed):
+    phi = 0.7
+    n = 40
+    tt = np.arange(n, dtype=np.int64) * 500
+    rx = (64 + np.cos(phi) * (tt - tt[-1]) * 1e-3).astype(np.float32)  # 1 px per ms, head at the centre
+    ry = (64 + np.sin(phi) * (tt - tt[-1]) * 1e-3).astype(np.float32)
+    p = np.zeros((128, 128), np.float32)
+    render_patch(rx, ry, tt, np.ones(n, np.float32), n, 64.0, 64.0, int(tt[-1]), 5000.0, p)
+    assert _trail_direction(p) == pytest.approx(phi, abs=0.1)
+    q, phi2 = augment(p[None], np.array([phi]), np.random.default_rng(seed))
+    err = np.angle(np.exp(1j * (_trail_direction(q[0]) - phi2[0])))
+    assert abs(err) < 0.1
+
+
+def test_patches_are_balanced_and_labelled_from_ground_truth_and_training_lowers_the_loss():
+    sc = toy_scene(seed=21, duration_s=1.0, drones=3, clutter=3, width=480, height=320)
+    chunks = [sc.events.slice(s, s + 50_000) for s in range(0, sc.events.size, 50_000)]
+    P, y, phi = collect_patches(chunks, sc.width, sc.height, sc.gt, max_per_class=200)
+    assert P.shape[1:] == (128, 128) and P.dtype == np.float16
+    assert y.sum() == (1 - y).sum() > 10
+    assert np.all(np.isfinite(phi)) and np.all(np.abs(phi[y > 0]) <= np.pi)
+    losses = []
+    train_verifier(P.astype(np.float32), y, phi, epochs=3, batch=32, log=losses.append)
+    first, last = (float(m.split("loss ")[1].split(",")[0]) for m in (losses[0], losses[-1]))
+    assert last < first
