@@ -60,9 +60,9 @@ def _safe(name: str) -> str:
 
 
 def spec_eval_defaults(spec: DetectorSpec) -> dict:
-    """Evaluation options a detector's output needs: ASUMOT's ``labels/label`` is its decision (its
-    ``labels/score`` is the UAV's stability weight omega, not a probability to cut at 0.9, docs/detector.md),
-    so its rows evaluate ``field="label"``; other detectors use the evaluator's default (scores at the
+    """Evaluation options a detector's output needs: ASUMOT's ``labels/label`` is its decision (promotion at
+    tau_y plus UAV-track membership; its ``labels/score``, the verifier's confidence, cut at 0.9 would be
+    another operating point, docs/detector.md), so its rows evaluate ``field="label"``; other detectors use the evaluator's default (scores at the
     threshold when present). Explicit evaluation options override these."""
     return {"field": "label"} if spec.kind == "asumot" else {}
 

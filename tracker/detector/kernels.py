@@ -17,12 +17,40 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tracker.associate import associate, gather, grid_place
-from tracker.lifecycle import check_blob
-from tracker.predict import predict_blob
+from tracker.associate import associate_a, gather_a, grid_place_a
+from tracker.lifecycle import check_blob, check_blob_a
+from tracker.predict import predict_a
 from tracker.state import AMBIGUOUS, CANDIDATE, UNASSOCIATED, VALID
-from tracker.support import support_target
-from tracker.update import update_blob
+from tracker.support import support_target_a
+from tracker.update import update_a
+
+
+@njit(cache=True, nogil=True)
+def detector_event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
+                     ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots,
+                     dist, min_update_us):
+    """:func:`detector_event` on the unpacked state arrays (inlined into :func:`detect_events`)."""
+    n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
+                 slots, dist)
+    if n == 0:
+        return UNASSOCIATED, 0
+    tgt = support_target_a(status, target, prm, slots, dist, n)
+    res, k = associate_a(status, prm, slots, dist, n)
+    if res >= 0:
+        if t - t_update[res] >= min_update_us or n_events[res] < 8:
+            predict_a(X, Pc, t_pred, n_events, res, t, prm)
+            update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t,
+                     prm, work)
+            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t,
+                            prm):
+                grid_place_a(X, grid, cell, nxt, prv, head, res)
+    elif res == AMBIGUOUS:
+        for j in range(k):
+            i = slots[j]
+            predict_a(X, Pc, t_pred, n_events, i, t, prm)
+            n_ambiguous[i] += 1
+            grid_place_a(X, grid, cell, nxt, prv, head, i)
+    return res, tgt
 
 
 @njit(cache=True, nogil=True)
@@ -31,43 +59,71 @@ def detector_event(s, prm, ex, ey, sg, t, work, slots, dist, min_update_us):
     association, EKF predict + update or predict-only) with one addition: a blob takes an EKF update at most once
     per ``min_update_us`` of event time; an event that gates to it in between is still assigned to it (it
     feeds the blob's patch and gets its label) but does not update the filter. 0 = every event updates."""
-    n = gather(s, ex, ey, sg, t, prm, slots, dist)
-    if n == 0:
-        return UNASSOCIATED, 0
-    tgt = support_target(s, prm, slots, dist, n)
-    res, k = associate(s, prm, slots, dist, n)
-    if res >= 0:
-        if t - s.t_update[res] >= min_update_us or s.n_events[res] < 8:
-            predict_blob(s, res, t, prm)
-            update_blob(s, res, ex, ey, sg, t, prm, work)
-            if check_blob(s, res, t, prm):
-                grid_place(s, res)
-    elif res == AMBIGUOUS:
-        for j in range(k):
-            i = slots[j]
-            predict_blob(s, i, t, prm)
-            s.n_ambiguous[i] += 1
-            grid_place(s, i)
-    return res, tgt
+    return detector_event_a(s.x, s.P, s.status, s.reason, s.target, s.t_start, s.t_pred, s.t_update, s.t_end,
+                            s.n_events, s.n_ambiguous, s.ring_w, s.ring_b, s.rate, s.ring_head, s.ring_n, s.cell,
+                            s.nxt, s.prv, s.head, s.grid, s.bg, prm, ex, ey, sg, t, work, slots, dist, min_update_us)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
                   T, cell_n, cell_x, cell_y, cell_t, cell,
                   ring_x, ring_y, ring_t, ring_s, ring_head, ring_n,
                   uav_ids, uav_scores, out_label, out_target, out_score, min_update_us):
-    """Runs events ``i0..i1-1`` of a chunk (forward time) through the core and the detector's per-event state."""
+    """Runs events ``i0..i1-1`` of a chunk (forward time) through the core and the detector's per-event state.
+
+    The state's arrays are unpacked once and the per-event kernels inlined (as in
+    :func:`tracker.propagate.process_chunk`); an event with no blob in the 3x3 grid cells around it (the only
+    cells the gather looks at) goes straight to the SAE.
+    """
+    X = s.x
+    Pc = s.P
+    status = s.status
+    reason = s.reason
+    tgt_of = s.target
+    t_start = s.t_start
+    t_pred = s.t_pred
+    t_update = s.t_update
+    t_end = s.t_end
+    n_events = s.n_events
+    n_ambiguous = s.n_ambiguous
+    c_ring_w = s.ring_w
+    c_ring_b = s.ring_b
+    rate = s.rate
+    c_ring_head = s.ring_head
+    c_ring_n = s.ring_n
+    gcell = s.cell
+    nxt = s.nxt
+    prv = s.prv
+    head = s.head
+    grid = s.grid
+    bg = s.bg
+    csz = grid[0]
+    ncol = grid[1]
+    nrow = grid[2]
     rlen = ring_x.shape[1]
     n_uav = uav_ids.shape[0]
     for k in range(i0, i1):
         t = ts[k]
-        sg = 1.0 if ps[k] > 0 else -1.0
-        ex = np.float64(xs[k])
-        ey = np.float64(ys[k])
-        res, tgt = detector_event(s, prm, ex, ey, sg, t, work, slots, dist, min_update_us)
+        xi = np.int64(xs[k])
+        yi = np.int64(ys[k])
+        gx0 = xi // csz
+        gy0 = yi // csz
+        near = False
+        for yy in range(max(gy0 - 1, 0), min(gy0 + 2, nrow)):
+            for xx in range(max(gx0 - 1, 0), min(gx0 + 2, ncol)):
+                if head[yy * ncol + xx] >= 0:
+                    near = True
+        if near:
+            sg = 1.0 if ps[k] > 0 else -1.0
+            ex = np.float64(xs[k])
+            ey = np.float64(ys[k])
+            res, tgt = detector_event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+                                        n_ambiguous, c_ring_w, c_ring_b, rate, c_ring_head, c_ring_n, gcell, nxt,
+                                        prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist, min_update_us)
+        else:
+            res = UNASSOCIATED
+            tgt = 0
         if res == UNASSOCIATED:
-            xi = np.int64(xs[k])
-            yi = np.int64(ys[k])
             T[yi, xi] = t
             gy = yi // cell
             gx = xi // cell
@@ -77,10 +133,10 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
             cell_t[gy, gx] = t
         elif res >= 0:
             h = ring_head[res]
-            ring_x[res, h] = ex
-            ring_y[res, h] = ey
+            ring_x[res, h] = xs[k]
+            ring_y[res, h] = ys[k]
             ring_t[res, h] = t
-            ring_s[res, h] = sg
+            ring_s[res, h] = 1.0 if ps[k] > 0 else -1.0
             h += 1
             if h == rlen:
                 h = 0

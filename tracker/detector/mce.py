@@ -23,6 +23,8 @@ import cv2
 import numpy as np
 
 from tracker.detector.config import DetectorConfig
+from numba import njit
+
 from tracker.detector.sae import sae_image, sae_plane_fit
 
 EPS = 1e-9
@@ -33,15 +35,54 @@ def consistency(theta: np.ndarray, alpha: np.ndarray, eps: float = EPS) -> tuple
 
     Returns (C, d_ref); C = 0 and d_ref = (0, 0) for no keypoints.
     """
-    theta = np.asarray(theta, np.float64)
-    alpha = np.asarray(alpha, np.float64)
+    theta = np.ascontiguousarray(theta, np.float64)
+    alpha = np.ascontiguousarray(alpha, np.float64)
     if theta.size == 0:
         return 0.0, np.zeros(2)
-    d = np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    s = (alpha[:, None] * d).sum(axis=0)
-    d_ref = s / (np.hypot(s[0], s[1]) + eps)
-    c = float((alpha * np.abs(d @ d_ref)).sum() / (alpha.sum() + eps))
-    return c, d_ref
+    c, r0, r1 = consistency_kernel(theta, alpha, float(eps))
+    return float(c), np.array([r0, r1])
+
+
+@njit(cache=True, nogil=True)
+def consistency_kernel(theta, alpha, eps):
+    """(C, d_ref x, d_ref y) of :func:`consistency` (one pass for the sums, one for C)."""
+    s0 = 0.0
+    s1 = 0.0
+    sa = 0.0
+    for j in range(theta.shape[0]):
+        s0 += alpha[j] * np.cos(theta[j])
+        s1 += alpha[j] * np.sin(theta[j])
+        sa += alpha[j]
+    nrm = np.hypot(s0, s1) + eps
+    r0 = s0 / nrm
+    r1 = s1 / nrm
+    acc = 0.0
+    for j in range(theta.shape[0]):
+        acc += alpha[j] * abs(np.cos(theta[j]) * r0 + np.sin(theta[j]) * r1)
+    return acc / (sa + eps), r0, r1
+
+
+@njit(cache=True, nogil=True)
+def keypoint_alpha(T, pts, x0, y0, t_us, rho_per_us, window_us, out):
+    """alpha_j = exp(-rho (t - T_j)) of keypoints ``pts`` (patch px, ``[K, 2]``; patch origin (x0, y0) on the
+    sensor), T_j the latest SAE time in the 3x3 around the keypoint, t - T_j clamped to [0, window_us]."""
+    h, w = T.shape
+    for j in range(pts.shape[0]):
+        px = np.int64(np.rint(pts[j, 0])) + x0
+        py = np.int64(np.rint(pts[j, 1])) + y0
+        tj = T[min(max(py, 0), h - 1), min(max(px, 0), w - 1)]
+        for dy in range(-1, 2):
+            qy = min(max(py + dy, 0), h - 1)
+            for dx in range(-1, 2):
+                qx = min(max(px + dx, 0), w - 1)
+                if T[qy, qx] > tj:
+                    tj = T[qy, qx]
+        dt = t_us - tj
+        if dt < 0:
+            dt = 0
+        if dt > window_us:
+            dt = window_us
+        out[j] = np.exp(-rho_per_us * dt)
 
 
 class MceResult(NamedTuple):
@@ -81,34 +122,35 @@ class MotionConsistencyEstimator:
         kps = self._orb.detect(img, None)
         if not kps:
             return np.zeros(0), np.zeros(0), n_active
-        half = cfg.sae_patch // 2
         theta = np.deg2rad(np.fromiter((kp.angle for kp in kps), np.float64, len(kps)))
-        pts = np.array([kp.pt for kp in kps], np.float64).reshape(-1, 2)
-        h, w = T.shape
-        px = np.rint(pts[:, 0]).astype(np.int64) + int(x) - half
-        py = np.rint(pts[:, 1]).astype(np.int64) + int(y) - half
-        tj = np.full(px.shape, np.iinfo(np.int64).min, np.int64)
-        for dy in (-1, 0, 1):  # latest SAE time in the 3x3 around each keypoint
-            for dx in (-1, 0, 1):
-                qx = np.clip(px + dx, 0, w - 1)
-                qy = np.clip(py + dy, 0, h - 1)
-                tj = np.maximum(tj, T[qy, qx])
-        dt = np.clip(int(t_us) - tj, 0, cfg.sae_window_us)
-        alpha = np.exp(-rho_us * dt)
+        pts = cv2.KeyPoint_convert(kps).astype(np.float64).reshape(-1, 2)
+        alpha = np.empty(len(kps))
+        keypoint_alpha(T, pts, int(x) - cfg.sae_patch // 2, int(y) - cfg.sae_patch // 2, int(t_us), rho_us,
+                       int(cfg.sae_window_us), alpha)
         return theta, alpha, n_active
 
-    def evaluate(self, T: np.ndarray, x: int, y: int, t_us: int) -> MceResult:
-        """Runs the trigger of the configured variant (MCE, or the plane fit with ``use_mce=False``)."""
+    def evaluate(self, T: np.ndarray, x: int, y: int, t_us: int, *, always_fit: bool = False) -> MceResult:
+        """Runs the trigger of the configured variant (MCE, or the plane fit with ``use_mce=False``); with MCE,
+        the plane-fit speed (vx, vy, r2) is computed for a trigger only, unless ``always_fit``."""
         cfg = self.cfg
         self.n_calls += 1
+        if not cfg.use_mce:
+            n_pts, r2, vx, vy = self.plane_fit(T, x, y, t_us)
+            trig = n_pts >= cfg.lr_min_points and r2 > cfg.lr_r2_threshold
+            return MceResult(0.0, 0, bool(trig), vx, vy, r2, int(n_pts))
+        theta, alpha, n_active = self.keypoints(T, x, y, t_us)
+        c, _ = consistency(theta, alpha)
+        trig = c > cfg.tau_c and theta.size > cfg.n_min
+        # the speed estimate only matters for a candidate that spawns: the plane fit runs on triggers alone
+        _, r2, vx, vy = self.plane_fit(T, x, y, t_us) if (trig or always_fit) else (0, 0.0, 0.0, 0.0)
+        return MceResult(c, int(theta.size), bool(trig), vx, vy, r2, int(n_active))
+
+    def plane_fit(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[int, float, float, float]:
+        """(active pixels, R^2, vx px/s, vy px/s) of the SAE plane fit at (x, y), the speed clamped to
+        ``max_speed``."""
+        cfg = self.cfg
         n_pts, r2, vx, vy = sae_plane_fit(T, int(x), int(y), int(t_us), int(cfg.sae_window_us), cfg.sae_patch)
         sp = float(np.hypot(vx, vy))
         if sp > cfg.max_speed:
             vx, vy = vx * cfg.max_speed / sp, vy * cfg.max_speed / sp
-        if not cfg.use_mce:
-            trig = n_pts >= cfg.lr_min_points and r2 > cfg.lr_r2_threshold
-            return MceResult(0.0, 0, bool(trig), float(vx), float(vy), float(r2), int(n_pts))
-        theta, alpha, n_active = self.keypoints(T, x, y, t_us)
-        c, _ = consistency(theta, alpha)
-        trig = c > cfg.tau_c and theta.size > cfg.n_min
-        return MceResult(c, int(theta.size), bool(trig), float(vx), float(vy), float(r2), int(n_active))
+        return int(n_pts), float(r2), float(vx), float(vy)

@@ -378,10 +378,12 @@ class Detector:
             idx = valid[g.blob_group == k]
             members_of.setdefault(lab, []).extend(int(i) for i in idx)
             self.uav_last[lab] = t_b
-            self.uav_score[lab] = float(min(1.0, g.omega[k]))
         for lab, idx in members_of.items():
             s.target[idx] = lab
             self.uav_of[idx] = lab
+            # the UAV's confidence: the verifier's best y_hat among its blobs (1 with --no-mt); omega, the
+            # stability weight, is a clustering quantity, not a probability
+            self.uav_score[lab] = float(min(1.0, self.y_hat[idx].max()))
         for lab in list(self.uav_last):  # termination: no blob group for uav_termination_us
             if t_b - self.uav_last[lab] > cfg.uav_termination_us:
                 phd.remove_label(lab)
