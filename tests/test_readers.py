@@ -98,7 +98,13 @@ def test_real_ncars_dat(real_data):
     np.testing.assert_array_equal(got.x, raw[:, 1] & 0x3FFF)
     np.testing.assert_array_equal(got.y, (raw[:, 1] >> 14) & 0x3FFF)
     assert int(got.x.max()) < rec.info.width and int(got.y.max()) < rec.info.height
+
+
+def test_real_ncars_dat_agrees_with_expelliarmus(real_data):
+    """Cross-check with an independent decoder (expelliarmus: the ``bench`` extra, skipped without it)."""
     expelliarmus = pytest.importorskip("expelliarmus")
+    path = real_data / "ncars_obj_004397_td.dat"
+    got, _ = read_all(path)
     ref = expelliarmus.Wizard(encoding="dat").read(str(path))
     np.testing.assert_array_equal(got.t, ref["t"])
     np.testing.assert_array_equal(got.x, ref["x"])
