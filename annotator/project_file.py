@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from dataset.atomic import write_bytes
 from dataset.errors import EsuavError
 from tracker.project import Project, TrackerSpec as ProjTracker, load_project, recording_fingerprint, save_project
 
@@ -107,19 +108,8 @@ def fingerprint(recording: str | os.PathLike, n_events: int | None) -> dict:
 
 
 def write_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Writes bytes to ``path`` through a temporary file in the same folder."""
-    import tempfile
-
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Writes bytes to ``path`` through a temporary file in the same folder (:func:`dataset.atomic.write_bytes`)."""
+    write_bytes(path, data)
 
 
 def recording_path(project_path: str | os.PathLike, loaded: dict) -> Path:

@@ -15,18 +15,19 @@ Layout::
 read two index entries plus at most two milliseconds of timestamps, whatever the file length.
 
 The writer streams chunks, compresses with gzip or lzf (readable by plain h5py), writes to a temporary name
-beside the target and renames it only when everything is written, so a failure never leaves a partial file.
+beside the target and renames it only when everything is written (:mod:`dataset.atomic`), so a failure never
+leaves a partial file or a temporary.
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 from typing import Iterator, Mapping
 
 import h5py
 import numpy as np
 
+from dataset.atomic import PendingFile
 from dataset.errors import EsuavError
 from dataset.events import Events, P_DTYPE, T_DTYPE, X_DTYPE, Y_DTYPE
 from dataset.recording import DEFAULT_CHUNK, RecordingInfo
@@ -83,17 +84,23 @@ class EventFileWriter:
         self._ms_next = 0  # next millisecond whose first-event index is still unknown
         self._tables: dict[str, dict[str, np.ndarray]] = {}
         self._table_attrs: dict[str, dict] = {}
-        self._tmp: str | None = None
+        self._pending: PendingFile | None = None
         self._h5: h5py.File | None = None
 
     # -- context management -------------------------------------------------------------------------
     def __enter__(self) -> "EventFileWriter":
-        directory = os.path.dirname(os.path.abspath(self.path))
-        if not os.path.isdir(directory):
-            raise EsuavError("output folder does not exist", path=directory)
-        fd, self._tmp = tempfile.mkstemp(prefix=".", suffix=".h5.part", dir=directory)
-        os.close(fd)
-        self._h5 = h5py.File(self._tmp, "w")
+        if self._pending is not None:
+            raise RuntimeError("EventFileWriter is already open")
+        self._pending = PendingFile(self.path)
+        try:
+            self._create()
+        except BaseException:
+            self._abort()
+            raise
+        return self
+
+    def _create(self) -> None:
+        self._h5 = h5py.File(self._pending.tmp, "w")
         opts = dict(chunks=(H5_CHUNK,), maxshape=(None,), compression=self.compression)
         if self.compression == "gzip":
             opts["compression_opts"] = 4
@@ -108,20 +115,35 @@ class EventFileWriter:
             lab = self._h5.create_group("labels")
             for name in self.label_names:
                 self._dsets[name] = lab.create_dataset(name, (0,), dtype=LABEL_DTYPES[name], **opts)
-        return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        if self._pending is None:
+            return
+        if exc_type is not None:
+            self._abort()
+            return
+        try:  # an error while finishing (or an interrupt) must not publish the file either
+            self._finish()
+            self._h5.close()
+            self._h5 = None
+            self._pending.commit()
+            self._pending = None
+        except BaseException:
+            self._abort()
+            raise
+
+    def _abort(self) -> None:
+        """Closes and deletes the temporary; the target is left as it was."""
+        h, self._h5 = self._h5, None
+        pending, self._pending = self._pending, None
         try:
-            if exc_type is None:
-                self._finish()
+            if h is not None:
+                h.close()
+        except Exception:
+            pass  # the file is being thrown away; the original exception is what matters
         finally:
-            if self._h5 is not None:
-                self._h5.close()
-                self._h5 = None
-            if exc_type is None:
-                os.replace(self._tmp, self.path)
-            elif self._tmp and os.path.exists(self._tmp):
-                os.unlink(self._tmp)
+            if pending is not None:
+                pending.discard()
 
     # -- writing --------------------------------------------------------------------------------------
     def append(self, events: Events, **labels: np.ndarray) -> None:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dataset.atomic import atomic_open
 from dataset.errors import EsuavError
 from tracker.state import BlobState, copy_state
 
@@ -49,13 +50,16 @@ def make_checkpoint(state: BlobState, *, direction: int, prm: np.ndarray, width:
 
 
 def save_checkpoint(path: str | os.PathLike, cp: Checkpoint) -> None:
-    """Writes ``cp`` to an ``.npz`` file atomically."""
+    """Writes ``cp`` to an ``.npz`` file atomically (nothing, not even a temporary, is left when it fails).
+
+    The archive is written through an open file, so numpy appends no ``.npz`` to any name: ``path`` is used as
+    given.
+    """
     path = os.fspath(path)
-    tmp = path + ".part.npz"
     arrays = {f"state_{k}": v for k, v in zip(BlobState._fields, cp.state)}
-    np.savez(tmp, **arrays, direction=cp.direction, prm=cp.prm, width=cp.width, height=cp.height,
-             n_samples=cp.n_samples, t_us=np.int64(cp.t_us if cp.t_us is not None else np.iinfo(np.int64).min))
-    os.replace(tmp, path)
+    with atomic_open(path, "wb") as f:
+        np.savez(f, **arrays, direction=cp.direction, prm=cp.prm, width=cp.width, height=cp.height,
+                 n_samples=cp.n_samples, t_us=np.int64(cp.t_us if cp.t_us is not None else np.iinfo(np.int64).min))
 
 
 def load_checkpoint(path: str | os.PathLike) -> Checkpoint:

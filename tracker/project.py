@@ -25,9 +25,9 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
+from dataset.atomic import write_text
 from dataset.errors import EsuavError
 from tracker.params import BlobParams
 
@@ -192,17 +192,7 @@ def load_project(path: str | os.PathLike) -> Project:
 def save_project(path: str | os.PathLike, proj: Project) -> None:
     """Writes the project atomically (temporary file beside it, then rename)."""
     path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".", suffix=".json.part", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(proj.to_json(), f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text(path, json.dumps(proj.to_json(), indent=2) + "\n")
     proj.path = path
 
 

@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from dataset.build.atomic import write_json, write_text
+from dataset.atomic import write_json, write_text
 from dataset.build.card import dataset_card
 from dataset.build.manifest import build_manifest
 from dataset.build.plots import write_plots

@@ -22,6 +22,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dataset.atomic import is_temporary
 from dataset.errors import EsuavError
 
 LABELS_NAME = "labels.h5"
@@ -73,7 +74,7 @@ def find_sequences(root: str | os.PathLike) -> list[Sequence]:
         labels = sub / LABELS_NAME
         recs = tuple(sorted(p for p in sub.iterdir()
                             if p.is_file() and p.name.split(".", 1)[0] == RECORDING_STEM and "." in p.name
-                            and not p.name.endswith(".part")))
+                            and not is_temporary(p.name)))
         if not labels.is_file() and not recs:
             continue
         meta, err = {}, None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset.build.atomic import atomic_path
+from dataset.atomic import atomic_path
 
 PLOT_NAMES = ("target_sizes.png", "events_per_sequence.png", "uavs_and_motion.png", "statistics.png")
 
@@ -23,7 +23,7 @@ def _figure(w: float, h: float, ncols: int = 1, nrows: int = 1):
 
 
 def _save(fig, path: Path) -> None:
-    with atomic_path(path, suffix=".png") as tmp:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", metadata={"Software": None})
 
 

@@ -9,11 +9,11 @@ size 8, then 8-byte records. Events must be in non-decreasing t (us), t < 2**34 
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numba as nb
 import numpy as np
 
+from dataset.atomic import atomic_open
 from dataset.errors import EsuavError
 from dataset.events import Events
 
@@ -100,14 +100,7 @@ def dat_header(width: int | None = None, height: int | None = None) -> bytes:
 
 def write_words(path: str | os.PathLike, header: bytes, words: np.ndarray) -> None:
     """Writes ``header`` then little-endian ``words`` atomically (small files, tests and benchmarks)."""
-    path = os.fspath(path)
-    fd, tmp = tempfile.mkstemp(prefix=".", suffix=".part", dir=os.path.dirname(os.path.abspath(path)))
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(header)
-            f.write(words.astype(words.dtype.newbyteorder("<"), copy=False).tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    data = words.astype(words.dtype.newbyteorder("<"), copy=False).tobytes()
+    with atomic_open(path, "wb") as f:
+        f.write(header)
+        f.write(data)

@@ -20,12 +20,12 @@ counts a wrap on a backward TIME_HIGH reconstructs the full 64-bit t. Events mus
 from __future__ import annotations
 
 import os
-import tempfile
-from typing import Iterable
+from typing import BinaryIO, Iterable
 
 import numba as nb
 import numpy as np
 
+from dataset.atomic import atomic_open
 from dataset.errors import EsuavError
 from dataset.events import Events
 
@@ -165,6 +165,13 @@ def evt3_header(width: int, height: int) -> bytes:
             f"% geometry {int(width)}x{int(height)}\n% end\n").encode("ascii")
 
 
+def _check_geometry(width: int, height: int, path: str | os.PathLike | None) -> tuple[int, int]:
+    width, height = int(width), int(height)
+    if not (0 < width <= EVT3_MAX_COORD + 1 and 0 < height <= EVT3_MAX_COORD + 1):
+        raise EsuavError(f"EVT 3.0 cannot hold a {width}x{height} sensor (max 2048x2048)", path=path)
+    return width, height
+
+
 def write_evt3(path: str | os.PathLike, chunks_or_events: Events | Iterable[Events], *,
                width: int, height: int) -> int:
     """Streams time-sorted events (one chunk or an iterable of chunks) to a RAW EVT 3.0 file, atomically.
@@ -178,27 +185,26 @@ def write_evt3(path: str | os.PathLike, chunks_or_events: Events | Iterable[Even
         the number of events written.
     """
     path = os.fspath(path)
-    width, height = int(width), int(height)
-    if not (0 < width <= EVT3_MAX_COORD + 1 and 0 < height <= EVT3_MAX_COORD + 1):
-        raise EsuavError(f"EVT 3.0 cannot hold a {width}x{height} sensor (max 2048x2048)", path=path)
+    _check_geometry(width, height, path)
     chunks = [chunks_or_events] if isinstance(chunks_or_events, Events) else chunks_or_events
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise EsuavError("output folder does not exist", path=directory)
-    fd, tmp = tempfile.mkstemp(prefix=".", suffix=".raw.part", dir=directory)
+    with atomic_open(path, "wb") as f:
+        return encode_evt3_to(f, chunks, width=width, height=height, path=path)
+
+
+def encode_evt3_to(f: BinaryIO, chunks: Iterable[Events], *, width: int, height: int,
+                   path: str | os.PathLike | None = None) -> int:
+    """Writes the EVT 3.0 header and the encoded chunks to the open binary file ``f``; returns the event count.
+
+    For writers that manage the output file themselves (:func:`write_evt3` makes it atomic); ``path`` only
+    names the file in error messages. Geometry and order rules as :func:`write_evt3`.
+    """
+    width, height = _check_geometry(width, height, path)
     state = new_encoder_state()
     n = 0
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(evt3_header(width, height))
-            for c in chunks:
-                if c.size and (int(np.max(c.x)) >= width or int(np.max(c.y)) >= height):
-                    raise EsuavError(f"event coordinates outside the {width}x{height} sensor", path=path)
-                f.write(encode_chunk(c, state).astype("<u2", copy=False).tobytes())
-                n += c.size
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    f.write(evt3_header(width, height))
+    for c in chunks:
+        if c.size and (int(np.max(c.x)) >= width or int(np.max(c.y)) >= height):
+            raise EsuavError(f"event coordinates outside the {width}x{height} sensor", path=path)
+        f.write(encode_chunk(c, state).astype("<u2", copy=False).tobytes())
+        n += c.size
     return n

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pathlib
-import tempfile
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
 import numpy as np
 
+from dataset.atomic import atomic_path
 from dataset.errors import EsuavError
 from dataset.events import Events
 from dataset.synth.scene import DRONE_COLUMNS, PART_COLUMNS, SYNTH_VERSION, Chunk, SceneConfig, Simulator, tag_labels
@@ -131,36 +132,32 @@ def write_scene(out_h5: str | os.PathLike, *, raw_out: str | os.PathLike | None 
     t_start = time.perf_counter()
     tables: list[Chunk] = []
     n_lab = 0
-    raw_tmp = None
-    try:
-        with EventFileWriter(out_h5, width=cfg.width, height=cfg.height, compression=compression,
-                             labels=("label", "target"), attrs=attrs) as w:
+    if raw_out is not None:
+        _check_raw(raw_out, cfg.width, cfg.height)
+    # the RAW temporary is renamed only after the event file is complete, so both appear or neither does
+    with (atomic_path(raw_out) if raw_out is not None else contextlib.nullcontext()) as raw_tmp, \
+            EventFileWriter(out_h5, width=cfg.width, height=cfg.height, compression=compression,
+                            labels=("label", "target"), attrs=attrs) as w:
 
-            def stream() -> Iterator[Events]:
-                nonlocal n_lab
-                for c in sim.chunks():
-                    label, target, _ = tag_labels(c.tag)
-                    w.append(c.events, label=label, target=target)
-                    n_lab += int(np.count_nonzero(label))
-                    tables.append(Chunk(Events.empty(), np.zeros(0, np.int32), c.drones, c.parts))
-                    if on_chunk is not None:
-                        on_chunk(int(c.events.t[-1]) if c.events.size else 0, sim.duration_us)
-                    yield c.events
+        def stream() -> Iterator[Events]:
+            nonlocal n_lab
+            for c in sim.chunks():
+                label, target, _ = tag_labels(c.tag)
+                w.append(c.events, label=label, target=target)
+                n_lab += int(np.count_nonzero(label))
+                tables.append(Chunk(Events.empty(), np.zeros(0, np.int32), c.drones, c.parts))
+                if on_chunk is not None:
+                    on_chunk(int(c.events.t[-1]) if c.events.size else 0, sim.duration_us)
+                yield c.events
 
-            if raw_out is None:
-                for _ in stream():
-                    pass
-            else:
-                raw_tmp = _write_raw(raw_out, stream(), cfg.width, cfg.height)
-            tb = _tables(tables)
-            for name, cols in tb.items():
-                w.add_table(name, cols, doc=TABLE_DOC[name], units="t_us: us; positions, boxes and radii: px")
-        if raw_tmp is not None:
-            os.replace(raw_tmp, os.fspath(raw_out))
-            raw_tmp = None
-    finally:
-        if raw_tmp is not None and os.path.exists(raw_tmp):
-            os.unlink(raw_tmp)
+        if raw_out is None:
+            for _ in stream():
+                pass
+        else:
+            _write_raw(raw_tmp, stream(), cfg.width, cfg.height, os.fspath(raw_out))
+        tb = _tables(tables)
+        for name, cols in tb.items():
+            w.add_table(name, cols, doc=TABLE_DOC[name], units="t_us: us; positions, boxes and radii: px")
     n = w.n
     dur = sim.duration_us / 1e6
     return {
@@ -176,27 +173,26 @@ def write_scene(out_h5: str | os.PathLike, *, raw_out: str | os.PathLike | None 
     }
 
 
-def _write_raw(raw_out, chunks: Iterator[Events], width: int, height: int) -> str:
-    """Streams the chunks into a temporary RAW EVT 3.0 file beside ``raw_out``; returns its name."""
+def _check_raw(raw_out, width: int, height: int) -> None:
+    """Rejects a RAW output before anything is simulated or written."""
+    raw_out = os.fspath(raw_out)
     try:
-        from dataset.raw.evt3_encode import write_evt3
+        import dataset.raw.evt3_encode  # noqa: F401
     except ImportError:
         raise EsuavError("RAW EVT 3.0 output needs dataset.raw.evt3_encode, which is not installed") from None
-    raw_out = os.fspath(raw_out)
     if width > 2048 or height > 2048:
         raise EsuavError(f"RAW EVT 3.0 cannot hold a {width}x{height} sensor (at most 2048x2048)", path=raw_out)
     folder = os.path.dirname(os.path.abspath(raw_out))
     if not os.path.isdir(folder):
         raise EsuavError("output folder does not exist", path=folder)
-    fd, tmp = tempfile.mkstemp(prefix=".", suffix=".raw.part", dir=folder)
-    os.close(fd)
-    try:
-        write_evt3(tmp, chunks, width=width, height=height)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return tmp
+
+
+def _write_raw(tmp: str, chunks: Iterator[Events], width: int, height: int, raw_out) -> None:
+    """Streams the chunks as RAW EVT 3.0 into ``tmp`` (the temporary that :func:`write_scene` renames)."""
+    from dataset.raw.evt3_encode import encode_evt3_to
+
+    with open(tmp, "wb") as f:
+        encode_evt3_to(f, chunks, width=width, height=height, path=raw_out)
 
 
 def cache_dir() -> pathlib.Path:

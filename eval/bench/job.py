@@ -24,7 +24,7 @@ import json
 import os
 import time
 
-from dataset.build.atomic import write_json
+from dataset.atomic import write_json
 from dataset.errors import EsuavError
 
 RESULT_FORMAT = "esuav-bench-result"

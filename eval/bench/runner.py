@@ -24,7 +24,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dataset.build.atomic import write_json, write_text
+from dataset.atomic import remove_temporaries, write_json, write_text
 from dataset.build.layout import find_sequences
 from dataset.errors import EsuavError
 from eval.bench import tables as T
@@ -95,14 +95,8 @@ def make_jobs(dataset_dir: str | os.PathLike, out_dir: str | os.PathLike, specs:
 
 
 def _clean_partials(out: Path) -> None:
-    """Removes temporary files a killed run left behind (``.<name>.part``)."""
-    runs = out / "runs"
-    if runs.is_dir():
-        for p in runs.rglob(".*.part"):
-            try:
-                p.unlink()
-            except OSError:
-                pass
+    """Removes temporary files a killed run left behind (``.<name>.<pid>-<random>.part``, see dataset.atomic)."""
+    remove_temporaries(out / "runs")
 
 
 def run_bench(dataset_dir: str | os.PathLike, out_dir: str | os.PathLike, *,

@@ -13,7 +13,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
-from dataset.build.atomic import json_clean
+from dataset.atomic import json_clean
 
 PCT, FA, NUM, INT, TEXT, CHECK, RATE = "pct", "fa", "num", "int", "text", "check", "rate"
 
