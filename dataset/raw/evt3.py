@@ -102,18 +102,15 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
                     is_clamped = True
                 else:
                     tmax = te
-                m = mask
-                k = np.int64(0)
+                # branch-free compaction: every one of the ``step`` slots is written, the cursor advances by the
+                # mask bit (there are always >= 12 free slots), so no mispredicted branch per bit
                 n_before = n
-                while m != 0:
-                    if m & 1:
-                        x[n] = xb + k
-                        y[n] = cy
-                        t[n] = te
-                        p[n] = pol
-                        n += 1
-                    m >>= 1
-                    k += 1
+                for k in range(step):
+                    x[n] = xb + k
+                    y[n] = cy
+                    t[n] = te
+                    p[n] = pol
+                    n += (mask >> k) & 1
                 if is_clamped:
                     n_clamped += n - n_before
             elif have == 0:
