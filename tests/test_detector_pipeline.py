@@ -103,3 +103,38 @@ def test_cli_writes_labels_tracks_and_boxes_and_rejects_bad_input(tmp_path, clea
     assert main(["detect", str(bad), "--out", str(out2)]) == 2
     assert not out2.exists() and not list(tmp_path.glob(".*part"))
     assert "bad.h5" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def synth_runs(tmp_path_factory):
+    """One synthetic scene (seed 201: used neither for training, 0-2, nor for tuning, 10-13; 6 s, the default
+    1280x720 and event rate) through the full model, --no-mcc and --tiny, each evaluated like
+    ``esuav eval GT PRED --field label``. The full model's MOTA edge over --no-mcc is small per scene and grows
+    with the scene's length (each re-spawned blob is a new object without MCC): on this seed it is a tie at 4 s
+    (docs/detector.md, Results)."""
+    from dataset.synth import write_scene
+    from eval import evaluate
+    from tracker.detector.cli import run_detect
+
+    d = tmp_path_factory.mktemp("synth_ablation")
+    scene = d / "scene.h5"
+    write_scene(scene, seed=201, duration_s=6.0, drones=3)
+    out = {}
+    for name, cfg in (("full", DetectorConfig()), ("no-mcc", DetectorConfig(use_mcc=False)),
+                      ("tiny", DetectorConfig(tiny=True))):
+        pred = d / f"{name}.h5"
+        run_detect(scene, pred, cfg)
+        m = evaluate([(scene, pred)], field="label").metrics
+        with EventFile(pred) as ef:
+            ids = np.unique(ef.tables["uav_tracks"]["target"]).size
+        out[name] = (m, ids)
+    return out
+
+
+def test_full_model_beats_no_mcc_and_tiny_detects_drones(synth_runs):
+    (full, ids_full), (nomcc, ids_nomcc), (tiny, _) = synth_runs["full"], synth_runs["no-mcc"], synth_runs["tiny"]
+    assert full["pd"] > 0.3
+    assert full["mota"] >= nomcc["mota"]
+    # MCC keeps a UAV's identity across re-spawned blobs; one blob, one object does not
+    assert ids_full < ids_nomcc
+    assert tiny["pd"] > 0.3  # intermittent MCE still finds the drones (later than the full model)

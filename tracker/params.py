@@ -44,7 +44,8 @@ I_BG_DENSITY = 36
 I_BG_TAU_US = 37
 I_RATE_TAU_US = 38
 I_RATE_INIT = 39
-N_PARAMS = 40
+I_MIN_UPDATE_US = 40
+N_PARAMS = 41
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -84,6 +85,10 @@ class BlobParams:
     Lifecycle:
         inactive_us: a blob with no update for longer than this is lost, us.
         border_px: a blob whose centre leaves ``[border, W-1-border] x [border, H-1-border]`` is lost, px.
+
+    Throttle (the detector's, 0 elsewhere):
+        min_update_us: once a blob has 8 events it takes an EKF update at most once per this much event time;
+            an event that gates to it in between is still assigned to it (labels, the detector's patch ring), us.
     """
 
     lambda_init: float = 4.0
@@ -117,6 +122,7 @@ class BlobParams:
     bg_tau_us: int = 100_000
     rate_tau_us: int = 20_000
     rate_init: float = 2000.0
+    min_update_us: int = 0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -159,6 +165,7 @@ class BlobParams:
         a[I_BG_TAU_US] = max(1, self.bg_tau_us)
         a[I_RATE_TAU_US] = max(1, self.rate_tau_us)
         a[I_RATE_INIT] = self.rate_init
+        a[I_MIN_UPDATE_US] = self.min_update_us
         return a
 
     def to_dict(self) -> dict:

@@ -26,7 +26,7 @@ from numba import njit
 
 from tracker.associate import associate_a, gather_a, grid_place_a
 from tracker.lifecycle import check_blob_a
-from tracker.params import I_BG_TAU_US, I_HEIGHT, I_WIDTH
+from tracker.params import I_BG_TAU_US, I_HEIGHT, I_MIN_UPDATE_US, I_WIDTH
 from tracker.predict import predict_a
 from tracker.state import AMBIGUOUS, CANDIDATE, NO_TICK, TICK_US, UNASSOCIATED, VALID
 from tracker.support import support_target_a
@@ -128,7 +128,12 @@ def take_samples(s, tau, prm, smp, direction):
 @njit(cache=True, nogil=True, inline="always")
 def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
             ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist):
-    """:func:`process_event` on the unpacked state arrays (inlined into :func:`process_chunk`)."""
+    """:func:`process_event` on the unpacked state arrays (inlined into :func:`process_chunk`; at most 30
+    arguments: CPython compiles a longer call as ``f(*args)``, which Numba cannot inline).
+
+    With ``prm[I_MIN_UPDATE_US]`` > 0 (the detector's throttle) a blob that has 8 events takes an EKF update at
+    most once per that much event time; an event that gates to it in between is still assigned to it.
+    """
     n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
                  slots, dist)
     if n == 0:
@@ -137,11 +142,14 @@ def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_e
     tgt = support_target_a(status, target, prm, slots, dist, n)
     res, k = associate_a(status, prm, slots, dist, n)
     if res >= 0:
-        predict_a(X, Pc, t_pred, n_events, res, t, prm)
-        update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t, prm,
-                 work)
-        if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t, prm):
-            grid_place_a(X, grid, cell, nxt, prv, head, res)
+        mu = prm[I_MIN_UPDATE_US]
+        if mu <= 0.0 or t - t_update[res] >= mu or n_events[res] < 8:
+            predict_a(X, Pc, t_pred, n_events, res, t, prm)
+            update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t,
+                     prm, work)
+            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t,
+                            prm):
+                grid_place_a(X, grid, cell, nxt, prv, head, res)
     elif res == AMBIGUOUS:
         for j in range(k):
             i = slots[j]

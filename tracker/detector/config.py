@@ -2,7 +2,8 @@
 
 Each field's comment gives its unit and where the default comes from: ``[paper]`` the seed paper (ASUMOT),
 ``[AEMOT]`` the AEMOT public code (reference/aeb_aemot.md §2), ``[Vo&Ma]`` the GM-PHD paper, ``[ours]`` a value
-chosen here (the paper leaves it open) and tuned on synthetic scenes with seeds 0-9 only.
+chosen here (the paper leaves it open) and tuned on synthetic scenes with seeds 0-9 and 10-13 only
+(docs/detector.md, Results; seeds 101-108 and 201 are kept for evaluation).
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class DetectorConfig:
     max_speed: float = 3000.0      # px/s, clamp of a speed estimated from the SAE plane fit        [ours]
 
     # -- ASUMOT-Tiny ---------------------------------------------------------------------------------------
-    tiny_mce_every: int = 4        # steps; Tiny runs MCE on one step in this many                    [ours]
+    tiny_mce_every: int = 3        # steps; Tiny runs MCE on one step in this many    [ours, tuned on seeds 10-13]
     tiny_max_per_step: int = 16    # 1, MCE evaluations per MCE step in Tiny                         [ours]
 
     # -- verifier (MT) -------------------------------------------------------------------------------------
@@ -94,7 +95,7 @@ class DetectorConfig:
     birth_vel_std: float = 300.0   # px/s                                                              [ours]
     accel_std: float = 300.0       # px/s^2, white-acceleration noise of the constant-velocity model [ours]
     meas_pos_std: float = 4.0      # px, position noise of an aggregated measurement                  [ours]
-    meas_vel_std: float = 80.0     # px/s, velocity noise of an aggregated measurement                [ours]
+    meas_vel_std: float = 250.0    # px/s, velocity noise of an aggregated measurement [ours, tuned on seeds 10-13]
     prune_threshold: float = 1e-5  # 1                                                                 [Vo&Ma T]
     merge_threshold: float = 4.0   # 1, squared Mahalanobis distance                                  [Vo&Ma U]
     max_components: int = 100      # 1                                                                 [Vo&Ma J_max]

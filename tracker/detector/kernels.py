@@ -2,9 +2,11 @@
 
 Per event (``detect_events``), in time order:
 
-1. :func:`detector_event` (the core's step: association valid-then-candidates over the spatial grid,
+1. the core's step, :func:`tracker.propagate.event_a` (association valid-then-candidates over the spatial grid,
    EKF predict + update of a uniquely associated blob, predict-only for an ambiguous event, and the support
-   test that gives the event's UAV identity from the VALID blobs whose ``target`` the MCC set);
+   test that gives the event's UAV identity from the VALID blobs whose ``target`` the MCC set), with the
+   detector's throttle (``prm[I_MIN_UPDATE_US]``): a blob takes an EKF update at most once per ``min_update_us`` of event time (events in
+   between are still assigned to it: patch ring, labels);
 2. an unassociated event goes into the SAE and the MCE throttling grid (:func:`tracker.detector.sae.sae_add`);
 3. an event that updated a blob goes into that blob's patch ring (x, y, t, polarity) for the verifier;
 4. outputs: label (1 inside the support of a blob of a UAV track), target (the UAV id), score (the UAV's score).
@@ -17,58 +19,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tracker.associate import associate_a, gather_a, grid_place_a
-from tracker.lifecycle import check_blob, check_blob_a
-from tracker.predict import predict_a
-from tracker.state import AMBIGUOUS, CANDIDATE, UNASSOCIATED, VALID
-from tracker.support import support_target_a
-from tracker.update import update_a
-
-
-@njit(cache=True, nogil=True)
-def detector_event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
-                     ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots,
-                     dist, min_update_us):
-    """:func:`detector_event` on the unpacked state arrays (inlined into :func:`detect_events`)."""
-    n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
-                 slots, dist)
-    if n == 0:
-        return UNASSOCIATED, 0
-    tgt = support_target_a(status, target, prm, slots, dist, n)
-    res, k = associate_a(status, prm, slots, dist, n)
-    if res >= 0:
-        if t - t_update[res] >= min_update_us or n_events[res] < 8:
-            predict_a(X, Pc, t_pred, n_events, res, t, prm)
-            update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t,
-                     prm, work)
-            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t,
-                            prm):
-                grid_place_a(X, grid, cell, nxt, prv, head, res)
-    elif res == AMBIGUOUS:
-        for j in range(k):
-            i = slots[j]
-            predict_a(X, Pc, t_pred, n_events, i, t, prm)
-            n_ambiguous[i] += 1
-            grid_place_a(X, grid, cell, nxt, prv, head, i)
-    return res, tgt
-
-
-@njit(cache=True, nogil=True)
-def detector_event(s, prm, ex, ey, sg, t, work, slots, dist, min_update_us):
-    """The core's per-event step (:func:`tracker.propagate.process_event`: gather, support target, AEMOT
-    association, EKF predict + update or predict-only) with one addition: a blob takes an EKF update at most once
-    per ``min_update_us`` of event time; an event that gates to it in between is still assigned to it (it
-    feeds the blob's patch and gets its label) but does not update the filter. 0 = every event updates."""
-    return detector_event_a(s.x, s.P, s.status, s.reason, s.target, s.t_start, s.t_pred, s.t_update, s.t_end,
-                            s.n_events, s.n_ambiguous, s.ring_w, s.ring_b, s.rate, s.ring_head, s.ring_n, s.cell,
-                            s.nxt, s.prv, s.head, s.grid, s.bg, prm, ex, ey, sg, t, work, slots, dist, min_update_us)
+from tracker.lifecycle import check_blob
+from tracker.propagate import event_a
+from tracker.state import CANDIDATE, UNASSOCIATED, VALID
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
                   T, cell_n, cell_x, cell_y, cell_t, cell,
                   ring_x, ring_y, ring_t, ring_s, ring_head, ring_n,
-                  uav_ids, uav_scores, out_label, out_target, out_score, min_update_us):
+                  uav_ids, uav_scores, out_label, out_target, out_score):
     """Runs events ``i0..i1-1`` of a chunk (forward time) through the core and the detector's per-event state.
 
     The state's arrays are unpacked once and the per-event kernels inlined (as in
@@ -117,9 +77,9 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
             sg = 1.0 if ps[k] > 0 else -1.0
             ex = np.float64(xs[k])
             ey = np.float64(ys[k])
-            res, tgt = detector_event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+            res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
                                         n_ambiguous, c_ring_w, c_ring_b, rate, c_ring_head, c_ring_n, gcell, nxt,
-                                        prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist, min_update_us)
+                                        prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist)
         else:
             res = UNASSOCIATED
             tgt = 0

@@ -16,8 +16,9 @@ blob whose affinity to it exceeds tau_a joins. Each group m gives::
     z_m     = sum_i eta_i z_i / (sum_i eta_i + eps)
     omega_m = sum_i eta_i / (|I_m| + eps)
 
-and only groups with omega_m > tau_omega become measurements. ``use_mcc=False`` (the ablation): every blob
-is its own group.
+and only groups with omega_m > tau_omega become measurements. ``use_mcc=False``: every blob is its own group
+(each continuing the track it alone claims). The detector's ``--no-mcc`` ablation does not call this at all:
+there every VALID blob is its own UAV with the blob's identity (``Detector._blob_objects``).
 """
 
 from __future__ import annotations

@@ -10,8 +10,9 @@ Every ``step_us`` (5 ms) of event time, the control layer (Python, batched):
    ``candidate_timeout_us``, blobs larger than ``max_lambda``;
 2. MCE on the throttling grid (at most one evaluation per ``mce_cell`` cell with >= ``mce_min_events``
    unassociated events in the step and no evaluation in the last ``mce_cooldown_us``, at its latest event,
-   far from existing blobs); a trigger spawns a CANDIDATE
-   (zero velocity; ``--tiny`` runs MCE on one step in ``tiny_mce_every``);
+   far from existing blobs; least recently evaluated cells first, at most ``mce_max_per_step`` evaluations);
+   a trigger spawns a CANDIDATE (zero velocity; ``--tiny`` runs MCE on one step in ``tiny_mce_every``, at most
+   ``tiny_max_per_step`` evaluations);
 3. verification (MT): blobs with ``verify_min_events`` new events get their 128x128 patch scored; a candidate
    whose last ``verify_buffer`` confidences all exceed ``tau_y`` becomes VALID and its velocity is set to
    s (cos phi_hat, sin phi_hat), s = max(|v_EKF|, plane-fit speed at its spawn); a blob whose buffer is all below
@@ -20,7 +21,8 @@ Every ``step_us`` (5 ms) of event time, the control layer (Python, batched):
 4. MCC of the VALID blobs against the predicted UAV tracks, then the weighted GM-PHD (predict, measurement-
    driven births for new groups, update with omega, prune/merge, extract); the blobs of a group take its UAV
    identity (the core's ``target``, which labels the events in their supports from then on); a UAV with no
-   associated group for ``uav_termination_us`` ends.
+   associated group for ``uav_termination_us`` ends. ``use_mcc=False`` (the ablation, one blob, one object):
+   no MCC, no GM-PHD; every VALID blob is a UAV with its own identity.
 
 Every ``frame_us`` (33.33 ms): one row per live UAV in ``uav_tracks`` (t_us, target, cx, cy, x0, y0, x1, y1,
 score) with the box the union of its blobs' 2-sigma ellipses.
@@ -28,7 +30,7 @@ score) with the box the union of its blobs' 2-sigma ellipses.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,6 +67,8 @@ class DetectorStats:
     promoted: int = 0
     rejected: int = 0
     patches: int = 0
+    unstable_groups: int = 0      # MCC groups with omega <= tau_omega (not UAV measurements), summed over steps
+    unconfirmed_groups: int = 0   # stable groups whose label the GM-PHD did not extract, summed over steps
     uav_tracks: set = field(default_factory=set)
 
 
@@ -82,12 +86,13 @@ class Detector:
                  blob_params: BlobParams | None = None, verifier: Verifier | str | None = None) -> None:
         self.cfg = cfg = config or DetectorConfig()
         self.width, self.height = int(width), int(height)
-        self.trk = BlobTracker(width=width, height=height, params=blob_params or detector_blob_params(),
-                               capacity=cfg.max_blobs)
+        params = replace(blob_params or detector_blob_params(), min_update_us=int(cfg.min_update_us))
+        self.trk = BlobTracker(width=width, height=height, params=params, capacity=cfg.max_blobs)
         C = self.trk.capacity
         R = int(cfg.ring_len)
         self.sae = new_sae(width, height, cell=cfg.mce_cell)
         self._cell_quiet_until = np.zeros_like(self.sae[1], dtype=np.int64)  # per cell: no MCE before, us
+        self._cell_last_eval = np.full_like(self.sae[1], -(2 ** 62), dtype=np.int64)  # per cell: last MCE, us
         self.mce = MotionConsistencyEstimator(cfg)
         self.verifier = None
         if cfg.use_mt:
@@ -155,7 +160,7 @@ class Detector:
             if i1 > i0:
                 detect_events(s, prm, x, y, t, p, i0, i1, work, slots, dist, *self.sae, cfg.mce_cell,
                               self.ring_x, self.ring_y, self.ring_t, self.ring_s, self.ring_head, self.ring_n,
-                              self._uav_ids, self._uav_scores, label, target, score, cfg.min_update_us)
+                              self._uav_ids, self._uav_scores, label, target, score)
             if i1 >= n:
                 break
             self._control(self._next_step)
@@ -225,17 +230,26 @@ class Detector:
         cap = cfg.tiny_max_per_step if cfg.tiny else cfg.mce_max_per_step
         gy, gx = np.nonzero((cell_n >= cfg.mce_min_events) & (self._cell_quiet_until <= t_b))
         if gy.size:
-            order = np.argsort(-cell_n[gy, gx], kind="stable")[:cap]
+            # least recently evaluated cells first, then the busiest: with a budget smaller than the number of
+            # busy cells (Tiny, dense clutter) the evaluations rotate over all of them instead of returning to
+            # the same busiest (clutter) cells at every MCE step
+            # (the budget counts evaluations: a cell skipped for being next to a blob costs nothing)
+            order = np.lexsort((-cell_n[gy, gx], self._cell_last_eval[gy, gx]))
             s = self.trk.state
             act = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
             bx, by = s.x[act, 0].copy(), s.x[act, 1].copy()
+            n_eval = 0
             for j in order:
+                if n_eval >= cap:
+                    break
                 ex, ey, et = int(cell_x[gy[j], gx[j]]), int(cell_y[gy[j], gx[j]]), int(cell_t[gy[j], gx[j]])
                 if bx.size and np.min((bx - ex) ** 2 + (by - ey) ** 2) < cfg.mce_spawn_clearance ** 2:
                     continue
+                n_eval += 1
                 r = self.mce.evaluate(T, ex, ey, et)
                 self.stats.mce_calls += 1
                 self._cell_quiet_until[gy[j], gx[j]] = t_b + cfg.mce_cooldown_us
+                self._cell_last_eval[gy[j], gx[j]] = t_b
                 if not r.trigger:
                     continue
                 i = self._new_candidate(ex, ey, et, r)
@@ -332,8 +346,27 @@ class Detector:
                 self.y_hat[i] = 1.0
                 self.stats.promoted += 1
 
+    def _blob_objects(self) -> None:
+        """``use_mcc=False`` (the paper's ablation, AEMOT's one blob, one object): every VALID blob is a UAV
+        of its own, whose identity is the blob's (a blob that is lost and re-spawned is a new UAV); no MCC, no
+        GM-PHD. Score: the blob's y_hat (1 with --no-mt)."""
+        s = self.trk.state
+        valid = np.flatnonzero(s.status == VALID)
+        lab = s.blob_id[valid].astype(np.int64)
+        s.target[valid] = lab
+        self.uav_of[valid] = lab
+        self.uav_blobs = {int(l): np.array([i], np.int64) for l, i in zip(lab, valid)}
+        self.uav_score = {int(l): float(min(1.0, self.y_hat[i])) for l, i in zip(lab, valid)}
+        ids = sorted(self.uav_blobs)
+        self._uav_ids = np.asarray(ids, np.int32)
+        self._uav_scores = np.asarray([self.uav_score[l] for l in ids], np.float32)
+        self.stats.uav_tracks.update(ids)
+
     def _uav_step(self, t_b: int) -> None:
         cfg = self.cfg
+        if not cfg.use_mcc:
+            self._blob_objects()
+            return
         s = self.trk.state
         phd = self.phd
         dt_s = max(1e-6, (t_b - self._phd_t) * 1e-6)
@@ -350,6 +383,7 @@ class Detector:
         dt_trk = np.array([(t_b - self.uav_last.get(int(l), t_b)) * 1e-6 for l in labels])
         g = cluster(p, v, eta, means[:, :2], means[:, 2:], dt_trk, cfg)
         stable = np.flatnonzero(g.stable)
+        self.stats.unstable_groups += int(g.z.shape[0] - stable.size)
         owner = np.full(g.z.shape[0], -1, np.int64)
         if stable.size:
             new = [k for k in stable if g.group_track[k] < 0]
@@ -374,6 +408,7 @@ class Detector:
             if lab not in live:
                 lab = int(owner[k])
             if lab not in live:
+                self.stats.unconfirmed_groups += 1
                 continue
             idx = valid[g.blob_group == k]
             members_of.setdefault(lab, []).extend(int(i) for i in idx)

@@ -35,6 +35,7 @@ from numba import njit
 from torch import nn
 from torch.nn import functional as F
 
+from dataset.atomic import atomic_path
 from dataset.errors import EsuavError
 
 PATCH = 128
@@ -155,12 +156,11 @@ class Verifier:
 
 
 def save_weights(net: VerifierNet, path: str | os.PathLike, **meta) -> None:
-    """Writes ``{"state_dict", "width", "meta"}`` atomically (temp name, then rename)."""
-    path = Path(path)
-    tmp = path.with_name("." + path.name + ".part")
-    torch.save({"state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-                "width": net.width, "meta": dict(meta)}, tmp)
-    os.replace(tmp, path)
+    """Writes ``{"state_dict", "width", "meta"}`` atomically (:func:`dataset.atomic.atomic_path`: a temporary
+    beside ``path``, renamed when complete; nothing is left behind on failure)."""
+    with atomic_path(path) as tmp:
+        torch.save({"state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+                    "width": net.width, "meta": dict(meta)}, tmp)
 
 
 def load_weights(path: str | os.PathLike) -> tuple[VerifierNet, dict]:
