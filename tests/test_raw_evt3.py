@@ -150,3 +150,35 @@ def test_real_driving_clip(real_data):
     words = np.frombuffer(path.read_bytes()[rec.header.size:], "<u2")
     assert_same(reference_decode(words), ev)
     assert rec.stats["time_backsteps"] == 9 and rec.stats["events_clamped"] == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_kernel_equals_the_reference_on_random_word_streams(seed):
+    """Arbitrary word sequences (not only what our encoder writes): events before the first TIME_HIGH, ADDR_X and
+    ADDR_Y in any order, vectors without a base, TIME_HIGH jumping back, unknown word types; decoded in pieces
+    of random size, without clamping, the kernel gives exactly the plain-Python decoder's events."""
+    from dataset.raw import evt3
+
+    rng = np.random.default_rng(seed)
+    n = 20_000
+    typ = rng.choice([0x0, 0x2, 0x3, 0x4, 0x5, 0x6, 0x8, 0xA, 0xE, 0xF], n,
+                     p=[0.2, 0.45, 0.05, 0.05, 0.05, 0.08, 0.04, 0.02, 0.03, 0.03])
+    words = ((typ << 12) | rng.integers(0, 1 << 12, n)).astype(np.uint16)
+    words[:50] &= 0x2FFF  # a head of ADDR_X / ADDR_Y words with no time base yet
+    words[(words >> 12) == 0x3] &= 0xFBFF  # VECT_BASE_X below 1024: x stays within 11 bits
+    ref = reference_decode(words)
+    cap = 4096
+    x, y, t, p = (np.empty(cap, d) for d in (np.uint16, np.uint16, np.int64, np.uint8))
+    st = evt3.new_state(clamp=False)
+    parts, i = [], 0
+    while i < words.size:
+        j = min(words.size, i + int(rng.integers(1, 3000)))
+        k, m = 0, 0
+        while k < j - i:
+            k, m = evt3.decode_evt3(words[i:j], k, x, y, t, p, 0, st)
+            parts.append(Events(x[:m].copy(), y[:m].copy(), t[:m].copy(), p[:m].copy()))
+        i = j
+    got = Events.concat(parts)
+    assert_same(got, Events(ref.x.astype(np.uint16), ref.y.astype(np.uint16), ref.t.astype(np.int64),
+                            ref.p.astype(np.uint8)))
+    assert got.size > 5000

@@ -63,30 +63,36 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     n_notime = state[S_N_NO_TIME]
     clamp = state[S_CLAMP]
     tprev = state[S_TPREV]
+    # te: the time an event emitted now gets (max(tcur, tmax) with clamping), cl: 1 when that is a clamp. Both
+    # change only at TIME_LOW / TIME_HIGH words (tmax changes only by an emission, to te), so the event paths
+    # below are straight-line stores.
+    te = tcur
+    cl = 0
+    if clamp != 0 and tcur < tmax:
+        te = tmax
+        cl = 1
     i = i0
     n = n0
     while i < nw and n + 12 <= cap:
         w = np.int64(words[i])
         i += 1
         typ = w >> 12
-        if typ == 0x2:  # ADDR_X: one event
-            xv = w & 0x7FF
-            if have != 0:
-                te = tcur
-                if te < tmax and clamp != 0:
-                    te = tmax
-                    n_clamped += 1
-                else:
-                    tmax = te
-                x[n] = xv
-                y[n] = cy
-                t[n] = te
-                p[n] = (w >> 11) & 1
-                n += 1
-            else:
-                n_notime += 1
-        elif typ == 0x0:  # ADDR_Y
-            cy = w & 0x7FF
+        if typ == 0x2 or typ == 0x0:
+            # ADDR_X (one event) and ADDR_Y, 90 % of the words of a real stream, without a data-dependent
+            # branch: the event slot is always written and the cursor advances only for an ADDR_X with a time
+            # base; an ADDR_Y replaces cy by a select (a mispredicted X/Y branch costs more than the stores)
+            isx = typ >> 1
+            v = w & 0x7FF
+            x[n] = v
+            y[n] = cy
+            t[n] = te
+            p[n] = (w >> 11) & 1
+            add = isx & have
+            n += add
+            n_clamped += cl & add
+            n_notime += isx & (1 - have)
+            tmax += add * (te - tmax)
+            cy += (1 - isx) * (v - cy)
         elif typ == 0x4 or typ == 0x5:  # VECT_12 / VECT_8
             if typ == 0x4:
                 mask = w & 0xFFF
@@ -95,15 +101,8 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
                 mask = w & 0xFF
                 step = 8
             if have != 0 and mask != 0:
-                te = tcur
-                is_clamped = False
-                if te < tmax and clamp != 0:
-                    te = tmax
-                    is_clamped = True
-                else:
-                    tmax = te
-                # branch-free compaction: every one of the ``step`` slots is written, the cursor advances by the
-                # mask bit (there are always >= 12 free slots), so no mispredicted branch per bit
+                # branch-free compaction: all ``step`` slots are written and the cursor advances by the mask bit
+                # (there are always >= 12 free slots), so no mispredicted branch per bit
                 n_before = n
                 for k in range(step):
                     x[n] = xb + k
@@ -111,8 +110,8 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
                     t[n] = te
                     p[n] = pol
                     n += (mask >> k) & 1
-                if is_clamped:
-                    n_clamped += n - n_before
+                n_clamped += cl * (n - n_before)
+                tmax = te
             elif have == 0:
                 while mask != 0:
                     n_notime += mask & 1
@@ -128,6 +127,12 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
                         max_back = tprev - traw
                 tcur = traw
                 tprev = traw
+                if clamp != 0 and tcur < tmax:
+                    te = tmax
+                    cl = 1
+                else:
+                    te = tcur
+                    cl = 0
         elif typ == 0x3:  # VECT_BASE_X
             xb = w & 0x7FF
             pol = (w >> 11) & 1
@@ -139,6 +144,12 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
             traw = (wrap << 24) | (high << 12) | low
             have = 1
             tcur = traw
+            if clamp != 0 and tcur < tmax:
+                te = tmax
+                cl = 1
+            else:
+                te = tcur
+                cl = 0
         else:  # EXT_TRIGGER, IMU, OTHERS, CONTINUED_4 / _12, unknown: skipped
             n_other += 1
         last_type = typ
