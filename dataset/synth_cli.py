@@ -11,7 +11,7 @@ from dataset.errors import EsuavError
 
 
 def register(sub) -> None:
-    from dataset.synth.api import DEFAULT_SEED
+    from dataset.synth.defaults import DEFAULT_SEED
 
     p = sub.add_parser("synth", help="generate a synthetic drone scene with ground truth (.h5, optional .raw)",
                        description="Simulates an event camera watching drones over a cluttered city scene and "

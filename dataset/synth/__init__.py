@@ -13,9 +13,23 @@ drone's centre and box (``gt_drones``) and each emitting part (``gt_parts``). Se
     path = demo_recording()                                              # cached demo scene
 """
 
-from dataset.synth.api import DEFAULT_SEED, Scene, cache_dir, demo_recording, generate_scene, write_scene
-from dataset.synth.scene import SYNTH_VERSION, SceneConfig, Simulator
-from dataset.synth.sensor import SensorConfig
+import importlib
+
+# Names resolve on first use (PEP 562), so that ``esuav --help`` and the other commands, which only need
+# DEFAULT_SEED, do not import OpenCV and SciPy with the renderer.
+_WHERE = {
+    "DEFAULT_SEED": "dataset.synth.defaults", "Scene": "dataset.synth.api", "cache_dir": "dataset.synth.api",
+    "demo_recording": "dataset.synth.api", "generate_scene": "dataset.synth.api", "write_scene": "dataset.synth.api",
+    "SYNTH_VERSION": "dataset.synth.scene", "SceneConfig": "dataset.synth.scene", "Simulator": "dataset.synth.scene",
+    "SensorConfig": "dataset.synth.sensor",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(_WHERE[name]), name)
+    raise AttributeError(f"module 'dataset.synth' has no attribute {name!r}")
+
 
 __all__ = [
     "DEFAULT_SEED",

@@ -15,10 +15,10 @@ import numpy as np
 from dataset.atomic import atomic_path
 from dataset.errors import EsuavError
 from dataset.events import Events
+from dataset.synth.defaults import DEFAULT_SEED
 from dataset.synth.scene import DRONE_COLUMNS, PART_COLUMNS, SYNTH_VERSION, Chunk, SceneConfig, Simulator, tag_labels
 from dataset.synth.sensor import SensorConfig
 
-DEFAULT_SEED = 7
 DEMO_DURATION_S = 10.0
 DEMO_DRONES = 3
 
