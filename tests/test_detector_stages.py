@@ -67,7 +67,9 @@ def test_consistency_formula_against_direct_computation():
 
 
 def test_coherent_edge_gives_high_consistency_and_noise_low():
-    mce = MotionConsistencyEstimator(DetectorConfig())
+    # C_k itself, on a thin (1-2 px) hand-made edge: with the default blur (2 px) such an edge keeps only a few
+    # FAST corners, so the formula is checked at sigma 1 px, where both the edge and dense noise have many
+    mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=1.0))
     c_edge, c_noise, trig_edge, trig_noise = [], [], 0, 0
     for seed in range(6):
         for gen, out in ((_edge, c_edge), (_noise, c_noise)):
@@ -82,6 +84,30 @@ def test_coherent_edge_gives_high_consistency_and_noise_low():
     assert min(c_edge) > max(c_noise)
     assert np.mean(c_edge) > 0.85 and np.mean(c_noise) < 0.75
     assert trig_edge >= 5 and trig_noise == 0
+
+
+def test_default_blur_leaves_no_keypoints_on_sparse_isolated_noise():
+    """Sparse background activity (isolated pixels, 10-50 active in the 64x64 patch, as in dense-clutter scenes)
+    gives ORB corners with random orientations at sigma 1 px, which dilute C_k of a drone nearby; the default
+    blur spreads an isolated pixel below the FAST threshold, so such a patch has at most n_min keypoints and can
+    never trigger. A moving edge still triggers at the default blur (less often than at 1 px)."""
+    cfg = DetectorConfig()
+    sharp = MotionConsistencyEstimator(cfg.replace(sae_blur=1.0))
+    default = MotionConsistencyEstimator(cfg)
+    n_sharp, n_default = [], []
+    for seed in range(8):
+        x, y, t = _noise(seed, n=500)
+        T = _sae(x, y, t)[0]
+        n_sharp.append(sharp.keypoints(T, int(x[-1]), int(y[-1]), int(t[-1]))[0].size)
+        n_default.append(default.keypoints(T, int(x[-1]), int(y[-1]), int(t[-1]))[0].size)
+        assert not default.evaluate(T, int(x[-1]), int(y[-1]), int(t[-1])).trigger
+    assert min(n_sharp) > cfg.n_min and max(n_default) <= cfg.n_min
+    trig = 0
+    for seed in range(6):
+        x, y, t = _edge(seed)
+        T = _sae(x, y, t)[0]
+        trig += default.evaluate(T, int(x[-1]), int(y[-1]), int(t[-1])).trigger
+    assert trig >= 2  # 3 of the 6 (6 of 6 at sigma 1 px, the test above): thin edges pay for the denoising
 
 
 def test_plane_fit_recovers_a_planar_time_surface_and_triggers_no_mce_variant():

@@ -32,7 +32,9 @@ class DetectorConfig:
     sae_window_us: int = 30_000    # us, SAE pixels older than this are inactive                    [ours]
     tau_c: float = 0.8             # 1, consistency threshold on C_k                                 [ours]
     n_min: int = 3                 # 1, |K_k| must exceed this                                       [paper symbol, ours value]
-    sae_blur: float = 1.0          # px, Gaussian sigma applied to the SAE image before ORB (0: none) [ours]
+    sae_blur: float = 2.0          # px, Gaussian sigma applied to the SAE image before ORB (0: none)
+                                   #   [ours, tuned on seeds 20-23 at event_rate_scale 2.5: 1.0 left FAST
+                                   #   corners on isolated noise pixels, docs/detector.md]
     orb_fast_threshold: int = 8    # 8-bit grey levels, FAST threshold of ORB on the SAE image      [ours]
     orb_patch_size: int = 11       # px, ORB orientation patch (intensity centroid)                 [ours]
     orb_max_keypoints: int = 32    # 1, ORB nfeatures on one 64x64 patch                            [ours]

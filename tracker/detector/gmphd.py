@@ -29,6 +29,7 @@ plus the detected copy would otherwise sum to up to beta / p_D). Stone Soup caps
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 BIRTH = 0  # label of a birth component not yet confirmed by a measurement
 
@@ -151,22 +152,9 @@ class GmPhd:
         if w.size == 0:
             self.w, self.m, self.P, self.label = w, m, P, lab
             return
-        P_inv = np.linalg.inv(P)
-        alive = np.ones(w.size, bool)
-        ow, om, oP, ol = [], [], [], []
-        while alive.any():
-            idx = np.flatnonzero(alive)
-            j = idx[np.argmax(w[idx])]
-            d = m[idx] - m[j]
-            dist = np.einsum("ia,iab,ib->i", d, P_inv[idx], d)
-            L = idx[dist <= self.merge_u]
-            wt = w[L].sum()
-            mt = (w[L, None] * m[L]).sum(axis=0) / wt
-            dm = mt[None] - m[L]
-            Pt = (w[L, None, None] * (P[L] + dm[:, :, None] * dm[:, None, :])).sum(axis=0) / wt
-            ow.append(min(wt, self.w_cap)); om.append(mt); oP.append(Pt); ol.append(lab[j])
-            alive[L] = False
-        w, m, P, lab = np.array(ow), np.array(om), np.array(oP), np.array(ol, np.int64)
+        ow, om, oP, ol, k = _merge(np.ascontiguousarray(w), np.ascontiguousarray(m), np.ascontiguousarray(P),
+                                   np.ascontiguousarray(lab), np.linalg.inv(P), self.merge_u, self.w_cap)
+        w, m, P, lab = ow[:k], om[:k], oP[:k], ol[:k]
         if w.size > self.j_max:
             top = np.argsort(-w, kind="stable")[: self.j_max]
             w, m, P, lab = w[top], m[top], P[top], lab[top]
@@ -183,3 +171,58 @@ class GmPhd:
                 self.label[j] = self.new_label()
             seen.add(int(self.label[j]))
         return self.label[sel].copy(), self.m[sel].copy(), self.w[sel].copy()
+
+
+@njit(cache=True, nogil=True)
+def _merge(w, m, P, lab, P_inv, merge_u, w_cap):
+    """Vo & Ma's merge loop: repeatedly the heaviest alive component j (the first on ties) absorbs every alive i
+    with (m_i - m_j)^T P_i^-1 (m_i - m_j) <= merge_u. Returns (w, m, P, label, count) of the merged components,
+    heaviest-first order of their seeds; the weight is capped at ``w_cap``."""
+    n = w.shape[0]
+    alive = np.ones(n, np.bool_)
+    ow = np.empty(n)
+    om = np.empty((n, 4))
+    oP = np.empty((n, 4, 4))
+    ol = np.empty(n, np.int64)
+    members = np.empty(n, np.int64)
+    k = 0
+    left = n
+    while left > 0:
+        j = -1
+        for i in range(n):
+            if alive[i] and (j < 0 or w[i] > w[j]):
+                j = i
+        nm = 0
+        for i in range(n):
+            if not alive[i]:
+                continue
+            d = 0.0
+            for a in range(4):
+                da = m[i, a] - m[j, a]
+                for b in range(4):
+                    d += da * P_inv[i, a, b] * (m[i, b] - m[j, b])
+            if d <= merge_u:
+                members[nm] = i
+                nm += 1
+        wt = 0.0
+        for q in range(nm):
+            wt += w[members[q]]
+        for a in range(4):
+            acc = 0.0
+            for q in range(nm):
+                acc += w[members[q]] * m[members[q], a]
+            om[k, a] = acc / wt
+        for a in range(4):
+            for b in range(4):
+                acc = 0.0
+                for q in range(nm):
+                    i = members[q]
+                    acc += w[i] * (P[i, a, b] + (om[k, a] - m[i, a]) * (om[k, b] - m[i, b]))
+                oP[k, a, b] = acc / wt
+        ow[k] = min(wt, w_cap)
+        ol[k] = lab[j]
+        for q in range(nm):
+            alive[members[q]] = False
+        left -= nm
+        k += 1
+    return ow, om, oP, ol, k

@@ -25,7 +25,7 @@ import numpy as np
 from tracker.detector.config import DetectorConfig
 from numba import njit
 
-from tracker.detector.sae import sae_image, sae_plane_fit
+from tracker.detector.sae import decay_lut, sae_image_lut, sae_plane_fit
 
 EPS = 1e-9
 
@@ -110,12 +110,13 @@ class MotionConsistencyEstimator:
             fastThreshold=int(cfg.orb_fast_threshold),
         )
         self.n_calls = 0
+        self._lut = decay_lut(cfg.rho * 1e-6, int(cfg.sae_window_us))  # the SAE image's decay, per us of age
 
     def keypoints(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[np.ndarray, np.ndarray, int]:
         """ORB keypoints of the SAE patch at (x, y): (theta rad[K], alpha[K], active pixels)."""
         cfg = self.cfg
         rho_us = cfg.rho * 1e-6
-        n_active = sae_image(T, int(x), int(y), int(t_us), rho_us, int(cfg.sae_window_us), cfg.sae_patch, self._img)
+        n_active = sae_image_lut(T, int(x), int(y), int(t_us), self._lut, cfg.sae_patch, self._img)
         if n_active < 3:
             return np.zeros(0), np.zeros(0), n_active
         img = cv2.GaussianBlur(self._img, (0, 0), self.cfg.sae_blur) if self.cfg.sae_blur > 0 else self._img

@@ -79,6 +79,41 @@ def sae_image(T, cx, cy, t_now, rho_per_us, window_us, size, out):
 
 
 @njit(cache=True, nogil=True)
+def decay_lut(rho_per_us, window_us):
+    """uint8[window_us + 1]: the value :func:`sae_image` gives a pixel of age dt us (the same expression)."""
+    lut = np.empty(window_us + 1, np.uint8)
+    for dt in range(window_us + 1):
+        v = int(255.0 * np.exp(-rho_per_us * dt) + 0.5)
+        if v < 1:
+            v = 1
+        lut[dt] = v
+    return lut
+
+
+@njit(cache=True, nogil=True)
+def sae_image_lut(T, cx, cy, t_now, lut, size, out):
+    """:func:`sae_image` with the decay read from ``lut`` (:func:`decay_lut`; window = lut size - 1): the same
+    image, without an exponential per pixel. Returns the number of active pixels."""
+    h, w = T.shape
+    half = size // 2
+    window_us = lut.shape[0] - 1
+    n = 0
+    for r in range(size):
+        yy = cy - half + r
+        inside_y = 0 <= yy < h
+        for c in range(size):
+            xx = cx - half + c
+            v = 0
+            if inside_y and 0 <= xx < w:
+                dt = t_now - T[yy, xx]
+                if 0 <= dt <= window_us:
+                    v = lut[dt]
+                    n += 1
+            out[r, c] = v
+    return n
+
+
+@njit(cache=True, nogil=True)
 def sae_plane_fit(T, cx, cy, t_now, window_us, size):
     """Least-squares plane t = a x + b y + c through the active SAE pixels of the patch (the linear-regression
     motion estimate of the --no-mce ablation, and the MCE's speed estimate).
