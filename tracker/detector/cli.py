@@ -115,23 +115,15 @@ def cmd_train(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m tracker.detector.cli detect|train-verifier ...`` (the same commands as ``esuav``)."""
-    import argparse
+    """``python -m tracker.detector.cli detect|train-verifier ...``: the same commands, parsing and error
+    handling as ``esuav`` (this only forwards)."""
+    from dataset.cli import main as esuav_main
 
-    from dataset.cli import main as esuav_main  # noqa: F401  (same error handling below)
-
-    parser = argparse.ArgumentParser(prog="python -m tracker.detector.cli")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    register(sub)
-    args = parser.parse_args(argv)
-    if not getattr(args, "handler", None):
-        parser.print_help()
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args and args[0] not in ("detect", "train-verifier", "-h", "--help"):
+        print(f"python -m tracker.detector.cli: unknown command {args[0]!r} (detect, train-verifier)", file=sys.stderr)
         return 2
-    try:
-        return int(args.handler(args) or 0)
-    except EsuavError as e:
-        print(f"esuav {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    return esuav_main(args)
 
 
 if __name__ == "__main__":
