@@ -118,3 +118,25 @@ def test_prune_merge_matches_hand_computation():
     np.testing.assert_allclose(f.m[order[0]], [mt, 0, 0, 0])
     spread = (0.6 * mt ** 2 + 0.3 * (1 - mt) ** 2) / 0.9
     assert f.P[order[0]][0, 0] == pytest.approx(1.0 + spread)
+
+
+def test_identity_measurement_shortcut_equals_the_general_update():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(6, 4, 4))
+    P = A @ A.transpose(0, 2, 1) + 4.0 * np.eye(4)
+    m = rng.uniform(0, 300, (6, 4))
+    w = rng.uniform(0.1, 1.0, 6)
+    Z = m[:3] + rng.normal(0, 3, (3, 4))
+    R = np.diag([16.0, 16.0, 400.0, 400.0])
+    fast = GmPhd(H=np.eye(4), R=R, p_detection=0.5)
+    general = GmPhd(H=np.eye(4), R=R, p_detection=0.5)
+    general._H_identity = False   # the general products by H
+    assert fast._H_identity and not GmPhd(H=H_POS, R=R[:2, :2])._H_identity
+    for f in (fast, general):
+        f.add(w, m, P, label=np.arange(1, 7))
+    own_f, own_g = fast.update(Z, np.array([1.0, 0.5, 0.8])), general.update(Z, np.array([1.0, 0.5, 0.8]))
+    np.testing.assert_array_equal(own_f, own_g)
+    np.testing.assert_array_equal(fast.label, general.label)
+    np.testing.assert_allclose(fast.w, general.w, rtol=1e-12)
+    np.testing.assert_allclose(fast.m, general.m, rtol=1e-12)
+    np.testing.assert_allclose(fast.P, general.P, rtol=1e-12, atol=1e-12)

@@ -164,3 +164,31 @@ def test_mcc_stability_threshold_and_staleness():
     fresh = cluster(p, v, np.array([0.9]), p + 1, v, np.array([0.0]), cfg)
     stale = cluster(p, v, np.array([0.9]), p + 1, v, np.array([2.0]), cfg)
     assert fresh.group_track[0] == 0 and stale.group_track[0] == -1
+
+
+def test_fused_sae_blur_equals_opencv_gaussian_blur():
+    import cv2
+
+    from tracker.detector.sae import decay_lut, gaussian_kernel_q8, sae_image_blur, sae_image_lut
+
+    rng = np.random.default_rng(5)
+    T = np.full((90, 120), NEVER, np.int64)
+    on = rng.random(T.shape) < 0.08
+    T[on] = rng.integers(0, 30_000, int(on.sum()))
+    T[40:50, 60:75] = 29_990                            # a dense bright block next to sparse noise
+    lut = decay_lut(100e-6, 30_000)
+    size = 64
+    img = np.zeros((size, size), np.uint8)
+    out = np.zeros((size, size), np.uint8)
+    for sigma in (1.0, 2.0, 3.0):
+        kq = gaussian_kernel_q8(sigma)
+        r = kq.size // 2
+        pad = np.zeros((size + 2 * r, size + 2 * r), np.int32)
+        hbuf = np.zeros((size + 2 * r, size), np.int32)
+        acc = np.zeros(size, np.int32)
+        assert kq.sum() == 256
+        for cx, cy in ((60, 45), (3, 2), (118, 88), (64, 30)):  # inside and across every sensor border
+            n_ref = sae_image_lut(T, cx, cy, 30_000, lut, size, img)
+            n = sae_image_blur(T, cx, cy, 30_000, lut, size, kq, pad, hbuf, acc, out, 0)
+            assert n == n_ref
+            np.testing.assert_array_equal(out, cv2.GaussianBlur(img, (0, 0), sigma))

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from dataset.errors import EsuavError
-from tracker.detector.verifier import (VerifierNet, Verifier, flops_per_patch, load_weights, render_patch,
-                                       save_weights, verifier_loss)
+from tracker.detector.verifier import (FoldedVerifierNet, VerifierNet, Verifier, flops_per_patch, load_weights,
+                                       render_patch, save_weights, verifier_loss)
 
 
 def test_loss_is_bce_plus_direction_term_on_positives_only():
@@ -86,3 +86,37 @@ def test_packaged_default_weights_load_and_are_small():
     assert DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.stat().st_size < 2 * 1024 * 1024
     net, meta = load_weights(DEFAULT_WEIGHTS)
     assert meta.get("n_patches", 0) > 0
+
+
+def test_folded_inference_net_equals_the_eager_network():
+    torch.manual_seed(1)
+    net = VerifierNet()
+    # non-trivial batch-norm statistics, as after training (fresh ones would make the folding an identity)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.3, 0.3)
+    net.eval()
+    with pytest.raises(ValueError, match="eval"):
+        FoldedVerifierNet(VerifierNet().train())
+    fast = FoldedVerifierNet(net)
+    rng = np.random.default_rng(2)
+    sparse = np.zeros((5, 1, 128, 128), np.float32)   # event-patch-like: a few signed pixels in [-1, 1]
+    idx = rng.integers(0, 128, (5, 300, 2))
+    for b in range(5):
+        sparse[b, 0, idx[b, :, 0], idx[b, :, 1]] = rng.uniform(-1, 1, 300)
+    for x in (sparse, rng.uniform(-1, 1, (1, 1, 128, 128)).astype(np.float32), sparse[:3]):
+        xt = torch.from_numpy(x)
+        with torch.inference_mode():
+            ref, got = net(xt).numpy(), fast(xt).numpy()
+        assert got.shape == ref.shape
+        assert np.max(np.abs(got - ref)) < 1e-4
+    # the packaged weights, through the Verifier wrapper
+    v = Verifier()
+    with torch.inference_mode():
+        logit = v.net(torch.from_numpy(sparse)).numpy()
+    y, phi = v(sparse[:, 0])
+    np.testing.assert_allclose(y, 1 / (1 + np.exp(-logit[:, 0].astype(np.float64))), atol=1e-5)
+    np.testing.assert_allclose(np.cos(phi), np.cos(np.arctan2(logit[:, 2], logit[:, 1])), atol=1e-4)

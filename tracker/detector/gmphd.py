@@ -62,6 +62,7 @@ class GmPhd:
                  clutter_density: float = 1e-9, prune_threshold: float = 1e-5, merge_threshold: float = 4.0,
                  max_components: int = 100, extract_threshold: float = 0.5, merged_weight_cap: float = 1.0) -> None:
         self.H = np.asarray(H, np.float64)
+        self._H_identity = self.H.shape == (4, 4) and bool(np.array_equal(self.H, np.eye(4)))
         self.R = np.asarray(R, np.float64)
         self.p_s, self.p_d = float(p_survival), float(p_detection)
         self.kappa = float(clutter_density)
@@ -117,11 +118,19 @@ class GmPhd:
         if J == 0:
             return np.full(M, -1, np.int64)
         H, R = self.H, self.R
-        eta = self.m @ H.T                                   # [J, m]
-        S = H @ self.P @ H.T + R                             # [J, m, m]
-        S_inv = np.linalg.inv(S)
-        K = self.P @ H.T @ S_inv                             # [J, 4, m]
-        P_upd = (np.eye(4)[None] - K @ H) @ self.P           # [J, 4, 4]
+        if self._H_identity:
+            # H = I (the detector's full-state measurement): the same values without the products by I
+            eta = self.m
+            S = self.P + R
+            S_inv = np.linalg.inv(S)
+            K = self.P @ S_inv
+            P_upd = (np.eye(4)[None] - K) @ self.P
+        else:
+            eta = self.m @ H.T                               # [J, m]
+            S = H @ self.P @ H.T + R                         # [J, m, m]
+            S_inv = np.linalg.inv(S)
+            K = self.P @ H.T @ S_inv                         # [J, 4, m]
+            P_upd = (np.eye(4)[None] - K @ H) @ self.P       # [J, 4, 4]
         d = Z[:, None, :] - eta[None, :, :]                  # [M, J, m]
         maha = np.einsum("mja,jab,mjb->mj", d, S_inv, d)
         det = np.linalg.det(S)

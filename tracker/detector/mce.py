@@ -25,7 +25,7 @@ import numpy as np
 from tracker.detector.config import DetectorConfig
 from numba import njit
 
-from tracker.detector.sae import decay_lut, sae_image_lut, sae_plane_fit
+from tracker.detector.sae import decay_lut, gaussian_kernel_q8, sae_image_blur, sae_image_lut, sae_plane_fit
 
 EPS = 1e-9
 
@@ -111,15 +111,29 @@ class MotionConsistencyEstimator:
         )
         self.n_calls = 0
         self._lut = decay_lut(cfg.rho * 1e-6, int(cfg.sae_window_us))  # the SAE image's decay, per us of age
+        # the blur: OpenCV's bit-exact 8-bit Gaussian, fused with the SAE rendering (sae.sae_image_blur);
+        # cv2.GaussianBlur itself where the kernel radius does not fit the patch (reflect-101 needs r < size)
+        self._kq = gaussian_kernel_q8(cfg.sae_blur) if cfg.sae_blur > 0 else np.zeros(1, np.int32)
+        r, size = self._kq.size // 2, int(cfg.sae_patch)
+        self._fused_blur = cfg.sae_blur > 0 and r < size
+        self._blurred = np.zeros((size, size), np.uint8)
+        self._pad = np.zeros((size + 2 * r, size + 2 * r), np.int32)
+        self._hbuf = np.zeros((size + 2 * r, size), np.int32)
+        self._acc = np.zeros(size, np.int32)
 
     def keypoints(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[np.ndarray, np.ndarray, int]:
         """ORB keypoints of the SAE patch at (x, y): (theta rad[K], alpha[K], active pixels)."""
         cfg = self.cfg
         rho_us = cfg.rho * 1e-6
-        n_active = sae_image_lut(T, int(x), int(y), int(t_us), self._lut, cfg.sae_patch, self._img)
+        if self._fused_blur:
+            n_active = sae_image_blur(T, int(x), int(y), int(t_us), self._lut, cfg.sae_patch, self._kq, self._pad,
+                                      self._hbuf, self._acc, self._blurred, 3)
+            img = self._blurred
+        else:
+            n_active = sae_image_lut(T, int(x), int(y), int(t_us), self._lut, cfg.sae_patch, self._img)
+            img = cv2.GaussianBlur(self._img, (0, 0), cfg.sae_blur) if cfg.sae_blur > 0 else self._img
         if n_active < 3:
             return np.zeros(0), np.zeros(0), n_active
-        img = cv2.GaussianBlur(self._img, (0, 0), self.cfg.sae_blur) if self.cfg.sae_blur > 0 else self._img
         kps = self._orb.detect(img, None)
         if not kps:
             return np.zeros(0), np.zeros(0), n_active
@@ -140,7 +154,8 @@ class MotionConsistencyEstimator:
             trig = n_pts >= cfg.lr_min_points and r2 > cfg.lr_r2_threshold
             return MceResult(0.0, 0, bool(trig), vx, vy, r2, int(n_pts))
         theta, alpha, n_active = self.keypoints(T, x, y, t_us)
-        c, _ = consistency(theta, alpha)
+        # (consistency() without its argument checks: theta and alpha are fresh contiguous float64 arrays)
+        c = float(consistency_kernel(theta, alpha, EPS)[0]) if theta.size else 0.0
         trig = c > cfg.tau_c and theta.size > cfg.n_min
         # the speed estimate only matters for a candidate that spawns: the plane fit runs on triggers alone
         _, r2, vx, vy = self.plane_fit(T, x, y, t_us) if (trig or always_fit) else (0, 0.0, 0.0, 0.0)

@@ -237,13 +237,35 @@ class Detector:
             order = np.lexsort((-cell_n[gy, gx], self._cell_last_eval[gy, gx]))
             s = self.trk.state
             act = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
-            bx, by = s.x[act, 0].copy(), s.x[act, 1].copy()
+            bx, by = s.x[act, 0], s.x[act, 1]
+            clear2 = cfg.mce_spawn_clearance ** 2
+            order = order.tolist()
+            cxs, cys, cts = cell_x[gy, gx].tolist(), cell_y[gy, gx].tolist(), cell_t[gy, gx].tolist()
+            # squared distance from the busy cells' events to the nearest live blob, one array operation per
+            # chunk of cells in evaluation order (the blobs do not move during the loop; the candidates spawned
+            # in it are checked one by one)
+            near: dict[int, bool] = {}
+            chunk = 2 * cap
+
+            def near_chunk(k0: int) -> None:
+                js = order[k0:k0 + chunk]
+                if bx.size:
+                    ex_ = np.asarray([cxs[j] for j in js], np.float64)[:, None]
+                    ey_ = np.asarray([cys[j] for j in js], np.float64)[:, None]
+                    d2 = np.min((bx[None, :] - ex_) ** 2 + (by[None, :] - ey_) ** 2, axis=1)
+                    near.update(zip(js, (d2 < clear2).tolist()))
+                else:
+                    near.update((j, False) for j in js)
+
+            spawned: list[tuple[int, int]] = []
             n_eval = 0
-            for j in order:
+            for k, j in enumerate(order):
                 if n_eval >= cap:
                     break
-                ex, ey, et = int(cell_x[gy[j], gx[j]]), int(cell_y[gy[j], gx[j]]), int(cell_t[gy[j], gx[j]])
-                if bx.size and np.min((bx - ex) ** 2 + (by - ey) ** 2) < cfg.mce_spawn_clearance ** 2:
+                if k % chunk == 0:
+                    near_chunk(k)
+                ex, ey, et = cxs[j], cys[j], cts[j]
+                if near[j] or any((qx - ex) ** 2 + (qy - ey) ** 2 < clear2 for qx, qy in spawned):
                     continue
                 n_eval += 1
                 r = self.mce.evaluate(T, ex, ey, et)
@@ -255,7 +277,7 @@ class Detector:
                 i = self._new_candidate(ex, ey, et, r)
                 if i is None:
                     break
-                bx, by = np.append(bx, ex), np.append(by, ey)
+                spawned.append((ex, ey))
         cell_n[:] = 0
 
     def _new_candidate(self, x: int, y: int, t: int, r) -> int | None:
@@ -433,8 +455,8 @@ class Detector:
 
     def _tracks(self) -> tuple[np.ndarray, np.ndarray]:
         phd = self.phd
-        ok = (phd.label != BIRTH) & np.isin(phd.label, np.fromiter(self.uav_last.keys(), np.int64,
-                                                                     len(self.uav_last)))
+        live = self.uav_last  # (a set lookup per component: np.isin costs more on these few labels)
+        ok = np.fromiter((lab != BIRTH and lab in live for lab in phd.label.tolist()), bool, phd.label.size)
         labels, means = [], []
         for lab in np.unique(phd.label[ok]):
             j = np.flatnonzero(phd.label == lab)

@@ -160,3 +160,98 @@ def sae_plane_fit(T, cx, cy, t_now, window_us, size):
         return n, r2, 0.0, 0.0
     # t increases along the motion: velocity = grad / |grad|^2 px/us -> px/s
     return n, r2, a / g2 * 1e6, b / g2 * 1e6
+
+
+def gaussian_kernel_q8(sigma: float) -> np.ndarray:
+    """int32[k]: OpenCV's fixed-point Gaussian kernel of ``cv2.GaussianBlur(img_uint8, (0, 0), sigma)``.
+
+    k = round(6 sigma + 1) | 1 (OpenCV's size for 8-bit images); the sampled Gaussian, normalised, is quantised
+    to 8 fractional bits by OpenCV's error diffusion from the outside in, and the centre tap takes what makes the
+    sum exactly 256 (``getGaussianKernelFixedPoint_ED``). With :func:`sae_image_blur` this reproduces OpenCV's
+    bit-exact 8-bit blur (test against ``cv2.GaussianBlur``)."""
+    sigma = float(sigma)
+    if not sigma > 0:
+        raise ValueError("sigma must be > 0 px")
+    n = int(np.floor(sigma * 6.0 + 1.0 + 0.5)) | 1
+    x = np.arange(n) - (n - 1) / 2.0
+    v = np.exp(-x * x / (2.0 * sigma * sigma))
+    v /= v.sum()
+    k = np.zeros(n, np.int64)
+    err = 0.0
+    for i in range(n // 2):
+        adj = v[i] * 256.0 + err
+        q = int(np.round(adj))
+        err = adj - q
+        k[i] = k[n - 1 - i] = q
+    k[n // 2] = 256 - 2 * int(k[: n // 2].sum())
+    return k.astype(np.int32)
+
+
+@njit(cache=True, nogil=True)
+def sae_image_blur(T, cx, cy, t_now, lut, size, kq, pad, hbuf, acc, out, min_active):
+    """:func:`sae_image_lut` followed by OpenCV's 8-bit fixed-point Gaussian blur (kernel ``kq`` from
+    :func:`gaussian_kernel_q8`, border reflect-101), in one call on preallocated buffers.
+
+    Scratch: ``pad`` int32[size + 2r, size + 2r], ``hbuf`` int32[size + 2r, size], ``acc`` int32[size]
+    (r = len(kq) // 2 < size). ``out`` uint8[size, size] receives (sum_ij kq_i kq_j img + 2^15) >> 16, the same
+    integers as ``cv2.GaussianBlur(img, (0, 0), sigma)`` (integer arithmetic: the pass order does not matter).
+    Returns the number of active pixels of the unblurred image; below ``min_active`` ``out`` is left as it was
+    (the caller has no use for the blur)."""
+    h, w = T.shape
+    half = size // 2
+    r = kq.shape[0] // 2
+    window_us = lut.shape[0] - 1
+    n = 0
+    for i in range(size):
+        yy = cy - half + i
+        inside_y = 0 <= yy < h
+        row = pad[r + i]
+        for j in range(size):
+            xx = cx - half + j
+            v = 0
+            if inside_y and 0 <= xx < w:
+                dt = t_now - T[yy, xx]
+                if 0 <= dt <= window_us:
+                    v = lut[dt]
+                    n += 1
+            row[r + j] = v
+    if n < min_active:
+        return n
+    # reflect-101 border (OpenCV's BORDER_DEFAULT): the columns of the image rows, then whole rows
+    last = r + size - 1
+    for i in range(r, r + size):
+        row = pad[i]
+        for j in range(1, r + 1):
+            row[r - j] = row[r + j]
+            row[last + j] = row[last - j]
+    for j in range(1, r + 1):
+        pad[r - j, :] = pad[r + j, :]
+        pad[last + j, :] = pad[last - j, :]
+    # horizontal pass (exact, 8 fractional bits), symmetric taps paired; row views keep the loops vectorisable
+    k0 = kq[r]
+    for i in range(size + 2 * r):
+        src = pad[i]
+        dst = hbuf[i]
+        for c in range(size):
+            dst[c] = k0 * src[c + r]
+        for k in range(r):
+            kk = kq[k]
+            a = src[k:k + size]
+            b = src[2 * r - k:2 * r - k + size]
+            for c in range(size):
+                dst[c] += kk * (a[c] + b[c])
+    # vertical pass (16 fractional bits), rounded to uint8 as OpenCV's ufixedpoint32 -> uint8
+    for i in range(size):
+        mid = hbuf[i + r]
+        for c in range(size):
+            acc[c] = k0 * mid[c]
+        for k in range(r):
+            kk = kq[k]
+            a = hbuf[i + k]
+            b = hbuf[i + 2 * r - k]
+            for c in range(size):
+                acc[c] += kk * (a[c] + b[c])
+        o = out[i]
+        for c in range(size):
+            o[c] = (acc[c] + 32768) >> 16
+    return n
