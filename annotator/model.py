@@ -20,10 +20,11 @@ from typing import Callable
 import numpy as np
 
 from dataset.errors import EsuavError
+from tracker.replay import run_seed
 
 from annotator import project_file, spec as S
 from annotator.jobs import Job, JobRunner
-from annotator.propagation import NO_TAU, EngineSeed, PropagationEngine
+from annotator.propagation import PropagationEngine
 from annotator.render import TrackerMark, Viewport, draw_trackers, render_events
 from annotator.source import EventSource
 
@@ -261,15 +262,12 @@ class Annotation:
             return what
 
     def _push_seeds(self) -> None:
-        fwd, bwd = [], []
-        for t in self.spec.trackers:
-            if t.end_us is None or t.end_us > t.t_us:
-                fwd.append(EngineSeed(t.id, t.target, t.t_us, t.x, t.y, NO_TAU if t.end_us is None else t.end_us))
-            if t.back_us is not None and t.back_us < t.t_us:
-                # as tracker.label replays it: backward over [back_us, t_us), i.e. from t_us - 1 down to back_us
-                bwd.append(EngineSeed(t.id, t.target, -(t.t_us - 1), t.x, t.y, -(t.back_us - 1)))
-        self.forward.set_seeds(fwd)
-        self.backward.set_seeds(bwd)
+        # the seeds `esuav label` replays (tracker.replay.run_seed: forward over [t_us, end_us), backward over
+        # [back_us, t_us))
+        for engine in (self.forward, self.backward):
+            seeds = (run_seed(engine.direction, id=t.id, target=t.target, seed_t_us=t.t_us, x=t.x, y=t.y,
+                              end_us=t.end_us, start_us=t.back_us) for t in self.spec.trackers)
+            engine.set_seeds([s for s in seeds if s is not None])
 
     # -- propagation -----------------------------------------------------------------------------
     def propagate(self, *, until_us: int | None = None, back_to_us: int | None = None) -> Job:

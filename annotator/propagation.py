@@ -26,19 +26,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from dataset.events import Events
-from tracker.replay import NO_TAU, SeededRun
-
-
-@dataclass(frozen=True)
-class EngineSeed:
-    """A tracker as one engine sees it, in its processing time (``tau_end`` = NO_TAU: no end)."""
-
-    id: int
-    target: int
-    tau: int
-    x: float
-    y: float
-    tau_end: int = NO_TAU
+from tracker.replay import NO_TAU, RunSeed, SeededRun
 
 
 class Tracker(Protocol):
@@ -85,7 +73,7 @@ class PropagationEngine:
         self.sub_chunk = int(sub_chunk)
         self.tau0 = source.t_start_us if direction == 1 else -source.t_end_us
         self.n_blocks = (self._tau_last() - self.tau0) // self.block_us + 1
-        self.seeds: dict[int, EngineSeed] = {}
+        self.seeds: dict[int, RunSeed] = {}
         self.k_valid = 0
         self.checkpoints: dict[int, object] = {}
         self.blocks: dict[int, BlockResult] = {}
@@ -123,7 +111,7 @@ class PropagationEngine:
         return a, b
 
     # -- seeds -----------------------------------------------------------------------------------
-    def set_seeds(self, seeds: list[EngineSeed]) -> int:
+    def set_seeds(self, seeds: list[RunSeed]) -> int:
         """Replaces the seeds; drops the results from the earliest affected block on. Returns that tau."""
         with self.lock:
             new = {s.id: s for s in seeds}
@@ -132,7 +120,8 @@ class PropagationEngine:
                 a, b = self.seeds.get(sid), new.get(sid)
                 if a == b:
                     continue
-                if a is not None and b is not None and (a.target, a.tau, a.x, a.y) == (b.target, b.tau, b.x, b.y):
+                if a is not None and b is not None and (a.target, a.tau, a.x, a.y, a.l1, a.l2) == (
+                        b.target, b.tau, b.x, b.y, b.l1, b.l2):
                     tau_aff = min(tau_aff, a.tau_end, b.tau_end)  # only the end moved
                 else:
                     tau_aff = min(tau_aff, *(s.tau for s in (a, b) if s is not None))
@@ -210,7 +199,7 @@ class PropagationEngine:
                 progress(min(1.0, done / total))
         return True
 
-    def _apply_ends(self, trk, seeds: list[EngineSeed], tau_now: int) -> None:
+    def _apply_ends(self, trk, seeds: list[RunSeed], tau_now: int) -> None:
         """After a restore: the checkpoint may hold a blob with an end that has since been edited."""
         slot_of = getattr(trk, "slot_of", None)
         if slot_of is None:

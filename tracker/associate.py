@@ -41,6 +41,22 @@ def cell_index_a(grid, px, py):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def blob_near_a(head, grid, xi, yi):
+    """Whether any blob is listed in the 3x3 grid cells around pixel (xi, yi) (ints >= 0): the only cells
+    :func:`gather_a` looks at, so ``False`` means the event reaches no blob (the chunk kernels' early reject)."""
+    csz = grid[0]
+    ncol = grid[1]
+    nrow = grid[2]
+    cx = xi // csz
+    cy = yi // csz
+    for yy in range(max(cy - 1, 0), min(cy + 2, nrow)):
+        for xx in range(max(cx - 1, 0), min(cx + 2, ncol)):
+            if head[yy * ncol + xx] >= 0:
+                return True
+    return False
+
+
+@njit(cache=True, nogil=True, inline="always")
 def grid_remove_a(cell, nxt, prv, head, i):
     c = cell[i]
     if c < 0:

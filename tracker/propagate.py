@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
-from tracker.associate import associate_a, gather_a, grid_place_a
+from tracker.associate import associate_a, blob_near_a, gather_a, grid_place_a
 from tracker.lifecycle import check_blob_a
 from tracker.params import I_BG_TAU_US, I_HEIGHT, I_MIN_UPDATE_US, I_WIDTH
 from tracker.predict import predict_a
@@ -217,9 +217,6 @@ def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, targe
     blob_id = s.blob_id
     cap = status.shape[0]
     rows = smp.blob_id.shape[0]
-    csz = grid[0]
-    ncol = grid[1]
-    nrow = grid[2]
     for k in range(start, ts.shape[0]):
         t = direction * ts[k]
         if clock[0] == NO_TICK:
@@ -230,16 +227,7 @@ def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, targe
             take_samples(s, clock[0], prm, smp, direction)
             clock[0] += TICK_US
         # early reject: no blob in the 3x3 grid cells around the event (the only cells gather looks at)
-        xi = np.int64(xs[k])
-        yi = np.int64(ys[k])
-        cx = xi // csz
-        cy = yi // csz
-        near = False
-        for yy in range(max(cy - 1, 0), min(cy + 2, nrow)):
-            for xx in range(max(cx - 1, 0), min(cx + 2, ncol)):
-                if head[yy * ncol + xx] >= 0:
-                    near = True
-        if not near:
+        if not blob_near_a(head, grid, np.int64(xs[k]), np.int64(ys[k])):
             bg[1] += 1.0
             assign[k] = UNASSOCIATED
             label[k] = 0

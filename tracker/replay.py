@@ -42,18 +42,26 @@ class RunSeed:
     l2: float | None = None
 
 
+def run_seed(direction: int, *, id: int, target: int, seed_t_us: int, x: float, y: float,
+             end_us: int | None = None, start_us: int | None = None, l1: float | None = None,
+             l2: float | None = None) -> RunSeed | None:
+    """The seed one direction (+1 / -1) runs for a tracker seeded at ``seed_t_us`` that ends at ``end_us``
+    (exclusive) and reaches back to ``start_us`` (us; None: no end / no backward part), or None when that
+    direction has nothing to do for it (the rules at the top of this module)."""
+    if direction == 1:
+        if end_us is not None and end_us <= seed_t_us:
+            return None
+        return RunSeed(id, target, int(seed_t_us), x, y, NO_TAU if end_us is None else int(end_us), l1, l2)
+    if start_us is None or start_us >= seed_t_us:
+        return None
+    return RunSeed(id, target, -(int(seed_t_us) - 1), x, y, -(int(start_us) - 1), l1, l2)
+
+
 def direction_seeds(trackers, direction: int) -> list[RunSeed]:
     """The seeds of ``direction`` (+1 / -1) for project trackers (:class:`tracker.project.TrackerSpec`)."""
-    out = []
-    for t in trackers:
-        if direction == 1:
-            if t.end_us is None or t.end_us > t.seed_t_us:
-                out.append(RunSeed(t.id, t.target, int(t.seed_t_us), t.seed_x, t.seed_y,
-                                   NO_TAU if t.end_us is None else int(t.end_us), t.l1, t.l2))
-        elif t.start_us is not None and t.start_us < t.seed_t_us:
-            out.append(RunSeed(t.id, t.target, -(int(t.seed_t_us) - 1), t.seed_x, t.seed_y,
-                               -(int(t.start_us) - 1), t.l1, t.l2))
-    return sorted(out, key=lambda s: (s.tau, s.id))
+    seeds = (run_seed(direction, id=t.id, target=t.target, seed_t_us=t.seed_t_us, x=t.seed_x, y=t.seed_y,
+                      end_us=t.end_us, start_us=t.start_us, l1=t.l1, l2=t.l2) for t in trackers)
+    return sorted((s for s in seeds if s is not None), key=lambda s: (s.tau, s.id))
 
 
 class SeededRun:

@@ -38,6 +38,15 @@ def new_state(*, clamp: bool = True) -> np.ndarray:
     return s
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def emission_time(tcur, tmax, clamp):
+    """(te, cl): the time an event emitted now gets, ``max(tcur, tmax)`` when clamping, and 1 when that is a
+    clamp (else 0)."""
+    if clamp != 0 and tcur < tmax:
+        return tmax, 1
+    return tcur, 0
+
+
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def decode_evt3(words, i0, x, y, t, p, n0, state):
     """Decodes ``words[i0:]`` into ``x, y, t, p[n0:]`` until the words end or fewer than 12 slots are left.
@@ -66,11 +75,7 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     # te: the time an event emitted now gets (max(tcur, tmax) with clamping), cl: 1 when that is a clamp. Both
     # change only at TIME_LOW / TIME_HIGH words (tmax changes only by an emission, to te), so the event paths
     # below are straight-line stores.
-    te = tcur
-    cl = 0
-    if clamp != 0 and tcur < tmax:
-        te = tmax
-        cl = 1
+    te, cl = emission_time(tcur, tmax, clamp)
     i = i0
     n = n0
     while i < nw and n + 12 <= cap:
@@ -127,12 +132,7 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
                         max_back = tprev - traw
                 tcur = traw
                 tprev = traw
-                if clamp != 0 and tcur < tmax:
-                    te = tmax
-                    cl = 1
-                else:
-                    te = tcur
-                    cl = 0
+                te, cl = emission_time(tcur, tmax, clamp)
         elif typ == 0x3:  # VECT_BASE_X
             xb = w & 0x7FF
             pol = (w >> 11) & 1
@@ -144,12 +144,7 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
             traw = (wrap << 24) | (high << 12) | low
             have = 1
             tcur = traw
-            if clamp != 0 and tcur < tmax:
-                te = tmax
-                cl = 1
-            else:
-                te = tcur
-                cl = 0
+            te, cl = emission_time(tcur, tmax, clamp)
         else:  # EXT_TRIGGER, IMU, OTHERS, CONTINUED_4 / _12, unknown: skipped
             n_other += 1
         last_type = typ

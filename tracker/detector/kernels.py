@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from tracker.associate import blob_near_a
 from tracker.lifecycle import check_blob
 from tracker.propagate import event_a
 from tracker.state import CANDIDATE, UNASSOCIATED, VALID
@@ -57,23 +58,13 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
     head = s.head
     grid = s.grid
     bg = s.bg
-    csz = grid[0]
-    ncol = grid[1]
-    nrow = grid[2]
     rlen = ring_x.shape[1]
     n_uav = uav_ids.shape[0]
     for k in range(i0, i1):
         t = ts[k]
         xi = np.int64(xs[k])
         yi = np.int64(ys[k])
-        gx0 = xi // csz
-        gy0 = yi // csz
-        near = False
-        for yy in range(max(gy0 - 1, 0), min(gy0 + 2, nrow)):
-            for xx in range(max(gx0 - 1, 0), min(gx0 + 2, ncol)):
-                if head[yy * ncol + xx] >= 0:
-                    near = True
-        if near:
+        if blob_near_a(head, grid, xi, yi):
             sg = 1.0 if ps[k] > 0 else -1.0
             ex = np.float64(xs[k])
             ey = np.float64(ys[k])

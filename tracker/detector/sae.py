@@ -197,24 +197,8 @@ def sae_image_blur(T, cx, cy, t_now, lut, size, kq, pad, hbuf, acc, out, min_act
     integers as ``cv2.GaussianBlur(img, (0, 0), sigma)`` (integer arithmetic: the pass order does not matter).
     Returns the number of active pixels of the unblurred image; below ``min_active`` ``out`` is left as it was
     (the caller has no use for the blur)."""
-    h, w = T.shape
-    half = size // 2
     r = kq.shape[0] // 2
-    window_us = lut.shape[0] - 1
-    n = 0
-    for i in range(size):
-        yy = cy - half + i
-        inside_y = 0 <= yy < h
-        row = pad[r + i]
-        for j in range(size):
-            xx = cx - half + j
-            v = 0
-            if inside_y and 0 <= xx < w:
-                dt = t_now - T[yy, xx]
-                if 0 <= dt <= window_us:
-                    v = lut[dt]
-                    n += 1
-            row[r + j] = v
+    n = sae_image_lut(T, cx, cy, t_now, lut, size, pad[r:r + size, r:r + size])
     if n < min_active:
         return n
     # reflect-101 border (OpenCV's BORDER_DEFAULT): the columns of the image rows, then whole rows
