@@ -197,6 +197,7 @@ def test_bad_inputs_are_one_line_errors(dataset, tmp_path, capsys):
     assert "unknown detector 'yolo'" in err and len(err.strip().splitlines()) == 1
     assert main(["bench", str(dataset), "--out", str(tmp_path / "o"), "--detectors", "external:x"]) == 2
     assert "external:NAME=PATH" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()  # nothing created for a bad dataset or detector list
     import importlib.util
 
     if importlib.util.find_spec("ray") is None:

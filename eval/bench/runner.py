@@ -127,10 +127,11 @@ def run_bench(dataset_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
     else:
         specs = parse_detectors(detectors)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _clean_partials(out)
+    # the jobs first: a bad dataset folder or sequence name is an error before anything is created
     jobs = make_jobs(dataset_dir, out, specs, eval_options=eval_options, keep_predictions=keep_predictions,
                      sequences=sequences, threads=1 if workers > 1 else None)
+    out.mkdir(parents=True, exist_ok=True)
+    _clean_partials(out)
     from eval.bench.job import run_job
 
     results = map_jobs(run_job, jobs, engine=engine, workers=workers, on_result=on_result)
