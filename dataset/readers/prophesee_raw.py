@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from typing import Iterator
 
 import numpy as np
@@ -11,6 +14,7 @@ from dataset.errors import EsuavError
 from dataset.events import Events
 from dataset.raw import evt2 as _evt2
 from dataset.raw import evt3 as _evt3
+from dataset.raw.evt3_parallel import Evt3BlockDecoder
 from dataset.raw.header import Header, geometry, read_header
 from dataset.raw.stream import DEFAULT_BLOCK_BYTES, stream_words
 from dataset.readers import register
@@ -22,6 +26,21 @@ VERSIONS = {"3.0": "evt3", "3": "evt3", "evt3": "evt3", "evt3.0": "evt3",
             "2.1": "evt21", "evt21": "evt21", "evt2.1": "evt21"}
 LEGACY_PLUGINS = ("imx636", "gen41", "evk4", "imx646")
 TIME_POLICIES = ("clamp", "raw")
+
+
+def default_threads() -> int:
+    """Threads for EVT 3.0 decoding: ``ESUAV_DECODE_THREADS``, else the usable cores, at most 2."""
+    env = os.environ.get("ESUAV_DECODE_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise EsuavError(f"ESUAV_DECODE_THREADS must be a whole number (got {env!r})") from None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(2, cores))
 
 
 def _version(h: Header, path: str) -> str:
@@ -52,13 +71,15 @@ class RawRecording:
             largest t, so t is non-decreasing (counted in ``stats``); ``"raw"``: t as decoded.
         legacy: EVT 2.1 only, force the swapped-halves layout (None: from the header).
         block_bytes: bytes read per block.
+        threads: EVT 3.0 only, threads decoding each block (exact, see :mod:`dataset.raw.evt3_parallel`);
+            None: :func:`default_threads`.
 
     After a complete pass of :meth:`chunks`, ``stats`` holds the decoder's counters.
     """
 
     def __init__(self, path: str | os.PathLike, *, version: str | None = None, width: int | None = None,
                  height: int | None = None, time_policy: str = "clamp", legacy: bool | None = None,
-                 block_bytes: int = DEFAULT_BLOCK_BYTES, **_ignored) -> None:
+                 block_bytes: int = DEFAULT_BLOCK_BYTES, threads: int | None = None, **_ignored) -> None:
         self.path = os.fspath(path)
         if time_policy not in TIME_POLICIES:
             raise EsuavError(f"unknown time policy {time_policy!r} (use clamp or raw)")
@@ -80,6 +101,9 @@ class RawRecording:
         self.legacy = bool(legacy) and self.version == "evt21"
         self.time_policy = time_policy
         self.block_bytes = int(block_bytes)
+        self.threads = default_threads() if threads is None else int(threads)
+        if self.threads < 1:
+            raise EsuavError(f"threads must be at least 1 (got {threads})")
         self.data_bytes = os.path.getsize(self.path) - self.header.size
         extra = dict(self.header.fields)
         extra.update(geometry_from=origin, data_bytes=self.data_bytes, time_policy=time_policy)
@@ -110,8 +134,14 @@ class RawRecording:
                 raise EsuavError(f"event at x={int(ev.x[bad])}, y={int(ev.y[bad])} lies outside the "
                                  f"{width}x{height} sensor (corrupt data or wrong geometry)", path=path)
 
-        yield from stream_words(path, self.header.size, np.dtype(dtype), kernel, state, chunk_size, per,
-                                block_bytes=self.block_bytes, word_name=wname, on_chunk=check)
+        with contextlib.ExitStack() as stack:
+            blocks = None
+            if self.version == "evt3" and self.threads > 1:
+                pool = stack.enter_context(ThreadPoolExecutor(self.threads - 1, thread_name_prefix="evt3"))
+                blocks = partial(Evt3BlockDecoder, pool=pool, pieces=self.threads)
+            yield from stream_words(path, self.header.size, np.dtype(dtype), kernel, state, chunk_size, per,
+                                    block_bytes=self.block_bytes, word_name=wname, on_chunk=check,
+                                    block_decoder=blocks)
         if self.version == "evt3" and state[_evt3.S_LAST_TYPE] == 0x3:
             raise EsuavError("file ends inside a vector (VECT_BASE_X without its VECT_12 / VECT_8 words): "
                              "truncated file?", path=path)
