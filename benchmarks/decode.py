@@ -5,7 +5,8 @@ re-encoded by our encoders (EVT 3.0 with vector words), so the word statistics a
 written under ``--dir`` (default /tmp/esuav_bench), never in the repository, and reused when present.
 
 Ours: ``open_recording(path).chunks(1 << 20)`` (streaming, default chunk size), every chunk touched and
-discarded. expelliarmus: ``Wizard(encoding).read(path)`` (one structured array). Best of ``--repeat`` runs each,
+discarded; EVT 3.0 is measured twice, with the default threads (2 on a machine with 2 or more cores:
+dataset/raw/evt3_parallel.py) and with ``threads=1``. expelliarmus: ``Wizard(encoding).read(path)`` (one structured array). Best of ``--repeat`` runs each,
 interleaved, in this process. Prints events/s and the ratio; timestamps are compared too.
 
     python benchmarks/decode.py [--events 20000000] [--repeat 3]
@@ -57,8 +58,8 @@ def make_files(d: Path, n: int) -> dict[str, Path]:
     return files
 
 
-def ours(path: Path) -> tuple[int, int, int]:
-    rec = open_recording(path)
+def ours(path: Path, threads: int | None = None) -> tuple[int, int, int]:
+    rec = open_recording(path, **({} if threads is None else {"threads": threads}))
     n, t_last, xs = 0, 0, 0
     for c in rec.chunks(1 << 20):
         n += c.size
@@ -91,14 +92,17 @@ def main() -> int:
     args = ap.parse_args()
     files = make_files(Path(args.dir), args.events)
     ours(files["evt3"])  # warm the kernels (numba cache)
-    print(f"{'format':6} {'MB':>7} {'events':>11} {'ours Mev/s':>11} {'expelliarmus Mev/s':>19} {'ratio':>6}  "
+    print(f"{'format':8} {'MB':>7} {'events':>11} {'ours Mev/s':>11} {'expelliarmus Mev/s':>19} {'ratio':>6}  "
           f"last t ours / theirs (us)")
-    for enc in ("evt3", "evt2", "dat"):
+    from dataset.readers.prophesee_raw import default_threads
+
+    for enc, threads in (("evt3", None), ("evt3", 1), ("evt2", None), ("dat", None)):
         p = files[enc]
         mb = p.stat().st_size / 1e6
-        t_o, (n_o, tl_o, _) = best(lambda: ours(p), args.repeat)
+        t_o, (n_o, tl_o, _) = best(lambda: ours(p, threads), args.repeat)
         t_e, (n_e, tl_e, _) = best(lambda: theirs(p, enc)[:2] + (None,), args.repeat)
-        print(f"{enc:6} {mb:7.1f} {n_o:11d} {n_o / t_o / 1e6:11.1f} {n_e / t_e / 1e6:19.1f} "
+        name = enc if enc != "evt3" else f"evt3/{threads or default_threads()}t"
+        print(f"{name:8} {mb:7.1f} {n_o:11d} {n_o / t_o / 1e6:11.1f} {n_e / t_e / 1e6:19.1f} "
               f"{(n_o / t_o) / (n_e / t_e):6.2f}  {tl_o} / {tl_e}" + ("" if n_o == n_e else f"  (their count {n_e})"))
     return 0
 
