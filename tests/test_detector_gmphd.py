@@ -140,3 +140,128 @@ def test_identity_measurement_shortcut_equals_the_general_update():
     np.testing.assert_allclose(fast.w, general.w, rtol=1e-12)
     np.testing.assert_allclose(fast.m, general.m, rtol=1e-12)
     np.testing.assert_allclose(fast.P, general.P, rtol=1e-12, atol=1e-12)
+
+
+# -- the Numba kernels against the NumPy code they replace ------------------------------------------------------
+
+def _mixture(rng, n, *, births=0):
+    A = rng.normal(size=(n, 4, 4))
+    P = A @ A.transpose(0, 2, 1) * np.array([4.0, 4.0, 900.0, 900.0]) + np.diag([4.0, 4.0, 100.0, 100.0])
+    m = np.concatenate([rng.uniform(0, 300, (n, 2)), rng.uniform(-200, 200, (n, 2))], 1)
+    w = rng.uniform(1e-6, 1.0, n)
+    lab = rng.integers(1, 5, n)
+    lab[:births] = BIRTH
+    return w, m, P, lab
+
+
+def _update_identity_reference(f: GmPhd, Z, beta):
+    """The former NumPy update for H = I (before update_identity_kernel)."""
+    M, J = Z.shape[0], f.w.shape[0]
+    S = f.P + f.R
+    S_inv = np.linalg.inv(S)
+    K = f.P @ S_inv
+    P_upd = (np.eye(4)[None] - K) @ f.P
+    d = Z[:, None, :] - f.m[None, :, :]
+    maha = np.einsum("mja,jab,mjb->mj", d, S_inv, d)
+    q = np.exp(-0.5 * maha) / np.sqrt((2 * np.pi) ** 4 * np.linalg.det(S))[None, :]
+    num = f.p_d * f.w[None, :] * q
+    w_det = beta[:, None] * num / (f.kappa + num.sum(axis=1, keepdims=True))
+    m_det = f.m[None] + np.einsum("jam,ijm->ija", K, d)
+    is_birth = f.label == BIRTH
+    lab_det = np.broadcast_to(f.label[None, :], (M, J)).copy()
+    owner = np.full(M, -1, np.int64)
+    for i in range(M):
+        if is_birth.any() and w_det[i, is_birth].sum() > 0:
+            lab_det[i, is_birth] = f.new_label()
+        if w_det[i].max() > 0:
+            owner[i] = lab_det[i, int(np.argmax(w_det[i]))]
+    keep = ~is_birth
+    return (np.concatenate([f.w[keep] * (1.0 - f.p_d), w_det.ravel()]),
+            np.concatenate([f.m[keep], m_det.reshape(-1, 4)]),
+            np.concatenate([f.P[keep], np.broadcast_to(P_upd[None], (M, J, 4, 4)).reshape(-1, 4, 4)]),
+            np.concatenate([f.label[keep], lab_det.ravel()]), owner)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_update_kernel_equals_the_numpy_update_with_births(seed):
+    rng = np.random.default_rng(seed)
+    w, m, P, lab = _mixture(rng, 7, births=2)
+    Z = np.concatenate([m[[0, 3, 5]] + rng.normal(0, 3, (3, 4)), [[5000.0, 5000.0, 0.0, 0.0]]])  # last: far
+    beta = np.array([1.0, 0.4, 0.8, 1.0])
+    R = np.diag([16.0, 16.0, 250.0 ** 2, 250.0 ** 2])
+    fast, ref = (GmPhd(H=np.eye(4), R=R, p_detection=0.3, clutter_density=1e-9) for _ in range(2))
+    for f in (fast, ref):
+        f.add(w, m, P, label=lab)
+        f._next_label = 10
+    owner = fast.update(Z, beta)
+    rw, rm, rP, rl, rowner = _update_identity_reference(ref, Z, beta)
+    np.testing.assert_array_equal(owner, rowner)
+    assert owner[-1] == -1 and fast._next_label == ref._next_label > 10
+    np.testing.assert_array_equal(fast.label, rl)
+    np.testing.assert_allclose(fast.w, rw, rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(fast.m, rm, rtol=1e-12)
+    np.testing.assert_allclose(fast.P, rP, rtol=1e-11, atol=1e-9)
+
+
+def test_predict_cv_equals_predict_with_the_cv_matrices():
+    rng = np.random.default_rng(1)
+    w, m, P, lab = _mixture(rng, 9)
+    a, b = (GmPhd(H=np.eye(4), R=np.eye(4), p_survival=0.97) for _ in range(2))
+    for f in (a, b):
+        f.add(w, m, P, label=lab)
+    a.predict_cv(0.005, 300.0)
+    b.predict(*cv_model(0.005, 300.0))
+    np.testing.assert_allclose(a.w, b.w, rtol=1e-15)
+    np.testing.assert_allclose(a.m, b.m, rtol=1e-14)
+    np.testing.assert_allclose(a.P, b.P, rtol=1e-13, atol=1e-12)
+    empty = GmPhd(H=np.eye(4), R=np.eye(4))
+    empty.predict_cv(0.005, 300.0)
+    assert empty.w.size == 0
+
+
+@pytest.mark.parametrize("j_max", [100, 5])
+def test_prune_merge_kernel_equals_the_reference(j_max):
+    rng = np.random.default_rng(2)
+    w, m, P, lab = _mixture(rng, 40)
+    m[20:] = m[:20] + rng.normal(0, 0.5, (20, 4))  # pairs that merge
+    w[::7] = 1e-7                                   # below the prune threshold
+    a, b = (GmPhd(H=np.eye(4), R=np.eye(4), max_components=j_max) for _ in range(2))
+    for f in (a, b):
+        f.add(w, m, P, label=lab)
+    a.prune_merge()
+    b.prune_merge_reference()
+    assert a.w.size == b.w.size <= j_max and a.w.size < 40
+    np.testing.assert_array_equal(a.label, b.label)
+    np.testing.assert_allclose(a.w, b.w, rtol=1e-14)
+    np.testing.assert_allclose(a.m, b.m, rtol=1e-13)
+    np.testing.assert_allclose(a.P, b.P, rtol=1e-12, atol=1e-10)
+
+
+def test_extract_and_heaviest_per_label_equal_the_python_versions():
+    f = GmPhd(H=np.eye(4), R=np.eye(4), extract_threshold=0.5)
+    w = np.array([0.9, 0.7, 0.9, 0.3, 0.95, 0.6, 0.8])
+    lab = np.array([3, 3, 5, BIRTH, 5, 3, BIRTH])
+    m = np.arange(28.0).reshape(7, 4)
+    f.add(w, m, np.broadcast_to(np.eye(4), (7, 4, 4)), label=lab)
+    f._next_label = 20
+    # the former Python extraction
+    sel = np.flatnonzero((w > 0.5) & (lab != BIRTH))
+    sel = sel[np.argsort(-w[sel], kind="stable")]
+    ref_lab, seen, nxt = lab.copy(), set(), 20
+    for j in sel:
+        if int(ref_lab[j]) in seen:
+            ref_lab[j], nxt = nxt, nxt + 1
+        seen.add(int(ref_lab[j]))
+    labels, means, weights = f.extract()
+    # heaviest first: 0.95 (5), 0.9 (3), 0.9 (5 again: fresh), 0.7 (3 again), 0.6 (3 again); births excluded
+    assert labels.tolist() == ref_lab[sel].tolist() == [5, 3, 20, 21, 22]
+    np.testing.assert_array_equal(means, m[sel])
+    np.testing.assert_array_equal(weights, w[sel])
+    assert f._next_label == nxt and np.array_equal(f.label, ref_lab)
+    # the former Detector._tracks: the heaviest component of each live label, labels ascending
+    f.label[:] = [3, 3, 5, BIRTH, 5, 3, 9]
+    labels, means = f.heaviest_per_label(np.array([9, 3, 7], np.int64))
+    assert labels.tolist() == [3, 9]
+    np.testing.assert_array_equal(means, m[[0, 6]])
+    labels, means = f.heaviest_per_label(np.zeros(0, np.int64))
+    assert labels.size == 0 and means.shape == (0, 4)

@@ -138,3 +138,28 @@ def test_full_model_beats_no_mcc_and_tiny_detects_drones(synth_runs):
     # MCC keeps a UAV's identity across re-spawned blobs; one blob, one object does not
     assert ids_full < ids_nomcc
     assert tiny["pd"] > 0.3  # intermittent MCE still finds the drones (later than the full model)
+
+
+@pytest.mark.parametrize("cfg", [DetectorConfig(), DetectorConfig(use_mt=False)], ids=["mt", "no-mt"])
+def test_numba_control_kernels_equal_their_python_references(cfg):
+    """lifecycle_kernel and promotion_kernel (Detector._lifecycle, _verify) against the NumPy/Python code they
+    replaced (Detector._lifecycle_reference, _verify_reference): same labels, tracks, stats and blob state."""
+    scene = toy_scene(seed=11, duration_s=0.8, drones=2, clutter=4, width=480, height=320)
+    fast = Detector(width=scene.width, height=scene.height, config=cfg)
+    ref = Detector(width=scene.width, height=scene.height, config=cfg, verifier=fast.verifier)
+    ref._lifecycle, ref._verify = ref._lifecycle_reference, ref._verify_reference
+    outs = [[d.process(scene.events.slice(s, s + 30_000)) for s in range(0, scene.events.size, 30_000)]
+            for d in (fast, ref)]
+    for a, b in zip(*outs):
+        for u, w in zip(a, b):
+            np.testing.assert_array_equal(u, w)
+    if cfg.use_mt:
+        assert fast.stats.promoted > 5 and fast.stats.rejected > 0  # both branches of the buffer ran
+    assert fast.stats == ref.stats
+    for name in ("conf", "n_conf", "y_hat", "dir_set", "verified_at", "uav_of"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name))
+    for name in ("x", "status", "reason", "target", "head", "nxt", "prv"):
+        np.testing.assert_array_equal(getattr(fast.trk.state, name), getattr(ref.trk.state, name))
+    ta, tb = fast.finish(), ref.finish()
+    for k in ta:
+        np.testing.assert_array_equal(ta[k], tb[k])

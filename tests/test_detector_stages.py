@@ -192,3 +192,45 @@ def test_fused_sae_blur_equals_opencv_gaussian_blur():
             n = sae_image_blur(T, cx, cy, 30_000, lut, size, kq, pad, hbuf, acc, out, 0)
             assert n == n_ref
             np.testing.assert_array_equal(out, cv2.GaussianBlur(img, (0, 0), sigma))
+
+
+def _random_blobs(rng, n, m):
+    """n blobs in a few clumps (some near m tracks), eta in [0, 1]; tracks oldest first, two of them twins."""
+    centres = rng.uniform(50, 900, (max(1, n // 3), 2))
+    p = centres[rng.integers(0, centres.shape[0], n)] + rng.normal(0, 12, (n, 2))
+    v = rng.normal(0, 200, (n, 2))
+    eta = rng.uniform(0, 1, n)
+    if n:
+        eta[rng.integers(0, n)] = eta.max()  # a tie for the seed choice
+    pt = np.concatenate([centres[:m] + rng.normal(0, 5, (min(m, centres.shape[0]), 2)),
+                         rng.uniform(50, 900, (max(0, m - centres.shape[0]), 2))])[:m]
+    vt = rng.normal(0, 200, (m, 2))
+    if m >= 2:
+        pt[-1], vt[-1] = pt[0] + 3.0, vt[0] + 10.0  # the youngest track is the oldest one seen twice
+    return p, v, eta, pt, vt, rng.uniform(0, 0.2, m)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_cluster_kernel_equals_the_numpy_reference(seed):
+    from tracker.detector.mcc import cluster_reference
+
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(0, 25)), int(rng.integers(0, 5))
+    p, v, eta, pt, vt, dt = _random_blobs(rng, n, m)
+    cfg = DetectorConfig()
+    a = cluster(p, v, eta, pt, vt, dt, cfg)
+    b = cluster_reference(p, v, eta, pt, vt, dt, cfg)
+    np.testing.assert_array_equal(a.blob_group, b.blob_group)
+    np.testing.assert_array_equal(a.group_track, b.group_track)
+    np.testing.assert_array_equal(a.stable, b.stable)
+    np.testing.assert_allclose(a.z, b.z, rtol=1e-14)
+    np.testing.assert_array_equal(a.omega, b.omega)  # NumPy's pairwise summation order, bit for bit
+
+
+def test_numpy_order_sum_is_bit_exact():
+    from tracker.detector.mcc import _np_sum
+
+    rng = np.random.default_rng(5)
+    for n in [0, 1, 7, 8, 9, 16, 17, 127, 128, 129, 130, 200, 257, 1000, 4099]:
+        a = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
+        assert _np_sum(a, n) == (a.sum() if n else 0.0), n

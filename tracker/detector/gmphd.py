@@ -106,6 +106,12 @@ class GmPhd:
         self.m = self.m @ F.T
         self.P = F @ self.P @ F.T + Q
 
+    def predict_cv(self, dt_s: float, accel_std: float) -> None:
+        """:meth:`predict` with the (F, Q) of :func:`cv_model` (``dt_s`` s, ``accel_std`` px/s^2), in place and
+        without the products by the zeros and ones of F (:func:`predict_cv_kernel`)."""
+        if self.w.size:
+            predict_cv_kernel(self.w, self.m, self.P, self.p_s, float(dt_s), float(accel_std) ** 2)
+
     def update(self, Z: np.ndarray, beta: np.ndarray | None = None) -> np.ndarray:
         """Updates with measurements ``Z[M, m]`` of weights ``beta[M]`` (default 1).
 
@@ -119,12 +125,13 @@ class GmPhd:
             return np.full(M, -1, np.int64)
         H, R = self.H, self.R
         if self._H_identity:
-            # H = I (the detector's full-state measurement): the same values without the products by I
-            eta = self.m
-            S = self.P + R
-            S_inv = np.linalg.inv(S)
-            K = self.P @ S_inv
-            P_upd = (np.eye(4)[None] - K) @ self.P
+            # H = I (the detector's full-state measurement): one Numba pass, no products by I
+            w, m, P, lab, owner, self._next_label = update_identity_kernel(
+                np.ascontiguousarray(self.w), np.ascontiguousarray(self.m), np.ascontiguousarray(self.P),
+                np.ascontiguousarray(self.label), np.ascontiguousarray(Z), np.ascontiguousarray(beta, np.float64),
+                np.ascontiguousarray(R), self.p_d, self.kappa, self._next_label)
+            self.w, self.m, self.P, self.label = w, m, P, lab
+            return owner
         else:
             eta = self.m @ H.T                               # [J, m]
             S = H @ self.P @ H.T + R                         # [J, m, m]
@@ -156,6 +163,13 @@ class GmPhd:
 
     def prune_merge(self) -> None:
         """Vo & Ma Table II with labels (merged component takes the heaviest member's label)."""
+        self.w, self.m, self.P, self.label = prune_merge_kernel(
+            np.ascontiguousarray(self.w), np.ascontiguousarray(self.m), np.ascontiguousarray(self.P),
+            np.ascontiguousarray(self.label), self.prune_t, self.merge_u, self.w_cap, self.j_max)
+
+    def prune_merge_reference(self) -> None:
+        """:meth:`prune_merge` with NumPy's inverse and the merge loop alone in Numba (the reference of the
+        tests)."""
         keep = self.w >= self.prune_t
         w, m, P, lab = self.w[keep], self.m[keep], self.P[keep], self.label[keep]
         if w.size == 0:
@@ -171,15 +185,14 @@ class GmPhd:
 
     def extract(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(labels[K], means[K,4], weights[K]) of components above the extraction threshold, one per label."""
-        sel = np.flatnonzero((self.w > self.extract_t) & (self.label != BIRTH))
-        sel = sel[np.argsort(-self.w[sel], kind="stable")]
-        seen: set[int] = set()
-        for j in sel:
-            lab = int(self.label[j])
-            if lab in seen:
-                self.label[j] = self.new_label()
-            seen.add(int(self.label[j]))
-        return self.label[sel].copy(), self.m[sel].copy(), self.w[sel].copy()
+        sel, self._next_label = extract_kernel(self.w, self.label, self.extract_t, self._next_label)
+        return self.label[sel], self.m[sel], self.w[sel]
+
+    def heaviest_per_label(self, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(labels[K] ascending, means[K, 4]): the heaviest component (the first on ties) of each label in
+        ``live`` (int64, any order) that the mixture holds; births excluded."""
+        j = heaviest_per_label_kernel(self.w, self.label, np.ascontiguousarray(live, np.int64))
+        return self.label[j], self.m[j]
 
 
 @njit(cache=True, nogil=True)
@@ -235,3 +248,250 @@ def _merge(w, m, P, lab, P_inv, merge_u, w_cap):
         left -= nm
         k += 1
     return ow, om, oP, ol, k
+
+
+@njit(cache=True, nogil=True)
+def predict_cv_kernel(w, m, P, p_s, dt, q):
+    """In place, the constant-velocity predict of :func:`cv_model` (q = sigma_a^2, px^2/s^3; dt s)::
+
+        w <- p_S w,   m <- F m,   P <- F P F^T + Q,   F = [[I, dt I], [0, I]]
+
+    computed as (F P)_a. = P_a. + dt P_(a+2). (a < 2), then (F P F^T)_.b = (F P)_.b + dt (F P)_.(b+2) (b < 2)."""
+    q3 = q * dt ** 3 / 3.0
+    q2 = q * dt ** 2 / 2.0
+    q1 = q * dt
+    for j in range(w.shape[0]):
+        w[j] = w[j] * p_s
+        m[j, 0] = m[j, 0] + dt * m[j, 2]
+        m[j, 1] = m[j, 1] + dt * m[j, 3]
+        for b in range(4):
+            P[j, 0, b] = P[j, 0, b] + dt * P[j, 2, b]
+            P[j, 1, b] = P[j, 1, b] + dt * P[j, 3, b]
+        for a in range(4):
+            P[j, a, 0] = P[j, a, 0] + dt * P[j, a, 2]
+            P[j, a, 1] = P[j, a, 1] + dt * P[j, a, 3]
+        P[j, 0, 0] += q3
+        P[j, 1, 1] += q3
+        P[j, 0, 2] += q2
+        P[j, 2, 0] += q2
+        P[j, 1, 3] += q2
+        P[j, 3, 1] += q2
+        P[j, 2, 2] += q1
+        P[j, 3, 3] += q1
+
+
+@njit(cache=True, nogil=True)
+def inv_det4(A, out):
+    """Inverse of the 4x4 matrix ``A`` into ``out`` and its determinant (Gauss-Jordan, partial pivoting)."""
+    a = np.empty((4, 8))
+    for r in range(4):
+        for c in range(4):
+            a[r, c] = A[r, c]
+            a[r, 4 + c] = 1.0 if r == c else 0.0
+    det = 1.0
+    for c in range(4):
+        p = c
+        for r in range(c + 1, 4):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if p != c:
+            det = -det
+            for k in range(8):
+                tmp = a[c, k]
+                a[c, k] = a[p, k]
+                a[p, k] = tmp
+        piv = a[c, c]
+        det *= piv
+        for k in range(8):
+            a[c, k] /= piv
+        for r in range(4):
+            if r != c:
+                f = a[r, c]
+                if f != 0.0:
+                    for k in range(8):
+                        a[r, k] -= f * a[c, k]
+    for r in range(4):
+        for c in range(4):
+            out[r, c] = a[r, 4 + c]
+    return det
+
+
+@njit(cache=True, nogil=True)
+def update_identity_kernel(w, m, P, label, Z, beta, R, p_d, kappa, next_label):
+    """The update of :meth:`GmPhd.update` for H = I (z = x + v, v ~ N(0, R)), J > 0 components::
+
+        S_j = P_j + R,  K_j = P_j S_j^-1,  P'_j = (I - K_j) P_j,  q_j(z) = N(z; m_j, S_j)
+        w_ij = beta_i p_D w_j q_j(z_i) / (kappa + sum_l p_D w_l q_l(z_i)),  m_ij = m_j + K_j (z_i - m_j)
+
+    Returns (w, m, P, label, owner[M], next_label) of the posterior: the missed copies of the non-birth
+    components (w_j (1 - p_D)) first, then the detected copies measurement-major; a measurement that gives a birth
+    component positive weight gives all birth components one fresh label."""
+    J = w.shape[0]
+    M = Z.shape[0]
+    Sinv = np.empty((J, 4, 4))
+    K = np.empty((J, 4, 4))
+    Pu = np.empty((J, 4, 4))
+    norm = np.empty(J)
+    S = np.empty((4, 4))
+    c = (2.0 * np.pi) ** 4
+    n_birth = 0
+    for j in range(J):
+        if label[j] == BIRTH:
+            n_birth += 1
+        for a in range(4):
+            for b in range(4):
+                S[a, b] = P[j, a, b] + R[a, b]
+        det = inv_det4(S, Sinv[j])
+        norm[j] = np.sqrt(c * det)
+        for a in range(4):
+            for b in range(4):
+                acc = 0.0
+                for k in range(4):
+                    acc += P[j, a, k] * Sinv[j, k, b]
+                K[j, a, b] = acc
+        for a in range(4):
+            for b in range(4):
+                acc = 0.0
+                for k in range(4):
+                    acc += ((1.0 if a == k else 0.0) - K[j, a, k]) * P[j, k, b]
+                Pu[j, a, b] = acc
+    n_miss = J - n_birth
+    n_out = n_miss + M * J
+    ow = np.empty(n_out)
+    om = np.empty((n_out, 4))
+    oP = np.empty((n_out, 4, 4))
+    ol = np.empty(n_out, np.int64)
+    owner = np.full(M, -1, np.int64)
+    k = 0
+    for j in range(J):
+        if label[j] != BIRTH:
+            ow[k] = w[j] * (1.0 - p_d)
+            om[k] = m[j]
+            oP[k] = P[j]
+            ol[k] = label[j]
+            k += 1
+    d = np.empty(4)
+    num = np.empty(J)
+    for i in range(M):
+        tot = 0.0
+        for j in range(J):
+            for a in range(4):
+                d[a] = Z[i, a] - m[j, a]
+            maha = 0.0
+            for a in range(4):
+                for b in range(4):
+                    maha += d[a] * Sinv[j, a, b] * d[b]
+            num[j] = p_d * w[j] * (np.exp(-0.5 * maha) / norm[j])
+            tot += num[j]
+            r = n_miss + i * J + j
+            for a in range(4):
+                acc = 0.0
+                for b in range(4):
+                    acc += K[j, a, b] * d[b]
+                om[r, a] = m[j, a] + acc
+            oP[r] = Pu[j]
+        best = -1
+        wb = 0.0
+        sb = 0.0
+        for j in range(J):
+            r = n_miss + i * J + j
+            ow[r] = beta[i] * num[j] / (kappa + tot)
+            ol[r] = label[j]
+            if label[j] == BIRTH:
+                sb += ow[r]
+            if ow[r] > wb:
+                wb = ow[r]
+                best = j
+        if n_birth > 0 and sb > 0:
+            for j in range(J):
+                if label[j] == BIRTH:
+                    ol[n_miss + i * J + j] = next_label
+            next_label += 1
+        if best >= 0:
+            owner[i] = ol[n_miss + i * J + best]
+    return ow, om, oP, ol, owner, next_label
+
+
+@njit(cache=True, nogil=True)
+def prune_merge_kernel(w, m, P, lab, prune_t, merge_u, w_cap, j_max):
+    """Vo & Ma Table II: drop w < prune_t, merge (:func:`_merge`, each P_i^-1 by :func:`inv_det4`), keep the
+    j_max heaviest (stable order). Returns (w, m, P, label)."""
+    n = 0
+    for i in range(w.shape[0]):
+        if w[i] >= prune_t:
+            n += 1
+    kw = np.empty(n)
+    km = np.empty((n, 4))
+    kP = np.empty((n, 4, 4))
+    kl = np.empty(n, np.int64)
+    kinv = np.empty((n, 4, 4))
+    k = 0
+    for i in range(w.shape[0]):
+        if w[i] >= prune_t:
+            kw[k] = w[i]
+            km[k] = m[i]
+            kP[k] = P[i]
+            kl[k] = lab[i]
+            inv_det4(P[i], kinv[k])
+            k += 1
+    if n == 0:
+        return kw, km, kP, kl
+    ow, om, oP, ol, k = _merge(kw, km, kP, kl, kinv, merge_u, w_cap)
+    if k > j_max:
+        top = np.argsort(-ow[:k], kind="mergesort")[:j_max]
+        return ow[top], om[top], oP[top], ol[top]
+    return ow[:k], om[:k], oP[:k], ol[:k]
+
+
+@njit(cache=True, nogil=True)
+def extract_kernel(w, label, extract_t, next_label):
+    """Indices (heaviest first, stable) of the non-birth components with w > extract_t; a label already given
+    to a heavier one is replaced (in ``label``, in place) by a fresh one. Returns (indices, next_label)."""
+    n = 0
+    for j in range(w.shape[0]):
+        if w[j] > extract_t and label[j] != BIRTH:
+            n += 1
+    sel = np.empty(n, np.int64)
+    k = 0
+    for j in range(w.shape[0]):
+        if w[j] > extract_t and label[j] != BIRTH:
+            sel[k] = j
+            k += 1
+    negw = np.empty(n)
+    for q in range(n):
+        negw[q] = -w[sel[q]]
+    sel = sel[np.argsort(negw, kind="mergesort")]
+    for q in range(n):
+        lab = label[sel[q]]
+        for r in range(q):
+            if label[sel[r]] == lab:
+                label[sel[q]] = next_label
+                next_label += 1
+                break
+    return sel, next_label
+
+
+@njit(cache=True, nogil=True)
+def heaviest_per_label_kernel(w, label, live):
+    """Index of the heaviest component (first on ties) of each label of ``live`` present in ``label``, in
+    ascending label order (births, label 0, excluded)."""
+    lv = np.sort(live)
+    idx = np.full(lv.shape[0], -1, np.int64)
+    for j in range(w.shape[0]):
+        lab = label[j]
+        if lab == BIRTH:
+            continue
+        q = np.searchsorted(lv, lab)
+        if q < lv.shape[0] and lv[q] == lab and (idx[q] < 0 or w[j] > w[idx[q]]):
+            idx[q] = j
+    n = 0
+    for q in range(idx.shape[0]):
+        if idx[q] >= 0:
+            n += 1
+    out = np.empty(n, np.int64)
+    n = 0
+    for q in range(idx.shape[0]):
+        if idx[q] >= 0:
+            out[n] = idx[q]
+            n += 1
+    return out

@@ -39,12 +39,12 @@ from dataset.events import Events
 from tracker.associate import grid_remove
 from tracker.blobs import BlobTracker
 from tracker.detector.config import DetectorConfig
-from tracker.detector.gmphd import BIRTH, GmPhd, cv_model
-from tracker.detector.kernels import check_all, detect_events
+from tracker.detector.gmphd import BIRTH, GmPhd
+from tracker.detector.kernels import check_all, detect_events, lifecycle_kernel, time_ordered
 from tracker.detector.mcc import cluster
 from tracker.detector.mce import MotionConsistencyEstimator
 from tracker.detector.sae import new_sae
-from tracker.detector.verifier import Verifier, render_slots
+from tracker.detector.verifier import Verifier, promotion_kernel, render_slots
 from tracker.params import BlobParams
 from tracker.state import CANDIDATE, FREE, LOST, LOST_DEGENERATE, LOST_REMOVED, VALID
 
@@ -144,7 +144,7 @@ class Detector:
         score = np.zeros(n, np.float32)
         if n == 0:
             return label, target, score
-        if (self._t_last is not None and int(t[0]) < self._t_last) or (n > 1 and bool(np.any(np.diff(t) < 0))):
+        if (self._t_last is not None and int(t[0]) < self._t_last) or not time_ordered(t):
             raise EsuavError("event timestamps decrease; the detector needs time-ordered events")
         cfg = self.cfg
         if self._next_step is None:
@@ -205,6 +205,12 @@ class Detector:
         self.uav_of[i] = 0
 
     def _lifecycle(self, t_b: int) -> None:
+        cfg = self.cfg
+        lifecycle_kernel(self.trk.state, np.int64(t_b), self.trk.prm, np.int64(cfg.candidate_timeout_us),
+                         np.int64(cfg.valid_timeout_us), float(cfg.max_lambda), self.uav_of)
+
+    def _lifecycle_reference(self, t_b: int) -> None:
+        """:meth:`_lifecycle` in NumPy (the reference of :func:`lifecycle_kernel`)."""
         cfg = self.cfg
         s = self.trk.state
         check_all(s, t_b, self.trk.prm)
@@ -332,6 +338,30 @@ class Detector:
         buf, _, _ = self._render(act, t_b)
         y, phi = self.verifier(buf)
         self.stats.patches += act.size
+        action = np.zeros(act.size, np.int64)
+        promotion_kernel(act, np.ascontiguousarray(y, np.float64), np.ascontiguousarray(phi, np.float64),
+                         s.n_events, s.status, s.x, self.conf, self.n_conf, self.y_hat, self.dir_set,
+                         self.spawn_speed, self.verified_at, int(cfg.verify_buffer), float(cfg.reject_threshold),
+                         float(cfg.tau_y), CANDIDATE, VALID, action)
+        rej = act[action == 1]
+        for i in rej.tolist():
+            self._free(i)
+        self.stats.rejected += rej.size
+        self.stats.promoted += int(np.count_nonzero(action == 2))
+
+    def _verify_reference(self, t_b: int) -> None:
+        """:meth:`_verify` with the promotion buffer in Python (the reference of :func:`promotion_kernel`)."""
+        cfg = self.cfg
+        s = self.trk.state
+        due = (s.n_events - self.verified_at >= cfg.verify_min_events) & (
+            (s.status == CANDIDATE) | ((s.status == VALID) & (t_b - self.verified_t >= cfg.reverify_us)))
+        act = np.flatnonzero(due)
+        if act.size == 0:
+            return
+        self.verified_t[act] = t_b
+        buf, _, _ = self._render(act, t_b)
+        y, phi = self.verifier(buf)
+        self.stats.patches += act.size
         B = int(cfg.verify_buffer)
         L = self.conf.shape[1]
         for k, i in enumerate(act):
@@ -393,8 +423,7 @@ class Detector:
         phd = self.phd
         dt_s = max(1e-6, (t_b - self._phd_t) * 1e-6)
         self._phd_t = t_b
-        F, Q = cv_model(dt_s, cfg.accel_std)
-        phd.predict(F, Q)
+        phd.predict_cv(dt_s, cfg.accel_std)
         valid = np.flatnonzero(s.status == VALID)
         dtp = (t_b - s.t_pred[valid]) * 1e-6
         p = np.stack([s.x[valid, 0] + dtp * s.x[valid, 2], s.x[valid, 1] + dtp * s.x[valid, 3]], 1)
@@ -454,16 +483,9 @@ class Detector:
         self.stats.uav_tracks.update(ids)
 
     def _tracks(self) -> tuple[np.ndarray, np.ndarray]:
-        phd = self.phd
-        live = self.uav_last  # (a set lookup per component: np.isin costs more on these few labels)
-        ok = np.fromiter((lab != BIRTH and lab in live for lab in phd.label.tolist()), bool, phd.label.size)
-        labels, means = [], []
-        for lab in np.unique(phd.label[ok]):
-            j = np.flatnonzero(phd.label == lab)
-            j = j[np.argmax(phd.w[j])]
-            labels.append(int(lab))
-            means.append(phd.m[j])
-        return np.asarray(labels, np.int64), (np.asarray(means).reshape(-1, 4))
+        """(labels ascending, means[K, 4]) of the live UAV tracks: the heaviest component of each label."""
+        live = np.fromiter(self.uav_last, np.int64, len(self.uav_last))
+        return self.phd.heaviest_per_label(live)
 
     def _emit_frame(self, t_f: int) -> None:
         s = self.trk.state

@@ -300,3 +300,49 @@ def flops_per_patch(net: VerifierNet | None = None) -> int:
     with FlopCounterMode(display=False) as fc, torch.inference_mode():
         net(torch.zeros(1, 1, PATCH, PATCH))
     return int(fc.get_total_flops())
+
+
+@njit(cache=True, nogil=True)
+def promotion_kernel(act, y, phi, n_events, status, X, conf, n_conf, y_hat, dir_set, spawn_speed, verified_at,
+                     buffer, reject_threshold, tau_y, candidate, valid, action):
+    """The promotion buffer of the verification step, for the scored blobs ``act[k]`` (confidence y[k], direction
+    phi[k] rad), in place on the detector's per-blob arrays:
+
+    * y_k enters the blob's confidence ring (``conf``, 2B long), y_hat = y_k, ``verified_at`` = its events;
+    * a candidate (or a valid blob whose direction was never set) gets v = s (cos phi, sin phi),
+      s = max(|v_EKF|, spawn speed) px/s;
+    * the blob's last min(B, n) confidences all < ``reject_threshold`` (n >= B): ``action[k]`` = 1 (delete);
+      else for a candidate: all > ``tau_y`` (n >= B): ``status`` = ``valid``, ``action[k]`` = 2; n >= 2B: 1.
+    """
+    L = conf.shape[1]
+    B = buffer
+    for k in range(act.shape[0]):
+        i = act[k]
+        verified_at[i] = n_events[i]
+        conf[i, n_conf[i] % L] = y[k]
+        n_conf[i] += 1
+        y_hat[i] = y[k]
+        nb = n_conf[i]
+        low = True
+        high = True
+        for j in range(min(B, nb)):
+            c = conf[i, (nb - 1 - j) % L]
+            low = low and c < reject_threshold
+            high = high and c > tau_y
+        if not dir_set[i] or status[i] == candidate:
+            speed = np.hypot(X[i, 2], X[i, 3])
+            if spawn_speed[i] > speed:
+                speed = spawn_speed[i]
+            X[i, 2] = speed * np.cos(phi[k])
+            X[i, 3] = speed * np.sin(phi[k])
+            dir_set[i] = True
+        a = 0
+        if nb >= B and low:
+            a = 1
+        elif status[i] == candidate:
+            if nb >= B and high:
+                status[i] = valid
+                a = 2
+            elif nb >= 2 * B:
+                a = 1
+        action[k] = a
