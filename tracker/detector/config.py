@@ -49,7 +49,7 @@ class DetectorConfig:
 
     # -- ASUMOT-Tiny ---------------------------------------------------------------------------------------
     tiny_mce_every: int = 3        # steps; Tiny runs MCE on one step in this many    [ours, tuned on seeds 10-13]
-    tiny_max_per_step: int = 16    # 1, MCE evaluations per MCE step in Tiny                         [ours]
+    tiny_max_per_step: int = 8     # 1, MCE evaluations per MCE step in Tiny  [ours: 16 -> 8, docs/detector.md "Tiny at 3 Mev/s"]
 
     # -- verifier (MT) -------------------------------------------------------------------------------------
     patch_size: int = 128          # px, verifier input side                                        [paper]
