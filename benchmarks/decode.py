@@ -5,7 +5,7 @@ re-encoded by our encoders (EVT 3.0 with vector words), so the word statistics a
 written under ``--dir`` (default /tmp/esuav_bench), never in the repository, and reused when present.
 
 Ours: ``open_recording(path).chunks(1 << 20)`` (streaming, default chunk size), every chunk touched and
-discarded; EVT 3.0 is measured twice, with the default threads (2 on a machine with 2 or more cores:
+discarded; then the peak RSS of one full read by each, in fresh processes. EVT 3.0 is measured twice, with the default threads (2 on a machine with 2 or more cores:
 dataset/raw/evt3_parallel.py) and with ``threads=1``. expelliarmus: ``Wizard(encoding).read(path)`` (one structured array). Best of ``--repeat`` runs each,
 interleaved, in this process. Prints events/s and the ratio; timestamps are compared too.
 
@@ -75,6 +75,39 @@ def theirs(path: Path, enc: str):
     return a.shape[0], int(a["t"][-1]), a
 
 
+PEAK_CODE = """
+import sys
+sys.path.insert(0, {repo!r})
+def hwm():  # VmHWM: this process's peak RSS, MiB (ru_maxrss would carry the parent's over fork + exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+which, path, enc = sys.argv[1:4]
+import numpy
+if which == "ours":
+    import dataset.readers
+else:
+    import expelliarmus
+base = hwm()
+if which == "ours":
+    from dataset.readers import open_recording
+    n = sum(c.size for c in open_recording(path).chunks(1 << 20))
+else:
+    import expelliarmus
+    n = expelliarmus.Wizard(encoding=enc).read(path).shape[0]
+print(n, base, hwm())
+"""
+
+
+def peak_rss(which: str, path: Path, enc: str) -> tuple[float, float]:
+    """(RSS after imports, peak RSS) in MiB of one full read in a fresh process."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", PEAK_CODE.format(repo=str(REPO)), which, str(path), enc],
+                         capture_output=True, text=True, check=True).stdout.split()
+    return float(out[1]), float(out[2])
+
+
 def best(fn, repeat: int):
     out, times = None, []
     for _ in range(repeat):
@@ -104,6 +137,11 @@ def main() -> int:
         name = enc if enc != "evt3" else f"evt3/{threads or default_threads()}t"
         print(f"{name:8} {mb:7.1f} {n_o:11d} {n_o / t_o / 1e6:11.1f} {n_e / t_e / 1e6:19.1f} "
               f"{(n_o / t_o) / (n_e / t_e):6.2f}  {tl_o} / {tl_e}" + ("" if n_o == n_e else f"  (their count {n_e})"))
+    print("\npeak RSS of one full read in a fresh process, MiB (after imports -> peak):")
+    for enc in ("evt3", "evt2", "dat"):
+        o0, o1 = peak_rss("ours", files[enc], enc)
+        e0, e1 = peak_rss("theirs", files[enc], enc)
+        print(f"{enc:6} ours (streaming) {o0:6.0f} -> {o1:6.0f}   expelliarmus (one array) {e0:6.0f} -> {e1:6.0f}")
     return 0
 
 

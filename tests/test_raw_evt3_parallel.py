@@ -39,7 +39,7 @@ def decode_blocks(words: np.ndarray, *, pieces: int, block: int, cap: int, clamp
     with ThreadPoolExecutor(max(1, pieces - 1)) as pool:
         dec = evt3_parallel.Evt3BlockDecoder(pool=pool, pieces=pieces, cap=cap, alloc=alloc)
         for s in range(0, words.size, block):
-            ready, out, n = dec.decode(words[s:s + block], out, n, st)
+            ready, out, n, _ = dec.decode(words[s:s + block], out, n, st)
             parts += [Events(a[0][:m].copy(), a[1][:m].copy(), a[2][:m].copy(), a[3][:m].copy()) for a, m in ready]
             for a, _ in ready:
                 alloc.hand_over(a)  # copied: reusable (exercises the recycling)
@@ -149,3 +149,14 @@ def test_chunk_buffers_reuse_only_what_nobody_holds(tmp_path, real_data):
         bases.add(id(c.t.base))
         del c
     assert len(bases) < 5  # 32 chunks, a few arrays
+
+
+def test_consumer_stopping_early_leaves_no_read_running(small_pieces, real_data):
+    """Breaking out of the chunk loop closes the file only after the read-ahead of the next block finished."""
+    path = real_data / "driving_evt3_1280x720.raw"
+    ref = Events.concat(list(RawRecording(path, threads=1).chunks(50_000)))
+    for stop in (1, 3, 10):
+        gen = RawRecording(path, threads=2, block_bytes=4096).chunks(2_000)
+        got = [c for _, c in zip(range(stop), gen)]
+        gen.close()
+        assert_same(Events.concat(got), ref.slice(0, sum(c.size for c in got)))

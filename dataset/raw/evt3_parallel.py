@@ -14,7 +14,7 @@ off (no TIME_HIGH / TIME_LOW before it in the block) is merged with the one befo
 
 from __future__ import annotations
 
-from concurrent.futures import Executor
+from concurrent.futures import Executor, Future
 
 import numpy as np
 
@@ -47,7 +47,9 @@ class Evt3BlockDecoder:
         self.pool, self.pieces, self.cap, self.alloc = pool, int(pieces), int(cap), alloc
         self.redone = 0  # pieces decoded a second time (their first event fell below the time before them)
 
-    def decode(self, words: np.ndarray, out, n: int, state: np.ndarray):
+    def decode(self, words: np.ndarray, out, n: int, state: np.ndarray, *, prefetch=None):
+        """Decodes the block; ``prefetch`` (optional) runs on a worker after its piece: its result comes back as
+        a future (the caller's read-ahead of the next block). Returns ``(chunks, out, n, future)``."""
         nw = words.shape[0]
         cap, alloc = self.cap, self.alloc
         pieces = min(self.pieces, nw // MIN_WORDS_PER_PIECE)
@@ -59,11 +61,13 @@ class Evt3BlockDecoder:
                 starts.append(b)
                 specs.append(spec)
         if len(starts) == 1:
-            return _decode_piece(words, out, n, state, cap, alloc)
+            full, out, n = _decode_piece(words, out, n, state, cap, alloc)
+            return full, out, n, _run_now(prefetch)
         ends = starts[1:] + [nw]
         wrap0 = [int(s[_evt3.S_WRAP]) for s in specs[1:]]
         futures = [self.pool.submit(_decode_piece, words[starts[k]:ends[k]], alloc(cap), 0, specs[k], cap, alloc)
                    for k in range(1, len(starts))]
+        ahead = self.pool.submit(prefetch) if prefetch is not None else _run_now(None)
         ready, out, n = _decode_piece(words[:ends[0]], out, n, state, cap, alloc)
         clamp = state[_evt3.S_CLAMP] != 0
         for k in range(1, len(starts)):
@@ -90,4 +94,11 @@ class Evt3BlockDecoder:
                 alloc.hand_over(out)
             ready += p_full
             out, n = p_out, p_n
-        return ready, out, n
+        return ready, out, n, ahead
+
+
+def _run_now(fn) -> Future:
+    """A finished future holding ``fn()`` (None without ``fn``)."""
+    fut: Future = Future()
+    fut.set_result(fn() if fn is not None else None)
+    return fut

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from typing import Callable, Iterator
 
+import contextlib
 import sys
 import threading
+from functools import partial
 
 import numpy as np
 
@@ -38,6 +40,14 @@ class ChunkBuffers:
         self.keep = int(keep)
         self.sets: list[list] = []  # [arrays, handed_over]
         self.lock = threading.Lock()  # the EVT 3.0 pieces allocate from several threads
+        # the count a pooled array has when nothing else holds it, measured here through the same code path
+        # (interpreters differ in whether loop variables and call arguments count)
+        probe = [_alloc(1), True]
+        self._free_refs = _max_refs(probe[0])
+        view = probe[0][0][:1]
+        if _max_refs(probe[0]) != self._free_refs + 1:  # a view must be visible, or recycling is unsafe
+            self.keep = 0
+        del view
 
     def __call__(self, cap: int):
         with self.lock:
@@ -45,8 +55,7 @@ class ChunkBuffers:
 
     def _get(self, cap: int):
         for entry in self.sets:
-            if entry[1] and entry[0][0].shape[0] == cap and all(sys.getrefcount(a) <= _FREE_REFS
-                                                                   for a in entry[0]):
+            if entry[1] and entry[0][0].shape[0] == cap and _max_refs(entry[0]) == self._free_refs:
                 entry[1] = False
                 return entry[0]
         arrays = _alloc(cap)
@@ -66,8 +75,14 @@ class ChunkBuffers:
                 return
 
 
-# references to a pooled array while it is free: the pool's tuple, the loop variable, getrefcount's argument
-_FREE_REFS = 3
+def _max_refs(arrays) -> int:
+    """The largest reference count among ``arrays`` (each array's views hold one reference to it)."""
+    m = 0
+    for a in arrays:
+        r = sys.getrefcount(a)
+        if r > m:
+            m = r
+    return m
 
 
 def stream_words(
@@ -86,9 +101,11 @@ def stream_words(
 ) -> Iterator[Events]:
     """Yields chunks of at most ``chunk_size`` events decoded by ``kernel(words, i, x, y, t, p, n, state)``.
 
-    ``block_decoder(cap=, alloc=)``, when given, makes an object whose ``decode(words, out, n, state)`` decodes a
-    whole block instead (the multi-threaded EVT 3.0 decoder) and returns ``(chunks, out, n)``: the finished
-    chunks as ``(arrays, count)`` and the arrays still being filled.
+    ``block_decoder(cap=, alloc=)``, when given, makes an object whose ``decode(words, out, n, state, prefetch=)``
+    decodes a whole block instead (the multi-threaded EVT 3.0 decoder) and returns ``(chunks, out, n, future)``:
+    the finished chunks as ``(arrays, count)``, the arrays still being filled, and the result of ``prefetch()``
+    (the next block's read, which it runs on a worker once that worker's piece is done) as a future. Two block
+    buffers alternate then, so the next block is read while this one is decoded.
 
     Raises:
         EsuavError: the file ends with a partial word (named with its byte count).
@@ -97,25 +114,33 @@ def stream_words(
     wsize = word_dtype.itemsize
     cap = max(int(chunk_size), max_per_word)
     block_bytes = max(int(block_bytes), wsize)
-    buf = bytearray(block_bytes + wsize)
-    view = memoryview(buf)
+    blocks = block_decoder(cap=cap, alloc=None) if block_decoder is not None else None
+    bufs = [bytearray(block_bytes + wsize) for _ in range(2 if blocks is not None else 1)]
     alloc = ChunkBuffers()
+    if blocks is not None:
+        blocks.alloc = alloc
     out = alloc(cap)
     n = 0
     carry = 0
-    blocks = block_decoder(cap=cap, alloc=alloc) if block_decoder is not None else None
-    with open(path, "rb") as f:
+    cur = 0
+    fut = None
+    with open(path, "rb") as f, contextlib.ExitStack() as pending:
+        # a consumer that stops early must not close the file under a read-ahead still running
+        pending.callback(lambda: fut is not None and fut.exception())
         f.seek(offset)
-        while True:
-            got = f.readinto(view[carry:carry + block_bytes])
-            if not got:
-                break
+        got = f.readinto(memoryview(bufs[0])[:block_bytes])
+        while got:
+            buf = bufs[cur]
             total = carry + got
             nw = total // wsize
+            carry = total - nw * wsize
             words = np.frombuffer(buf, dtype=word_dtype, count=nw)
-            i = nw if blocks is not None else 0
             if blocks is not None:
-                ready, out, n = blocks.decode(words, out, n, state)
+                nxt = bufs[1 - cur]
+                if carry:
+                    nxt[:carry] = buf[nw * wsize:total]
+                ready, out, n, fut = blocks.decode(
+                    words, out, n, state, prefetch=partial(f.readinto, memoryview(nxt)[carry:carry + block_bytes]))
                 for arrays, m in ready:
                     alloc.hand_over(arrays)
                 ready.reverse()
@@ -127,6 +152,12 @@ def stream_words(
                         on_chunk(ev)
                     yield ev
                     del ev
+                del words
+                got = fut.result()
+                fut = None
+                cur = 1 - cur
+                continue
+            i = 0
             while i < nw:
                 i, n = kernel(words, i, out[0], out[1], out[2], out[3], n, state)
                 if n + max_per_word > cap:
@@ -139,9 +170,9 @@ def stream_words(
                     out = alloc(cap)
                     n = 0
             del words
-            carry = total - nw * wsize
             if carry:
                 buf[:carry] = buf[nw * wsize:total]
+            got = f.readinto(memoryview(buf)[carry:carry + block_bytes])
     if n:
         ev = Events(out[0][:n], out[1][:n], out[2][:n], out[3][:n])
         if on_chunk is not None:
