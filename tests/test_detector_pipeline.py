@@ -163,3 +163,82 @@ def test_numba_control_kernels_equal_their_python_references(cfg):
     ta, tb = fast.finish(), ref.finish()
     for k in ta:
         np.testing.assert_array_equal(ta[k], tb[k])
+
+
+def test_seed_candidate_kernel_equals_blob_tracker_seed():
+    """pipeline.seed_candidate (the detector's one-call candidate seeding) leaves the state exactly as
+    BlobTracker.seed(status=CANDIDATE) does: slot choice (FREE first, then LOST), every state array, the grid;
+    -1 without a free or lost slot, -2 for an active id, -3 outside the sensor."""
+    from tracker.blobs import BlobTracker
+    from tracker.detector.pipeline import detector_blob_params, seed_candidate
+    from tracker.state import CANDIDATE, LOST
+
+    p = detector_blob_params()
+    a, b = (BlobTracker(width=320, height=240, params=p, capacity=4) for _ in range(2))
+    rng = np.random.default_rng(5)
+    for trk in (a, b):   # a used slot, then lost, with stale contents
+        trk.seed(blob_id=1, target=3, t_us=100, x=50.0, y=60.0)
+        trk.state.x[0, 2:] = rng.normal(size=trk.state.x.shape[1] - 2)
+        trk.state.ring_w[0] = 1.5
+        trk.remove(1)
+    seeds = [(2, 1_000, 10.0, 20.0), (3, 2_000, 319.0, 0.0), (4, 3_000, 160.0, 239.0), (5, 4_000, 33.0, 44.0)]
+    for bid, t, x, y in seeds:
+        ia = a.seed(blob_id=bid, target=0, t_us=t, x=x, y=y, status=CANDIDATE)
+        ib = seed_candidate(b.state, b.prm, bid, t, x, y, float(p.lambda_init), float(p.rate_init), 320, 240)
+        assert ia == ib
+    assert a.state.status[0] == CANDIDATE   # the LOST slot was reused last
+    for name, ra, rb in zip(a.state._fields, a.state, b.state):
+        assert np.array_equal(ra, rb), name
+    assert seed_candidate(b.state, b.prm, 9, 5_000, 1.0, 1.0, 4.0, 2000.0, 320, 240) == -1
+    b.state.status[3] = LOST   # a slot is available; blob 2 (slot 1) is still active
+    assert seed_candidate(b.state, b.prm, 2, 5_000, 1.0, 1.0, 4.0, 2000.0, 320, 240) == -2
+    assert seed_candidate(b.state, b.prm, 9, 5_000, 320.0, 1.0, 4.0, 2000.0, 320, 240) == -3
+
+
+def test_near_blobs_kernel_equals_the_numpy_expression():
+    """pipeline.near_blobs gives NumPy's np.min((bx - ex) ** 2 + (by - ey) ** 2) < clear2 for the cells of one
+    chunk of the evaluation order (others untouched), a NaN blob position included."""
+    from tracker.detector.pipeline import near_blobs
+
+    rng = np.random.default_rng(11)
+    ex = rng.integers(0, 1280, 200).astype(np.int32)
+    ey = rng.integers(0, 720, 200).astype(np.int32)
+    order = rng.permutation(200).astype(np.int64)
+    for nb in (1, 3, 40):
+        bx, by = rng.uniform(0, 1280, nb), rng.uniform(0, 720, nb)
+        bx[: nb // 2] = ex[order[: nb // 2]] + rng.uniform(-5, 5, nb // 2)   # some cells close to a blob
+        by[: nb // 2] = ey[order[: nb // 2]] + rng.uniform(-5, 5, nb // 2)
+        if nb == 40:
+            bx[7] = np.nan
+        for k0 in (0, 150, 190):
+            out = np.zeros(200, np.bool_)
+            near_blobs(order, k0, k0 + 32, ex, ey, bx, by, 64.0, out)
+            js = order[k0:k0 + 32]
+            d2 = np.min((bx[None, :] - ex[js, None].astype(np.float64)) ** 2
+                        + (by[None, :] - ey[js, None].astype(np.float64)) ** 2, axis=1)
+            ref = np.zeros(200, np.bool_)
+            ref[js] = d2 < 64.0
+            assert np.array_equal(out, ref)
+            assert nb != 3 or k0 != 0 or ref.any()   # the check is not vacuous (NaN: all False)
+
+
+def test_valid_measurements_kernel_equals_the_numpy_expressions():
+    """pipeline.valid_measurements (the MCC inputs of the VALID blobs) equals the NumPy expressions bit for bit."""
+    from tracker.detector.pipeline import valid_measurements
+    from tracker.state import CANDIDATE, LOST, VALID
+
+    rng = np.random.default_rng(3)
+    C = 50
+    status = rng.choice(np.array([0, CANDIDATE, VALID, LOST], np.int8), C)
+    X = rng.normal(0, 300, (C, 10))
+    t_pred = rng.integers(10**6, 2 * 10**6, C)
+    y_hat, c_score = rng.random(C), rng.random(C)
+    t_b = 2_000_123
+    valid, p, v, eta = valid_measurements(status, X, t_pred, y_hat, c_score, np.int64(t_b))
+    ref = np.flatnonzero(status == VALID)
+    dtp = (t_b - t_pred[ref]) * 1e-6
+    assert ref.size > 5 and np.array_equal(valid, ref)
+    assert np.array_equal(p, np.stack([X[ref, 0] + dtp * X[ref, 2], X[ref, 1] + dtp * X[ref, 3]], 1))
+    assert np.array_equal(v, X[ref, 2:4]) and np.array_equal(eta, y_hat[ref] * c_score[ref])
+    e = valid_measurements(np.zeros(4, np.int8), X[:4], t_pred[:4], y_hat[:4], c_score[:4], np.int64(t_b))
+    assert [a.shape for a in e] == [(0,), (0, 2), (0, 2), (0,)]

@@ -234,3 +234,23 @@ def test_numpy_order_sum_is_bit_exact():
     for n in [0, 1, 7, 8, 9, 16, 17, 127, 128, 129, 130, 200, 257, 1000, 4099]:
         a = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
         assert _np_sum(a, n) == (a.sum() if n else 0.0), n
+
+
+@pytest.mark.parametrize("blur", [1.0, 2.0])
+def test_evaluate_fused_consistency_equals_keypoints_then_formula(blur):
+    """evaluate()'s one-call C_k (keypoint_consistency after ORB) is bit-identical to keypoints() followed by
+    consistency(), with the same keypoint count, on edges and noise."""
+    mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=blur))
+    n_with_kp = 0
+    for seed in range(6):
+        for gen in (_edge, _noise):
+            x, y, t = gen(seed)
+            T = _sae(x, y, t)[0]
+            for k in (-1, -50, -300):
+                ex, ey, et = int(x[k]), int(y[k]), int(t[-1])
+                theta, alpha, n_active = mce.keypoints(T, ex, ey, et)
+                c_ref = consistency(theta, alpha)[0] if theta.size else 0.0
+                r = mce.evaluate(T, ex, ey, et)
+                assert r.consistency == c_ref and r.n_keypoints == theta.size and r.n_active == n_active
+                n_with_kp += theta.size > 0
+    assert n_with_kp >= 10

@@ -18,10 +18,11 @@ import numpy as np
 from dataset.errors import EsuavError
 from dataset.events import Events
 from tracker.checkpoint import Checkpoint, make_checkpoint
-from tracker.params import BlobParams, N_STATE, S_L1, S_L2, S_PX, S_PY, S_TH
+from tracker.lifecycle import free_slot, initiate_slot
+from tracker.params import BlobParams
 from tracker.propagate import grow_samples, new_samples, new_work, process_chunk
-from tracker.associate import grid_insert, cell_index, grid_remove
-from tracker.state import (AMBIGUOUS, CANDIDATE, FREE, LOST, LOST_REASONS, LOST_REMOVED, NO_END, UNASSOCIATED,
+from tracker.associate import grid_remove
+from tracker.state import (AMBIGUOUS, CANDIDATE, LOST, LOST_REASONS, LOST_REMOVED, NO_END, UNASSOCIATED,
                            VALID, copy_into, grow_state, new_state)
 
 __all__ = ["BlobTracker", "StepResult", "UNASSOCIATED", "AMBIGUOUS"]
@@ -104,36 +105,15 @@ class BlobTracker:
             raise EsuavError(f"seed ({x}, {y}) lies outside the {self.width}x{self.height} sensor")
         if self.slot_of(blob_id) is not None:
             raise EsuavError(f"blob id {blob_id} is already active")
-        s = self.state
-        free = np.flatnonzero(s.status == FREE)
-        if free.size == 0:
-            free = np.flatnonzero(s.status == LOST)
-        if free.size == 0:
+        i = free_slot(self.state.status)
+        if i < 0:
             self._grow(2 * self.capacity)
-            s = self.state
-            free = np.flatnonzero(s.status == FREE)
-        i = int(free[0])
+            i = free_slot(self.state.status)
         p = self.params
-        t_int = self.direction * int(t_us)
-        s.x[i] = 0.0
-        s.x[i, S_PX], s.x[i, S_PY] = float(x), float(y)
-        s.x[i, S_L1] = float(l1 if l1 is not None else p.lambda_init)
-        s.x[i, S_L2] = float(l2 if l2 is not None else p.lambda_init)
-        s.x[i, S_TH] = float(theta)
-        s.P[i] = np.diag(self.prm[0:N_STATE])
-        s.status[i] = status
-        s.reason[i] = 0
-        s.blob_id[i] = int(blob_id)
-        s.target[i] = int(target)
-        s.t_start[i] = s.t_pred[i] = s.t_update[i] = t_int
-        s.t_end[i] = NO_END if end_us is None else self.direction * int(end_us)
-        s.n_events[i] = s.n_ambiguous[i] = 0
-        s.ring_w[i] = 0.0
-        s.ring_b[i] = 0.0
-        s.rate[i] = p.rate_init
-        s.ring_head[i] = s.ring_n[i] = 0
-        grid_remove(s, i)
-        grid_insert(s, i, cell_index(s, float(x), float(y)))
+        initiate_slot(self.state, self.prm, i, int(blob_id), int(target), int(status), self.direction * int(t_us),
+                      NO_END if end_us is None else self.direction * int(end_us), float(x), float(y),
+                      float(l1 if l1 is not None else p.lambda_init), float(l2 if l2 is not None else p.lambda_init),
+                      float(theta), float(p.rate_init))
         return i
 
     def end(self, blob_id: int, t_us: int) -> None:

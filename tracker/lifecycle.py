@@ -16,11 +16,58 @@ from __future__ import annotations
 
 from numba import njit
 
-from tracker.associate import grid_remove, grid_remove_a
-from tracker.params import I_AXIS_RATIO, I_BORDER, I_HEIGHT, I_INACTIVE_US, I_LAMBDA_MAX, I_WIDTH
+from tracker.associate import cell_index, grid_insert, grid_remove, grid_remove_a
+from tracker.params import (I_AXIS_RATIO, I_BORDER, I_HEIGHT, I_INACTIVE_US, I_LAMBDA_MAX, I_WIDTH, N_STATE, S_L1,
+                            S_L2, S_PX, S_PY, S_TH)
 from tracker.predict import centre_a
-from tracker.state import (CANDIDATE, LOST, LOST_DEGENERATE, LOST_ENDED, LOST_INACTIVE, LOST_NONE,
+from tracker.state import (CANDIDATE, FREE, LOST, LOST_DEGENERATE, LOST_ENDED, LOST_INACTIVE, LOST_NONE,
                            LOST_OUT_OF_FRAME, VALID)
+
+
+@njit(cache=True, nogil=True)
+def free_slot(status):
+    """The slot a new blob takes: the first FREE one, else the first LOST one; -1 when there is none."""
+    for k in range(status.shape[0]):
+        if status[k] == FREE:
+            return k
+    for k in range(status.shape[0]):
+        if status[k] == LOST:
+            return k
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def initiate_slot(s, prm, i, blob_id, target, status, t_start, t_end, x, y, l1, l2, theta, rate):
+    """Starts blob ``blob_id`` in slot ``i``: centre (x, y) px, scales l1, l2 px, angle theta rad, zero velocity
+    and offsets, covariance ``diag(prm[:N_STATE])``, ``status`` (VALID or CANDIDATE) from internal time
+    ``t_start`` to ``t_end`` (us, ``NO_END`` for none), event rate ``rate`` ev/s, empty ring, placed in the grid."""
+    for a in range(s.x.shape[1]):
+        s.x[i, a] = 0.0
+    s.x[i, S_PX] = x
+    s.x[i, S_PY] = y
+    s.x[i, S_L1] = l1
+    s.x[i, S_L2] = l2
+    s.x[i, S_TH] = theta
+    for a in range(N_STATE):
+        for b in range(N_STATE):
+            s.P[i, a, b] = prm[a] if a == b else 0.0
+    s.status[i] = status
+    s.reason[i] = 0
+    s.blob_id[i] = blob_id
+    s.target[i] = target
+    s.t_start[i] = t_start
+    s.t_pred[i] = t_start
+    s.t_update[i] = t_start
+    s.t_end[i] = t_end
+    s.n_events[i] = 0
+    s.n_ambiguous[i] = 0
+    s.ring_w[i] = 0.0
+    s.ring_b[i] = 0.0
+    s.rate[i] = rate
+    s.ring_head[i] = 0
+    s.ring_n[i] = 0
+    grid_remove(s, i)
+    grid_insert(s, i, cell_index(s, x, y))
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -85,6 +85,21 @@ def keypoint_alpha(T, pts, x0, y0, t_us, rho_per_us, window_us, out):
         out[j] = np.exp(-rho_per_us * dt)
 
 
+@njit(cache=True, nogil=True)
+def keypoint_consistency(T, angle_deg, pts, x0, y0, t_us, rho_per_us, window_us, eps):
+    """C_k (:func:`consistency_kernel`) of keypoints with ORB angles ``angle_deg`` (degrees, float64[K], K >= 1)
+    at ``pts`` (patch px ``[K, 2]``, any float type) whose weights alpha_j come from :func:`keypoint_alpha`:
+    the :meth:`MotionConsistencyEstimator.keypoints` then :func:`consistency_kernel` path of
+    :meth:`MotionConsistencyEstimator.evaluate` in one call (theta = angle * (pi / 180), NumPy's ``deg2rad``)."""
+    n = angle_deg.shape[0]
+    theta = np.empty(n)
+    alpha = np.empty(n)
+    for j in range(n):
+        theta[j] = angle_deg[j] * (np.pi / 180.0)
+    keypoint_alpha(T, pts, x0, y0, t_us, rho_per_us, window_us, alpha)
+    return consistency_kernel(theta, alpha, eps)[0]
+
+
 class MceResult(NamedTuple):
     """One MCE evaluation at an unassociated event."""
 
@@ -120,6 +135,11 @@ class MotionConsistencyEstimator:
         self._pad = np.zeros((size + 2 * r, size + 2 * r), np.int32)
         self._hbuf = np.zeros((size + 2 * r, size), np.int32)
         self._acc = np.zeros(size, np.int32)
+        # per-call constants of evaluate (hoisted; the same values the per-call expressions give)
+        self._size = size
+        self._half = size // 2
+        self._rho_us = cfg.rho * 1e-6
+        self._window_us = int(cfg.sae_window_us)
 
     def keypoints(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[np.ndarray, np.ndarray, int]:
         """ORB keypoints of the SAE patch at (x, y): (theta rad[K], alpha[K], active pixels)."""
@@ -153,13 +173,34 @@ class MotionConsistencyEstimator:
             n_pts, r2, vx, vy = self.plane_fit(T, x, y, t_us)
             trig = n_pts >= cfg.lr_min_points and r2 > cfg.lr_r2_threshold
             return MceResult(0.0, 0, bool(trig), vx, vy, r2, int(n_pts))
-        theta, alpha, n_active = self.keypoints(T, x, y, t_us)
-        # (consistency() without its argument checks: theta and alpha are fresh contiguous float64 arrays)
-        c = float(consistency_kernel(theta, alpha, EPS)[0]) if theta.size else 0.0
-        trig = c > cfg.tau_c and theta.size > cfg.n_min
+        c, n_kp, n_active = self._consistency_at(T, int(x), int(y), int(t_us))
+        trig = c > cfg.tau_c and n_kp > cfg.n_min
         # the speed estimate only matters for a candidate that spawns: the plane fit runs on triggers alone
         _, r2, vx, vy = self.plane_fit(T, x, y, t_us) if (trig or always_fit) else (0, 0.0, 0.0, 0.0)
-        return MceResult(c, int(theta.size), bool(trig), vx, vy, r2, int(n_active))
+        return MceResult(c, n_kp, bool(trig), vx, vy, r2, int(n_active))
+
+    def _consistency_at(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[float, int, int]:
+        """(C_k, |K_k|, active pixels) at (x, y) px, t_us us (ints): :meth:`keypoints` and
+        :func:`consistency_kernel` with one Numba call after ORB (:func:`keypoint_consistency`), C_k = 0 without
+        keypoints."""
+        if self._fused_blur:
+            n_active = sae_image_blur(T, x, y, t_us, self._lut, self._size, self._kq, self._pad, self._hbuf,
+                                      self._acc, self._blurred, 3)
+            img = self._blurred
+        else:
+            cfg = self.cfg
+            n_active = sae_image_lut(T, x, y, t_us, self._lut, cfg.sae_patch, self._img)
+            img = cv2.GaussianBlur(self._img, (0, 0), cfg.sae_blur) if cfg.sae_blur > 0 else self._img
+        if n_active < 3:
+            return 0.0, 0, n_active
+        kps = self._orb.detect(img, None)
+        if not kps:
+            return 0.0, 0, n_active
+        ang = np.array([kp.angle for kp in kps], np.float64)
+        pts = cv2.KeyPoint_convert(kps).reshape(-1, 2)
+        c = keypoint_consistency(T, ang, pts, x - self._half, y - self._half, t_us, self._rho_us, self._window_us,
+                                 EPS)
+        return float(c), len(kps), n_active
 
     def plane_fit(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[int, float, float, float]:
         """(active pixels, R^2, vx px/s, vy px/s) of the SAE plane fit at (x, y), the speed clamped to

@@ -33,11 +33,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 
 from dataset.errors import EsuavError
 from dataset.events import Events
 from tracker.associate import grid_remove
 from tracker.blobs import BlobTracker
+from tracker.lifecycle import free_slot, initiate_slot
 from tracker.detector.config import DetectorConfig
 from tracker.detector.gmphd import BIRTH, GmPhd
 from tracker.detector.kernels import check_all, detect_events, lifecycle_kernel, time_ordered
@@ -46,9 +48,76 @@ from tracker.detector.mce import MotionConsistencyEstimator
 from tracker.detector.sae import new_sae
 from tracker.detector.verifier import Verifier, promotion_kernel, render_slots
 from tracker.params import BlobParams
-from tracker.state import CANDIDATE, FREE, LOST, LOST_DEGENERATE, LOST_REMOVED, VALID
+from tracker.state import CANDIDATE, LOST, LOST_DEGENERATE, LOST_REMOVED, NO_END, VALID
 
 TABLE_COLUMNS = ("t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1", "score")
+
+
+@njit(cache=True, nogil=True)
+def seed_candidate(s, prm, blob_id, t_us, x, y, lambda_init, rate_init, width, height):
+    """:meth:`tracker.blobs.BlobTracker.seed` of a CANDIDATE (forward time, no end, l1 = l2 = ``lambda_init``
+    px, theta = 0, rate ``rate_init`` ev/s) at (x, y) px, t_us us, in one call and without growing the state.
+
+    Returns the slot (the first FREE one, else the first LOST one), or -1 when there is none (nothing changes),
+    -2 when ``blob_id`` is already active, -3 when (x, y) lies outside the ``width`` x ``height`` sensor."""
+    i = free_slot(s.status)
+    if i < 0:
+        return -1
+    if not (0.0 <= x <= width - 1 and 0.0 <= y <= height - 1):
+        return -3
+    for k in range(s.status.shape[0]):
+        if s.blob_id[k] == blob_id and (s.status[k] == VALID or s.status[k] == CANDIDATE):
+            return -2
+    initiate_slot(s, prm, i, blob_id, 0, CANDIDATE, t_us, NO_END, x, y, lambda_init, lambda_init, 0.0, rate_init)
+    return i
+
+
+@njit(cache=True, nogil=True)
+def near_blobs(order, k0, k1, ex, ey, bx, by, clear2, out):
+    """For the cells ``j = order[k0:k1]`` (event at (ex[j], ey[j]) px): ``out[j]`` = the squared distance to the
+    nearest blob (bx, by px; at least one) is below ``clear2`` px^2, as NumPy's
+    ``np.min((bx - ex) ** 2 + (by - ey) ** 2) < clear2`` (a NaN distance gives False)."""
+    for q in range(k0, min(k1, order.shape[0])):
+        j = order[q]
+        x = np.float64(ex[j])
+        y = np.float64(ey[j])
+        m = (bx[0] - x) ** 2 + (by[0] - y) ** 2
+        nan = m != m
+        for b in range(1, bx.shape[0]):
+            d = (bx[b] - x) ** 2 + (by[b] - y) ** 2
+            if d != d:
+                nan = True
+            elif d < m:
+                m = d
+        out[j] = (not nan) and m < clear2
+
+
+@njit(cache=True, nogil=True)
+def valid_measurements(status, X, t_pred, y_hat, c_score, t_b):
+    """The MCC inputs of the VALID blobs at t_b us, in slot order: (slots int64[N], p[N, 2] px (the centre
+    predicted to t_b: p = x + (t_b - t_pred) 1e-6 v), v[N, 2] px/s, eta[N] = y_hat c_score), bit for bit the
+    values of the NumPy expressions ``valid = np.flatnonzero(status == VALID)``, ``dtp = (t_b - t_pred[valid]) *
+    1e-6``, ``p = X[valid, :2] + dtp[:, None] * X[valid, 2:4]``, ``eta = y_hat[valid] * c_score[valid]``."""
+    n = 0
+    for i in range(status.shape[0]):
+        if status[i] == VALID:
+            n += 1
+    valid = np.empty(n, np.int64)
+    p = np.empty((n, 2))
+    v = np.empty((n, 2))
+    eta = np.empty(n)
+    k = 0
+    for i in range(status.shape[0]):
+        if status[i] == VALID:
+            dtp = (t_b - t_pred[i]) * 1e-6
+            p[k, 0] = X[i, 0] + dtp * X[i, 2]
+            p[k, 1] = X[i, 1] + dtp * X[i, 3]
+            v[k, 0] = X[i, 2]
+            v[k, 1] = X[i, 3]
+            eta[k] = y_hat[i] * c_score[i]
+            valid[k] = i
+            k += 1
+    return valid, p, v, eta
 
 
 def detector_blob_params() -> BlobParams:
@@ -118,6 +187,8 @@ class Detector:
             p_survival=cfg.p_survival, p_detection=cfg.p_detection, clutter_density=cfg.clutter_density,
             prune_threshold=cfg.prune_threshold, merge_threshold=cfg.merge_threshold,
             max_components=cfg.max_components, extract_threshold=cfg.extract_threshold)
+        # birth covariance of the GM-PHD (constant, built once)
+        self._birth_P = np.diag([cfg.birth_pos_std ** 2] * 2 + [cfg.birth_vel_std ** 2] * 2)
         self.uav_last: dict[int, int] = {}         # label -> last time a blob group was associated, us
         self.uav_score: dict[int, float] = {}
         self.uav_blobs: dict[int, np.ndarray] = {}
@@ -156,7 +227,7 @@ class Detector:
         work, slots, dist = self.trk._work
         i0 = 0
         while i0 < n:
-            i1 = int(np.searchsorted(t, self._next_step, side="left"))
+            i1 = int(t.searchsorted(self._next_step, side="left"))
             if i1 > i0:
                 detect_events(s, prm, x, y, t, p, i0, i1, work, slots, dist, *self.sae, cfg.mce_cell,
                               self.ring_x, self.ring_y, self.ring_t, self.ring_s, self.ring_head, self.ring_n,
@@ -240,57 +311,62 @@ class Detector:
             # busy cells (Tiny, dense clutter) the evaluations rotate over all of them instead of returning to
             # the same busiest (clutter) cells at every MCE step
             # (the budget counts evaluations: a cell skipped for being next to a blob costs nothing)
-            order = np.lexsort((-cell_n[gy, gx], self._cell_last_eval[gy, gx]))
+            order_a = np.lexsort((-cell_n[gy, gx], self._cell_last_eval[gy, gx]))
             s = self.trk.state
             act = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
             bx, by = s.x[act, 0], s.x[act, 1]
-            clear2 = cfg.mce_spawn_clearance ** 2
-            order = order.tolist()
-            cxs, cys, cts = cell_x[gy, gx].tolist(), cell_y[gy, gx].tolist(), cell_t[gy, gx].tolist()
-            # squared distance from the busy cells' events to the nearest live blob, one array operation per
-            # chunk of cells in evaluation order (the blobs do not move during the loop; the candidates spawned
-            # in it are checked one by one)
-            near: dict[int, bool] = {}
+            clear2 = float(cfg.mce_spawn_clearance ** 2)
+            order = order_a.tolist()
+            ecx, ecy = cell_x[gy, gx], cell_y[gy, gx]
+            cxs, cys, cts = ecx.tolist(), ecy.tolist(), cell_t[gy, gx].tolist()
+            # squared distance from the busy cells' events to the nearest live blob, one Numba call per chunk of
+            # cells in evaluation order (near_blobs; the blobs do not move during the loop; the candidates
+            # spawned in it are checked one by one)
+            near = np.zeros(gy.size, np.bool_)
             chunk = 2 * cap
 
             def near_chunk(k0: int) -> None:
-                js = order[k0:k0 + chunk]
                 if bx.size:
-                    ex_ = np.asarray([cxs[j] for j in js], np.float64)[:, None]
-                    ey_ = np.asarray([cys[j] for j in js], np.float64)[:, None]
-                    d2 = np.min((bx[None, :] - ex_) ** 2 + (by[None, :] - ey_) ** 2, axis=1)
-                    near.update(zip(js, (d2 < clear2).tolist()))
-                else:
-                    near.update((j, False) for j in js)
+                    near_blobs(order_a, k0, k0 + chunk, ecx, ecy, bx, by, clear2, near)
 
             spawned: list[tuple[int, int]] = []
-            n_eval = 0
+            evaluated: list[int] = []   # the cells evaluated (their cooldown and last evaluation are set below)
+            evaluate = self.mce.evaluate
             for k, j in enumerate(order):
-                if n_eval >= cap:
+                if len(evaluated) >= cap:
                     break
                 if k % chunk == 0:
                     near_chunk(k)
-                ex, ey, et = cxs[j], cys[j], cts[j]
-                if near[j] or any((qx - ex) ** 2 + (qy - ey) ** 2 < clear2 for qx, qy in spawned):
+                if near[j]:
                     continue
-                n_eval += 1
-                r = self.mce.evaluate(T, ex, ey, et)
-                self.stats.mce_calls += 1
-                self._cell_quiet_until[gy[j], gx[j]] = t_b + cfg.mce_cooldown_us
-                self._cell_last_eval[gy[j], gx[j]] = t_b
+                ex, ey, et = cxs[j], cys[j], cts[j]
+                if spawned and any((qx - ex) ** 2 + (qy - ey) ** 2 < clear2 for qx, qy in spawned):
+                    continue
+                evaluated.append(j)
+                r = evaluate(T, ex, ey, et)
                 if not r.trigger:
                     continue
                 i = self._new_candidate(ex, ey, et, r)
                 if i is None:
                     break
                 spawned.append((ex, ey))
+            if evaluated:
+                self.stats.mce_calls += len(evaluated)
+                ev = np.asarray(evaluated, np.int64)
+                ey_, ex_ = gy[ev], gx[ev]
+                self._cell_quiet_until[ey_, ex_] = t_b + cfg.mce_cooldown_us
+                self._cell_last_eval[ey_, ex_] = t_b
         cell_n[:] = 0
 
     def _new_candidate(self, x: int, y: int, t: int, r) -> int | None:
-        s = self.trk.state
-        if not np.any((s.status == FREE) | (s.status == LOST)):
+        trk = self.trk
+        # BlobTracker.seed of a CANDIDATE in one Numba call (seed_candidate)
+        i = seed_candidate(trk.state, trk.prm, self._next_blob, int(t), float(x), float(y),
+                           float(trk.params.lambda_init), float(trk.params.rate_init), trk.width, trk.height)
+        if i == -1:
             return None  # capacity reached: no growth inside a run
-        i = self.trk.seed(blob_id=self._next_blob, target=0, t_us=t, x=float(x), y=float(y), status=CANDIDATE)
+        if i < 0:
+            raise EsuavError(f"cannot seed blob {self._next_blob} at ({x}, {y})")
         self._next_blob += 1
         self.ring_head[i] = self.ring_n[i] = 0
         self.n_conf[i] = 0
@@ -312,7 +388,7 @@ class Detector:
         dt = (t_b - s.t_pred[act]) * 1e-6
         cx = s.x[act, 0] + dt * s.x[act, 2]
         cy = s.x[act, 1] + dt * s.x[act, 3]
-        render_slots(self.ring_x, self.ring_y, self.ring_t, self.ring_s, self.ring_n, act.astype(np.int64),
+        render_slots(self.ring_x, self.ring_y, self.ring_t, self.ring_s, self.ring_n, np.asarray(act, np.int64),
                      cx, cy, np.int64(t_b), float(self.cfg.patch_tau_us), buf)
         return buf, cx, cy
 
@@ -424,14 +500,11 @@ class Detector:
         dt_s = max(1e-6, (t_b - self._phd_t) * 1e-6)
         self._phd_t = t_b
         phd.predict_cv(dt_s, cfg.accel_std)
-        valid = np.flatnonzero(s.status == VALID)
-        dtp = (t_b - s.t_pred[valid]) * 1e-6
-        p = np.stack([s.x[valid, 0] + dtp * s.x[valid, 2], s.x[valid, 1] + dtp * s.x[valid, 3]], 1)
-        v = s.x[valid, 2:4].copy()
-        eta = self.y_hat[valid] * self.c_score[valid]
+        valid, p, v, eta = valid_measurements(s.status, s.x, s.t_pred, self.y_hat, self.c_score, np.int64(t_b))
         # predicted UAV tracks: the heaviest component of each confirmed label
         labels, means = self._tracks()
-        dt_trk = np.array([(t_b - self.uav_last.get(int(l), t_b)) * 1e-6 for l in labels])
+        labels_l = labels.tolist()
+        dt_trk = np.array([(t_b - self.uav_last.get(l, t_b)) * 1e-6 for l in labels_l])
         g = cluster(p, v, eta, means[:, :2], means[:, 2:], dt_trk, cfg)
         stable = np.flatnonzero(g.stable)
         self.stats.unstable_groups += int(g.z.shape[0] - stable.size)
@@ -439,9 +512,8 @@ class Detector:
         if stable.size:
             new = [k for k in stable if g.group_track[k] < 0]
             if new:
-                Pb = np.diag([cfg.birth_pos_std ** 2] * 2 + [cfg.birth_vel_std ** 2] * 2)
-                phd.add(np.full(len(new), cfg.birth_weight), g.z[new], np.broadcast_to(Pb, (len(new), 4, 4)),
-                        label=BIRTH)
+                phd.add(np.full(len(new), cfg.birth_weight), g.z[new],
+                        np.broadcast_to(self._birth_P, (len(new), 4, 4)), label=BIRTH)
             owner[stable] = phd.update(g.z[stable], g.omega[stable])
         else:
             phd.update(np.zeros((0, 4)))
@@ -452,17 +524,17 @@ class Detector:
         s.target[valid] = 0
         self.uav_of[valid] = 0
         members_of: dict[int, list[int]] = {}
-        for k in range(g.z.shape[0]):
-            if not g.stable[k]:
-                continue
-            lab = int(labels[g.group_track[k]]) if g.group_track[k] >= 0 else int(owner[k])
+        # (Python lists of the per-group arrays: no NumPy scalars in the loop)
+        track_l, owner_l = g.group_track.tolist(), owner.tolist()
+        for k in stable.tolist():
+            gt = track_l[k]
+            lab = labels_l[gt] if gt >= 0 else owner_l[k]
             if lab not in live:
-                lab = int(owner[k])
+                lab = owner_l[k]
             if lab not in live:
                 self.stats.unconfirmed_groups += 1
                 continue
-            idx = valid[g.blob_group == k]
-            members_of.setdefault(lab, []).extend(int(i) for i in idx)
+            members_of.setdefault(lab, []).extend(valid[g.blob_group == k].tolist())
             self.uav_last[lab] = t_b
         for lab, idx in members_of.items():
             s.target[idx] = lab
