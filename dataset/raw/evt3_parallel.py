@@ -1,9 +1,9 @@
-"""EVT 3.0 decoding of one block on several threads (speculative segments, exact).
+"""EVT 3.0 decoding of one block on several threads (speculative pieces, exact).
 
 EVT 3.0 is a stateful stream (y, vector base and time base carry from word to word), so a block cannot simply
 be cut in pieces. Each piece after the first starts from the state :func:`evt3.speculative_state` reads off the
-words just before it (last ADDR_Y, VECT_BASE_X, TIME_LOW, TIME_HIGH: a few hundred words back), with times
-a guessed wrap count (no wrap in the piece before) and clamping only against its own events. All pieces decode
+words just before it (last ADDR_Y, VECT_BASE_X, TIME_LOW, TIME_HIGH: a few hundred words back), with a guessed
+wrap count (no wrap in the piece before) and clamping only against its own events. All pieces decode
 at once (the kernel releases the GIL); then, in order, each piece's times move by whole wraps if the guess was
 wrong and its counters are added. That is exact when the piece's first event is not below the largest time
 before it (then no earlier event clamps any of its events); when it is, the piece is decoded again from the
