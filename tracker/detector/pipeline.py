@@ -402,18 +402,28 @@ class Detector:
         buf, cx, cy = self._render(act, t_b)
         self.patch_hook(t_b, act, cx, cy, buf)
 
-    def _verify(self, t_b: int) -> None:
+    def _score_due(self, t_b: int):
+        """The blobs due for verification at t_b us, scored: ``(act, y, phi)``, or None when none is due."""
         cfg = self.cfg
         s = self.trk.state
         due = (s.n_events - self.verified_at >= cfg.verify_min_events) & (
             (s.status == CANDIDATE) | ((s.status == VALID) & (t_b - self.verified_t >= cfg.reverify_us)))
         act = np.flatnonzero(due)
         if act.size == 0:
-            return
+            return None
         self.verified_t[act] = t_b
         buf, _, _ = self._render(act, t_b)
         y, phi = self.verifier(buf)
         self.stats.patches += act.size
+        return act, y, phi
+
+    def _verify(self, t_b: int) -> None:
+        scored = self._score_due(t_b)
+        if scored is None:
+            return
+        act, y, phi = scored
+        cfg = self.cfg
+        s = self.trk.state
         action = np.zeros(act.size, np.int64)
         promotion_kernel(act, np.ascontiguousarray(y, np.float64), np.ascontiguousarray(phi, np.float64),
                          s.n_events, s.status, s.x, self.conf, self.n_conf, self.y_hat, self.dir_set,
@@ -427,17 +437,12 @@ class Detector:
 
     def _verify_reference(self, t_b: int) -> None:
         """:meth:`_verify` with the promotion buffer in Python (the reference of :func:`promotion_kernel`)."""
+        scored = self._score_due(t_b)
+        if scored is None:
+            return
+        act, y, phi = scored
         cfg = self.cfg
         s = self.trk.state
-        due = (s.n_events - self.verified_at >= cfg.verify_min_events) & (
-            (s.status == CANDIDATE) | ((s.status == VALID) & (t_b - self.verified_t >= cfg.reverify_us)))
-        act = np.flatnonzero(due)
-        if act.size == 0:
-            return
-        self.verified_t[act] = t_b
-        buf, _, _ = self._render(act, t_b)
-        y, phi = self.verifier(buf)
-        self.stats.patches += act.size
         B = int(cfg.verify_buffer)
         L = self.conf.shape[1]
         for k, i in enumerate(act):
