@@ -106,9 +106,10 @@ def test_reader_threads_on_an_encoded_scene_and_the_real_clip(tmp_path, small_pi
 def test_thread_count_option(monkeypatch, tmp_path):
     monkeypatch.setenv("ESUAV_DECODE_THREADS", "3")
     assert default_threads() == 3
-    monkeypatch.setenv("ESUAV_DECODE_THREADS", "many")
-    with pytest.raises(EsuavError, match="ESUAV_DECODE_THREADS"):
-        default_threads()
+    for bad in ("many", "0", "-2"):
+        monkeypatch.setenv("ESUAV_DECODE_THREADS", bad)
+        with pytest.raises(EsuavError, match="ESUAV_DECODE_THREADS"):
+            default_threads()
     monkeypatch.delenv("ESUAV_DECODE_THREADS")
     assert 1 <= default_threads() <= 2
     path = tmp_path / "s.raw"

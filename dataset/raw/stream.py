@@ -114,11 +114,9 @@ def stream_words(
     wsize = word_dtype.itemsize
     cap = max(int(chunk_size), max_per_word)
     block_bytes = max(int(block_bytes), wsize)
-    blocks = block_decoder(cap=cap, alloc=None) if block_decoder is not None else None
-    bufs = [bytearray(block_bytes + wsize) for _ in range(2 if blocks is not None else 1)]
     alloc = ChunkBuffers()
-    if blocks is not None:
-        blocks.alloc = alloc
+    blocks = block_decoder(cap=cap, alloc=alloc) if block_decoder is not None else None
+    bufs = [bytearray(block_bytes + wsize) for _ in range(2 if blocks is not None else 1)]
     out = alloc(cap)
     n = 0
     carry = 0

@@ -33,9 +33,12 @@ def default_threads() -> int:
     env = os.environ.get("ESUAV_DECODE_THREADS")
     if env:
         try:
-            return max(1, int(env))
+            n = int(env)
         except ValueError:
-            raise EsuavError(f"ESUAV_DECODE_THREADS must be a whole number (got {env!r})") from None
+            n = 0
+        if n < 1:
+            raise EsuavError(f"ESUAV_DECODE_THREADS must be a whole number >= 1 (got {env!r})")
+        return n
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
