@@ -29,6 +29,27 @@ MAX_CLOUD = 200_000
 MAX_DOWNLOAD = 256 << 20
 
 
+# keys viser's own camera controls act on while held (client CameraControls: WASD/QE move, arrows rotate): a
+# plain hotkey on one of them would also tilt or shift the camera, so the image plane would drift off its pose
+VISER_CAMERA_KEYS = frozenset("WASDQE") | {"arrowup", "arrowdown", "arrowleft", "arrowright"}
+
+# command -> (hotkey, modifier); none is a plain VISER_CAMERA_KEYS key (tests/test_annotator_ws.py checks)
+HOTKEYS: dict[str, tuple[str, str | None]] = {
+    "Next window": ("L", None),
+    "Previous window": ("J", None),
+    "Play / pause": ("space", None),
+    "Undo": ("Z", "cmd/ctrl"),
+    "Redo": ("Z", "cmd/ctrl+shift"),
+    "Redo (Y)": ("Y", "cmd/ctrl"),
+    "Propagate forward": ("P", None),
+    "Delete selected tracker from here": ("X", None),
+    "Delete selected tracker": ("delete", None),
+    "Seed a new UAV": ("N", None),
+    "Re-seed selected at next click": ("R", None),
+    "Cancel propagation": ("escape", None),
+}
+
+
 class AnnotatorApp:
     """Serves one annotation in the browser.
 
@@ -171,25 +192,24 @@ class AnnotatorApp:
 
     def _build_commands(self) -> None:
         g = self.server.gui
-        cmds = [
-            ("Next window", "arrowright", None, lambda e: self._step(+1)),
-            ("Previous window", "arrowleft", None, lambda e: self._step(-1)),
-            ("Play / pause", "space", None, lambda e: self._set_playing(not self._playing)),
-            ("Undo", "Z", "cmd/ctrl", lambda e: self._on_history(e, "undo")),
-            ("Redo", "Z", "cmd/ctrl+shift", lambda e: self._on_history(e, "redo")),
-            ("Redo (Y)", "Y", "cmd/ctrl", lambda e: self._on_history(e, "redo")),
-            ("Propagate forward", "P", None, self._on_forward),
-            ("Delete selected tracker from here", "D", None, self._on_delete_from),
-            ("Delete selected tracker", "delete", None, self._on_delete),
-            ("Seed a new UAV", "N", None, lambda e: setattr(self.seed_for, "value", NEW_UAV)),
-            ("Re-seed selected at next click", "R", None, lambda e: setattr(self.click_does, "value",
-                                                                             "re-seed selected")),
-            ("Cancel propagation", "escape", None, lambda e: self.ann.cancel()),
-        ]
+        actions = {
+            "Next window": lambda e: self._step(+1),
+            "Previous window": lambda e: self._step(-1),
+            "Play / pause": lambda e: self._set_playing(not self._playing),
+            "Undo": lambda e: self._on_history(e, "undo"),
+            "Redo": lambda e: self._on_history(e, "redo"),
+            "Redo (Y)": lambda e: self._on_history(e, "redo"),
+            "Propagate forward": self._on_forward,
+            "Delete selected tracker from here": self._on_delete_from,
+            "Delete selected tracker": self._on_delete,
+            "Seed a new UAV": lambda e: setattr(self.seed_for, "value", NEW_UAV),
+            "Re-seed selected at next click": lambda e: setattr(self.click_does, "value", "re-seed selected"),
+            "Cancel propagation": lambda e: self.ann.cancel(),
+        }
         self.commands = {}
-        for label, key, mod, fn in cmds:
+        for label, (key, mod) in HOTKEYS.items():
             h = g.add_command(label, hotkey=key, modifier=mod)
-            h.on_trigger(self._guard(fn))
+            h.on_trigger(self._guard(actions[label]))
             self.commands[label] = h
 
     # -- helpers ---------------------------------------------------------------------------------

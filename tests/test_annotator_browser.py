@@ -77,8 +77,8 @@ def test_demo_click_propagate_export(tmp_path):
                     pass
             app.t_slider.value = t_ms - 33
             time.sleep(0.3)
-            page.keyboard.press("ArrowRight")
-            assert wait_until(lambda: app.t_slider.value == t_ms, 10), "the ArrowRight hotkey did not step"
+            page.keyboard.press("L")
+            assert wait_until(lambda: app.t_slider.value == t_ms, 10), "the L (next window) hotkey did not step"
             assert not ann.spec.trackers
             time.sleep(1.0)
             page.screenshot(path=str(IMG / "annotator_view.png"))

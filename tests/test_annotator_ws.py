@@ -122,3 +122,13 @@ def test_two_tabs_click_seed_propagate(tmp_path):
     finally:
         app.stop()
         ann.close()
+
+
+def test_no_hotkey_moves_the_camera():
+    """viser's client moves or rotates the camera while W A S D Q E or an arrow key is held, whatever else the
+    key does: a plain hotkey on one of them would tilt the image plane at every press."""
+    from annotator.app import HOTKEYS, VISER_CAMERA_KEYS
+
+    plain = {key.upper() if len(key) == 1 else key for key, mod in HOTKEYS.values() if mod is None}
+    assert not plain & VISER_CAMERA_KEYS, plain & VISER_CAMERA_KEYS
+    assert {"Next window", "Previous window", "Delete selected tracker from here"} <= set(HOTKEYS)
