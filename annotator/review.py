@@ -1,0 +1,114 @@
+"""The review queue of an annotation: :mod:`tracker.review` on the model's propagation, plus what the person
+decided about each problem (reviewed / dismissed, stored in the project's ``extra.review``).
+
+Plain Python, no viser. ``esuav review PROJECT.json`` and the annotator's queue both call :func:`queue`, so they
+list the same problems. A decision is matched to a recomputed problem by reason and UAV within
+``MATCH_US`` (a propagation after an edit may move a problem by a few milliseconds).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tracker.review import BIN_US, Problem, ReviewInput, ReviewParams, TrackerInfo, review
+
+MATCH_US = 100_000
+DECISIONS = ("reviewed", "dismissed")
+
+
+def review_input(ann, *, bin_us: int = BIN_US) -> ReviewInput:
+    """What :func:`tracker.review.review` reads, from an :class:`annotator.model.Annotation`'s propagation."""
+    src = ann.source
+    with ann.lock:
+        trackers = [TrackerInfo(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us) for t in ann.spec.trackers]
+        fwd, bwd = ann.forward.all_blocks(), ann.backward.all_blocks()
+        done = [r for r in (ann.forward.valid_t_range, ann.backward.valid_t_range) if r is not None]
+    parts = [b.samples for b in fwd + bwd if b.samples and b.samples["t_us"].size]
+    cols = ("blob_id", "t_us", "x", "y", "vx", "vy", "l1", "l2")
+    if parts:
+        tracks = {c: np.concatenate([p[c] for p in parts]) for c in cols}
+        n_fwd = sum(p["t_us"].size for p in parts[:sum(1 for b in fwd if b.samples and b.samples["t_us"].size)])
+        # a blob may show in both directions at one millisecond: keep the forward sample
+        key = tracks["blob_id"] * (1 << 40) + (tracks["t_us"] - src.t_start_us + (1 << 39))
+        _, first = np.unique(key, return_index=True)  # the first occurrence: forward rows come first
+        keep = np.sort(first)
+        tracks = {c: v[keep] for c, v in tracks.items()}
+        del n_fwd
+    else:
+        tracks = {c: np.empty(0, np.float32 if c not in ("blob_id", "t_us") else np.int64) for c in cols}
+    t0 = src.t_start_us - (src.t_start_us % 1000)
+    n_bins = max(1, -(-(src.t_end_us + 1 - t0) // bin_us))
+    edges = np.array([src.index_range(t0 + k * bin_us, t0 + k * bin_us)[0] for k in range(n_bins)] + [src.n_events],
+                     np.int64)
+    idx_f = [b.lab_idx for b in fwd if b.lab_idx.size]
+    tgt_f = [b.lab_tgt for b in fwd if b.lab_idx.size]
+    idx_b = [b.lab_idx for b in bwd if b.lab_idx.size]
+    tgt_b = [b.lab_tgt for b in bwd if b.lab_idx.size]
+    fi = np.concatenate(idx_f) if idx_f else np.empty(0, np.int64)
+    ft = np.concatenate(tgt_f) if tgt_f else np.empty(0, np.int32)
+    bi = np.concatenate(idx_b) if idx_b else np.empty(0, np.int64)
+    bt = np.concatenate(tgt_b) if tgt_b else np.empty(0, np.int32)
+    if bi.size:  # forward wins
+        only = ~np.isin(bi, fi)
+        fi, ft = np.concatenate([fi, bi[only]]), np.concatenate([ft, bt[only]])
+    counts = {}
+    if fi.size:
+        k = np.searchsorted(edges, fi, side="right") - 1
+        for uav in np.unique(ft).tolist():
+            counts[int(uav)] = np.bincount(k[ft == uav], minlength=n_bins)[:n_bins].astype(np.int64)
+
+    def window(a: int, b: int):
+        ev, tgt, _ = ann.window(int(a), int(b) - int(a))
+        return ev.x, ev.y, tgt
+
+    from tracker.params import BlobParams
+
+    try:
+        prm = BlobParams(**ann.params)
+        gate, border = float(prm.support_gate), float(prm.border_px)
+    except Exception:
+        gate, border = 9.21, 0.0
+    return ReviewInput(src.width, src.height, src.t_start_us, src.t_end_us, done, trackers, tracks, int(t0),
+                       int(bin_us), counts, window, gate, border)
+
+
+def problems(ann, prm: ReviewParams | None = None) -> list[Problem]:
+    """Every problem of the annotation's propagation so far, ranked (decisions not applied)."""
+    return review(review_input(ann), prm)
+
+
+def decision_of(p: Problem, decisions: dict) -> str | None:
+    """``"reviewed"`` / ``"dismissed"`` when the person decided about this problem, else None."""
+    for kind in DECISIONS:
+        for d in decisions.get(kind, []):
+            if d.get("reason") == p.reason and int(d.get("target", -1)) == p.target \
+                    and abs(int(d.get("t_us", 0)) - p.t_us) <= MATCH_US:
+                return kind
+    return None
+
+
+def open_problems(found: list[Problem], decisions: dict) -> list[Problem]:
+    """The problems nobody has reviewed or dismissed yet, in rank order."""
+    return [p for p in found if decision_of(p, decisions) is None]
+
+
+def decide(decisions: dict, p: Problem, kind: str) -> dict:
+    """A new decisions dict with ``p`` marked ``kind`` (``reviewed`` / ``dismissed``)."""
+    if kind not in DECISIONS:
+        raise ValueError(f"a decision is one of {DECISIONS}")
+    out = {k: [d for d in decisions.get(k, []) if not (d.get("reason") == p.reason and int(d.get("target", -1))
+                                                         == p.target and abs(int(d.get("t_us", 0)) - p.t_us)
+                                                         <= MATCH_US)]
+           for k in DECISIONS}
+    out[kind].append(p.to_json())
+    return out
+
+
+def status(found: list[Problem], decisions: dict) -> dict:
+    """Per-recording review status: counts of open / reviewed / dismissed problems and ``done``."""
+    n = {"open": 0, "reviewed": 0, "dismissed": 0}
+    for p in found:
+        n[decision_of(p, decisions) or "open"] += 1
+    n["total"] = len(found)
+    n["done"] = n["open"] == 0
+    return n
