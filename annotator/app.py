@@ -80,6 +80,7 @@ class AnnotatorApp:
         self._build_scene()
         self._build_gui()
         self._build_commands()
+        self._build_review()
         ann.subscribe(self._on_model)
         self._render_thread = threading.Thread(target=self._render_loop, name="render", daemon=True)
         self._render_thread.start()
@@ -160,6 +161,7 @@ class AnnotatorApp:
             self.btn_cancel = g.add_button("Cancel", color="red", disabled=True)
             self.progress = g.add_progress_bar(0.0, animated=False)
             self.prop_md = g.add_markdown(self._prop_text())
+        self._review_tab = tabs.add_tab("Review", viser.Icon.FLAG)
         with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
             stem = src.recording.name.split(".")[0] or "annotation"
             self.export_name = g.add_text("file stem", initial_value=stem)
@@ -211,6 +213,12 @@ class AnnotatorApp:
             h = g.add_command(label, hotkey=key, modifier=mod)
             h.on_trigger(self._guard(actions[label]))
             self.commands[label] = h
+
+    def _build_review(self) -> None:
+        """The Review tab: timeline and review queue (annotator.panels), with their own hotkeys."""
+        from annotator.panels import ReviewPanel
+
+        self.review = ReviewPanel(self, self._review_tab)
 
     # -- helpers ---------------------------------------------------------------------------------
     def _guard(self, fn):
@@ -559,6 +567,7 @@ class AnnotatorApp:
     # -- lifetime --------------------------------------------------------------------------------
     def stop(self) -> None:
         self._stop.set()
+        self.review.stop()
         self.ann.save()
         self.server.stop()
 

@@ -18,6 +18,13 @@ def register(sub) -> None:
     p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
     p.set_defaults(handler=run)
+    r = sub.add_parser("review", help="the review queue of a project: where its labels probably went wrong",
+                       description="Replays a project headless (as far as the annotator had propagated) and lists "
+                                   "the suspected problems, most suspect first (the annotator's review queue).")
+    r.add_argument("project", help="PROJECT.json")
+    r.add_argument("--json", action="store_true", help='print {"problems": [...]} (design §2.4)')
+    r.add_argument("--all", action="store_true", help="also list the problems marked reviewed or dismissed")
+    r.set_defaults(handler=run_review)
 
 
 def demo_path() -> Path:
@@ -55,5 +62,42 @@ def run(args: argparse.Namespace) -> int:
         pass
     finally:
         app.stop()
+        ann.close()
+    return 0
+
+
+def run_review(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from annotator.model import Annotation
+    from annotator.review import ReviewQueue
+
+    path = Path(args.project)
+    if path.suffix.lower() != ".json" or not path.is_file():
+        raise EsuavError("not a project file (PROJECT.json)", path=path)
+    ann = Annotation.open(path, show_progress=not args.json and sys.stderr.isatty())
+    try:
+        if ann.spec.trackers:
+            print("esuav review: replaying the project ...", file=sys.stderr, flush=True)
+        ann.wait()
+        job = ann.jobs.current
+        if job is not None and job.state == "failed":
+            raise EsuavError(f"the replay failed: {job.message}", path=path)
+        q = ReviewQueue(ann)
+        q.refresh(force=True)
+        items = q.found if args.all else q.open()
+        if args.json:
+            print(json.dumps({"problems": [p.to_json() for p in items]}))
+            return 0
+        st = q.status()
+        t0 = ann.source.t_start_us
+        print(f"{path.name}: {st['total']} problems ({st['open']} open, {st['reviewed']} reviewed, "
+              f"{st['dismissed']} dismissed)")
+        for i, p in enumerate(items, 1):
+            trk = "-" if p.tracker is None else str(p.tracker)
+            print(f"{i:4d}. {(p.t_us - t0) / 1e3:10.1f} ms  ({p.x:6.1f}, {p.y:6.1f}) px  UAV {p.target:<3d} "
+                  f"tracker {trk:>4s}  {p.reason:<16s} score {p.score:.3f}")
+    finally:
         ann.close()
     return 0

@@ -101,6 +101,7 @@ class Annotation:
         self.listeners: list[Callable[[str], None]] = []
         self.last_error: str | None = None
         self._fingerprint: dict | None = None
+        self.extra_other: dict = {}  # the project's other ``extra`` entries (review decisions, ...), kept as is
         self._gate = 9.21
         try:
             from tracker.params import BlobParams
@@ -164,6 +165,7 @@ class Annotation:
             raise EsuavError("this project was made for another recording (" + ", ".join(bad)
                              + "); it was left untouched", path=self.project_path)
         self.spec = d["spec"]
+        self.extra_other = dict(d.get("extra_other") or {})
         hist = d.get("history") or {}
         self.log.done = list(hist.get("done", []))
         self.log.undone = list(hist.get("undone", []))
@@ -185,7 +187,8 @@ class Annotation:
                 spec=self.spec, params=self.params, fingerprint=self.fingerprint(),
                 session={"t_us": self.view_t_us, "window_us": self.window_us,
                          "forward_until_us": self.forward_until_us},
-                history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]})
+                history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]},
+                extra_other=self.extra_other)
 
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:

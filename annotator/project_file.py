@@ -7,6 +7,8 @@ The annotator's own state lives in the project's free ``extra`` object::
                        "session": {"t_us", "window_us", "forward_until_us"},
                        "history": {"done": [[what, spec, spec], ...], "undone": [...]}}   # the undo log
 
+Every other ``extra`` entry (``extra.review``: the review decisions, ``annotator.review``) is kept as it is.
+
 A tracker's backward extent is the project's ``start_us``. Saves are atomic (``tracker.project.save_project``).
 A file that cannot be read as a project is never overwritten: loading raises an :class:`EsuavError` that says
 it was left untouched.
@@ -72,7 +74,8 @@ def load(path: str | os.PathLike) -> dict:
         raise EsuavError(f"corrupt annotator state in the project file ({e.__class__.__name__}: {e}); it was left "
                          f"untouched (fix it, or choose another project with --project)", path=path) from None
     return {"project": proj, "spec": spec, "history": history, "session": ann.get("session") or {},
-            "recording_info": ann.get("recording_info") or {}}
+            "recording_info": ann.get("recording_info") or {},
+            "extra_other": {k: v for k, v in (proj.extra or {}).items() if k != "annotator"}}
 
 
 def _strip(e: EsuavError, path: Path) -> str:
@@ -85,20 +88,22 @@ def _strip(e: EsuavError, path: Path) -> str:
 
 def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_info: dict, spec: Spec,
          params: dict | None = None, session: dict | None = None, history: dict | None = None,
-         fingerprint: dict | None = None) -> None:
-    """Writes the project atomically; ``recording`` is stored relative to the project's folder when possible."""
+         fingerprint: dict | None = None, extra_other: dict | None = None) -> None:
+    """Writes the project atomically; ``recording`` is stored relative to the project's folder when possible.
+    ``extra_other``: the project's other ``extra`` entries (``review``, ...), written back as they are."""
     path = Path(path)
     rec = Path(recording).resolve()
     try:
         rec_s = os.path.relpath(rec, path.resolve().parent)
     except ValueError:  # another drive
         rec_s = str(rec)
-    extra = {"annotator": {
+    extra = {k: v for k, v in (extra_other or {}).items() if k != "annotator"}
+    extra["annotator"] = {
         "targets": [{"id": k, "name": n} for k, n in spec.targets],
         "next_tracker": spec.next_tracker, "next_target": spec.next_target,
         "recording_info": recording_info, "session": dict(session or {}),
         "history": {k: [[w, spec_to_json(a), spec_to_json(b)] for w, a, b in v] for k, v in (history or {}).items()},
-    }}
+    }
     trackers = [ProjTracker(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us) for t in spec.trackers]
     save_project(path, Project(rec_s, trackers, fingerprint, dict(params) if params else None, extra))
 

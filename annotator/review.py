@@ -112,3 +112,68 @@ def status(found: list[Problem], decisions: dict) -> dict:
     n["total"] = len(found)
     n["done"] = n["open"] == 0
     return n
+
+
+class ReviewQueue:
+    """The review queue the annotator shows: problems of the latest propagation, decisions, a cursor.
+
+    ``refresh()`` recomputes the problems when the propagation or the trackers changed since the last call
+    (the app calls it after each propagation job, off the GUI thread). Decisions live in
+    ``ann.extra_other["review"]`` (saved with the project).
+    """
+
+    def __init__(self, ann, prm: ReviewParams | None = None) -> None:
+        self.ann = ann
+        self.prm = prm
+        self.found: list[Problem] = []
+        self._key = None
+        self.current: Problem | None = None
+
+    def _state_key(self):
+        a = self.ann
+        return (a.spec, a.forward.k_valid, a.backward.k_valid)
+
+    def refresh(self, *, force: bool = False) -> bool:
+        """Recomputes the problems if anything changed; returns whether it did."""
+        key = self._state_key()
+        if not force and key == self._key:
+            return False
+        found = problems(self.ann, self.prm)
+        self.found, self._key = found, key
+        return True
+
+    @property
+    def decisions(self) -> dict:
+        return self.ann.extra_other.get("review") or {}
+
+    def open(self) -> list[Problem]:
+        """Open problems, most suspect first."""
+        return open_problems(self.found, self.decisions)
+
+    def status(self) -> dict:
+        return status(self.found, self.decisions)
+
+    def step(self, k: int) -> Problem | None:
+        """The next (``k = +1``) or previous (``-1``) open problem in rank order from the current one."""
+        items = self.open()
+        if not items:
+            self.current = None
+            return None
+        if self.current is None or self.current not in items:
+            i = 0 if k > 0 else len(items) - 1
+        else:
+            i = (items.index(self.current) + k) % len(items)
+        self.current = items[i]
+        return self.current
+
+    def decide(self, kind: str, p: Problem | None = None) -> Problem | None:
+        """Marks ``p`` (default: the current problem) reviewed / dismissed and saves the project."""
+        p = p or self.current
+        if p is None:
+            from dataset.errors import EsuavError
+
+            raise EsuavError("no review item is selected (next problem: hotkey ']')")
+        with self.ann.lock:
+            self.ann.extra_other["review"] = decide(self.decisions, p, kind)
+            self.ann.save()
+        return p
