@@ -1,0 +1,176 @@
+"""The review queue (tracker.review, annotator.review) and ``esuav review``: a scene with a known fade and a known
+loss lists both at the right times and places; the CLI prints the list the annotator's model shows; decisions
+are stored in the project and nothing else in it changes; the timeline lanes match the trackers' spans."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dataset.cli import main as esuav
+from dataset.eventfile import write_event_file
+from tracker.testing import GaussBlob, blob_scene
+
+from annotator import timeline as TL
+from annotator.model import Annotation
+from annotator.panels import REVIEW_HOTKEYS
+from annotator.review import ReviewQueue, review_input
+from tracker.review import DETECTORS, REASONS, Problem, ReviewParams, rank, review
+
+W, H = 1280, 720
+FADE_US = 1_000_000  # drone 1 stops firing for 150 ms here
+DASH_US = 600_000  # drone 2 dashes away at 2,500 px/s here: its tracker loses it
+
+
+def scene(tmp_path):
+    blobs = [GaussBlob(x0=150, y0=200, vx=40, vy=0, rate=6000, t0_us=0, t1_us=FADE_US, target=1),
+             GaussBlob(x0=190, y0=200, vx=40, vy=0, rate=6000, t0_us=FADE_US + 150_000, t1_us=2_000_000, target=1),
+             GaussBlob(x0=300, y0=350, vx=150, vy=0, rate=6000, t0_us=0, t1_us=DASH_US, target=2),
+             GaussBlob(x0=390, y0=350, vx=2500, vy=-300, rate=6000, t0_us=DASH_US, t1_us=700_000, target=2),
+             GaussBlob(x0=640, y0=320, vx=100, vy=0, rate=6000, t0_us=700_000, t1_us=2_000_000, target=2)]
+    ev, _ = blob_scene(blobs, width=W, height=H, duration_us=2_000_000, noise_rate=50_000, seed=1)
+    rec = tmp_path / "scene.h5"
+    write_event_file(rec, ev, width=W, height=H)
+    return rec
+
+
+@pytest.fixture(scope="module")
+def propagated(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("review")
+    rec = scene(tmp)
+    ann = Annotation.open(rec)
+    ann.add_seed(t_us=20_000, x=151.0, y=200.0)
+    ann.add_seed(t_us=20_000, x=303.0, y=350.0)
+    ann.wait()
+    ann.propagate().wait()
+    q = ReviewQueue(ann)
+    q.refresh()
+    yield ann, q
+    ann.close()
+
+
+def test_fade_and_loss_are_listed_at_their_time_and_place(propagated):
+    ann, q = propagated
+    assert q.found, "no problem found"
+    # the fade: drone 1 at x = 150 + 40 t px, y = 200, from 1.0 s to 1.15 s
+    fade = [p for p in q.found if p.target == 1 and FADE_US - 60_000 <= p.t_us <= FADE_US + 150_000]
+    assert fade, q.found
+    p = fade[0]
+    assert abs(p.x - (150 + 40 * FADE_US * 1e-6)) < 15 and abs(p.y - 200) < 15, p
+    # the loss: drone 2 leaves its tracker at 0.6 s, from (390, 350) px
+    loss = [p for p in q.found if p.target == 2 and DASH_US - 60_000 <= p.t_us <= DASH_US + 100_000]
+    assert loss, q.found
+    assert min(np.hypot(p.x - 390, p.y - 350) for p in loss) < 60, loss
+    # nothing is reported for drone 1 while it flies steadily, before the fade
+    assert not [p for p in q.found if p.target == 1 and p.t_us < FADE_US - 100_000], q.found
+    # ranked: scores do not increase down the list
+    s = [p.score for p in q.found]
+    assert s == sorted(s, reverse=True)
+    assert {p.reason for p in q.found} <= set(REASONS)
+
+
+def test_review_is_a_pure_function_of_the_replay(propagated):
+    ann, q = propagated
+    inp = review_input(ann)
+    assert review(inp) == review(inp) == q.found
+    # each reason is one detector; the list takes a new one without other changes
+    extra = lambda inp, prm: [Problem(123, 1.0, 2.0, 1, None, "custom", 5.0)]  # noqa: E731
+    out = review(inp, detectors=DETECTORS + [extra])
+    assert out[0].reason == "custom" and out[1:] == q.found
+
+
+def test_rank_merges_close_problems_of_one_uav_and_reason():
+    ps = [Problem(1_000_000, 0, 0, 1, 1, "lost", 0.5), Problem(1_050_000, 0, 0, 1, 1, "lost", 0.9),
+          Problem(1_050_000, 0, 0, 2, 3, "lost", 0.4), Problem(2_000_000, 0, 0, 1, 1, "lost", 0.2)]
+    out = rank(ps, merge_us=ReviewParams().merge_us)
+    assert [(p.t_us, p.target, p.score) for p in out] == [(1_050_000, 1, 0.9), (1_050_000, 2, 0.4),
+                                                          (2_000_000, 1, 0.2)]
+
+
+def test_cli_json_equals_the_annotator_queue_and_decisions_persist(tmp_path, capsys):
+    rec = scene(tmp_path)
+    proj = tmp_path / "scene.esuav.json"
+    ann = Annotation.open(rec, project=proj)
+    try:
+        ann.add_seed(t_us=20_000, x=151.0, y=200.0)
+        ann.add_seed(t_us=20_000, x=303.0, y=350.0)
+        ann.wait()
+        ann.propagate().wait()
+        q = ReviewQueue(ann)
+        q.refresh()
+        shown = [p.to_json() for p in q.open()]
+        assert shown
+        before = json.loads(proj.read_text())
+        first = q.step(+1)
+        q.decide("dismissed")
+        after = json.loads(proj.read_text())
+    finally:
+        ann.close()
+    # the decision is stored under extra.review; the trackers and the annotator's own state are untouched
+    assert after["trackers"] == before["trackers"]
+    assert after["extra"]["annotator"]["targets"] == before["extra"]["annotator"]["targets"]
+    assert after["extra"]["review"]["dismissed"][0]["reason"] == first.reason
+    # another tool's entry in extra survives the annotator's saves
+    after["extra"]["other_tool"] = {"keep": 1}
+    proj.write_text(json.dumps(after))
+
+    assert esuav(["review", str(proj), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out == {"problems": shown[1:]}
+    assert esuav(["review", str(proj), "--json", "--all"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"problems": shown}
+    assert esuav(["review", str(proj)]) == 0
+    text = capsys.readouterr().out
+    assert f"{len(shown)} problems ({len(shown) - 1} open, 0 reviewed, 1 dismissed)" in text
+
+    ann = Annotation.open(proj)
+    try:
+        ann.save()
+    finally:
+        ann.close()
+    assert json.loads(proj.read_text())["extra"]["other_tool"] == {"keep": 1}
+
+
+def test_cli_bad_input(tmp_path, capsys):
+    assert esuav(["review", str(tmp_path / "missing.json")]) == 2
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert esuav(["review", str(bad)]) == 2
+    assert bad.read_text() == "{not json"
+    err = capsys.readouterr().err
+    assert err.count("\n") == 2 and "esuav review: error" in err
+
+
+def test_timeline_lanes_and_jumps(propagated):
+    ann, _ = propagated
+    inp = review_input(ann)
+    ls = TL.lanes(inp)
+    assert [(ln.uav, ln.tracker) for ln in ls] == [(1, None), (1, 1), (2, None), (2, 2)]
+    # a tracker lane's spans are exactly where it has trajectory samples
+    t = inp.tracks["t_us"][inp.tracks["blob_id"] == 2]
+    trk2 = ls[3]
+    assert trk2.spans[0][0] == t.min() and trk2.spans[-1][1] == t.max()
+    assert TL.tracker_start(ls, 2) == t.min()
+    end = TL.tracker_end(ls, 2)
+    assert end is None or end[0] == trk2.spans[0][1]
+    assert TL.next_seed(ls, 0) == 20_000 and TL.next_seed(ls, 20_000) is None
+    assert TL.next_uav_event(ls, 2, 0) == 20_000
+    img = TL.draw(ls, t0_us=inp.t_start_us, t1_us=inp.t_end_us, cursor_us=500_000, problems=ReviewQueue(ann).found)
+    assert img.shape == (4 * TL.LANE_PX + 14, 560, 3)
+    # the alive bar of tracker 2 is drawn in UAV 2's colour over its span, nowhere else on its lane
+    from annotator.render import uav_colour
+
+    row = img[3 * TL.LANE_PX + TL.LANE_PX // 2, TL.LABEL_PX:]
+    on = np.all(row == np.array(uav_colour(2), np.uint8), axis=1)
+    assert on.any() and not on[-5:].any() or trk2.spans[-1][1] >= inp.t_end_us - 2_000
+
+
+def test_review_hotkeys_avoid_camera_keys():
+    from annotator.app import HOTKEYS, VISER_CAMERA_KEYS
+
+    for label, (key, mod) in REVIEW_HOTKEYS.items():
+        assert key not in VISER_CAMERA_KEYS, label
+        assert (key, mod) not in HOTKEYS.values(), label
+    assert len(set(REVIEW_HOTKEYS.values())) == len(REVIEW_HOTKEYS)
