@@ -283,9 +283,10 @@ class AnnotatorApp:
         """Renders the current view and sends it (the latest request wins; older frames are dropped)."""
         t = time.perf_counter()
         t_us, w_us = self.t_us(), self.window_us()
-        img = self.ann.render(t_us, w_us, viewport=self.viewport, overlay=bool(self.overlay.value),
-                              selected=self.selected)
-        self.send_image(img)
+        img = self.ann.render_indexed(t_us, w_us, viewport=self.viewport, overlay=bool(self.overlay.value),
+                                      selected=self.selected, out=getattr(self, "_frame_buf", None))
+        self._frame_buf = img
+        self.send_indexed(img)
         if self.xyt.value:
             self._update_cloud(t_us, w_us)
         elif self.cloud is not None:
@@ -299,6 +300,16 @@ class AnnotatorApp:
             self.image._data = encode_png(img, level=1)
         except AttributeError:  # another viser version: let it encode
             self.image.image = img
+
+    def send_indexed(self, idx: np.ndarray) -> None:
+        """Sends an index image (annotator.indexed) as a palette PNG: a third of the bytes of RGB to encode."""
+        from annotator.indexed import encode_png_indexed, to_rgb
+
+        try:
+            self.image._data = encode_png_indexed(idx)
+        except AttributeError:  # another viser version: let it encode
+            self.image.image = to_rgb(idx)
+        self.frames_sent = getattr(self, "frames_sent", 0) + 1
 
     def _update_cloud(self, t_us: int, w_us: int) -> None:
         ev, tgt, _ = self.ann.window(t_us, w_us)

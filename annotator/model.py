@@ -413,6 +413,22 @@ class Annotation:
             draw_trackers(img, self.marks(t_us, window_us), viewport=viewport, gate=self._gate, selected=selected)
         return img
 
+    def render_indexed(self, t_us: int | None = None, window_us: int | None = None, *,
+                       viewport: Viewport = Viewport(), overlay: bool = True, selected: int | None = None,
+                       out: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`render` as palette indices (``annotator.indexed``: one byte per pixel, same picture)."""
+        from annotator.indexed import draw_trackers_indexed, render_indexed
+
+        t_us = self.view_t_us if t_us is None else int(t_us)
+        window_us = self.window_us if window_us is None else int(window_us)
+        ev, tgt, _ = self.window(t_us, window_us)
+        img = render_indexed(ev.x, ev.y, ev.p, tgt, width=self.source.width, height=self.source.height,
+                             viewport=viewport, out=out)
+        if overlay:
+            draw_trackers_indexed(img, self.marks(t_us, window_us), viewport=viewport, gate=self._gate,
+                                  selected=selected)
+        return img
+
     def set_view(self, t_us: int, window_us: int | None = None) -> None:
         with self.lock:
             self.view_t_us = int(min(max(t_us, self.source.t_start_us), self.source.t_end_us))

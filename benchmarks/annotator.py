@@ -8,7 +8,8 @@ moving Gaussian drones, then measures, server side:
 * time to first view: ``Annotation.open`` of the file + the first 33 ms view rendered and PNG-encoded
   (target < 2 s at >= 100 M events), next to the baseline of just opening the HDF5 file;
 * view after a timeline move: render + PNG encode of a 33 ms window at 1280x720 at random times (target
-  < 50 ms), next to the baseline of only reading that window's events;
+  < 50 ms): the indexed-colour path the app sends (``annotator.indexed``) and the RGB path, alternating at the
+  same times, next to the baseline of only reading that window's events;
 * re-propagation: trackers seeded at 1 s and propagated to the end; then an edit (cut of one tracker) in the
   middle; the time to bring the labels up to date again, next to the full propagation from scratch.
 
@@ -122,13 +123,23 @@ def main() -> int:
         ev = src.read(*src.index_range(int(t_us), int(t_us) + 33_000))
         read_ms.append((time.perf_counter() - t) * 1e3)
         n_win.append(ev.size)
-    for t_us in times:
+    from annotator.indexed import encode_png_indexed
+
+    idx_ms, sizes = [], []
+    buf = None
+    for t_us in times:  # the two renderers alternate, so that load on the machine hits both alike
         t = time.perf_counter()
         encode_png(ann.render(int(t_us), 33_000))
         view_ms.append((time.perf_counter() - t) * 1e3)
-    print(f"view after a timeline move (33 ms window, {np.mean(n_win) / 1e3:.0f} k events, 1280x720, render + PNG): "
-          f"median {np.median(view_ms):.1f} ms, p95 {np.percentile(view_ms, 95):.1f} ms (target < 50 ms)  "
-          f"[baseline: read the window only, median {np.median(read_ms):.1f} ms]")
+        t = time.perf_counter()
+        buf = ann.render_indexed(int(t_us), 33_000, out=buf)
+        sizes.append(len(encode_png_indexed(buf)))
+        idx_ms.append((time.perf_counter() - t) * 1e3)
+    print(f"view after a timeline move (33 ms window, {np.mean(n_win) / 1e3:.0f} k events, 1280x720), same times:")
+    print(f"  indexed colour + palette PNG (what the app sends): median {np.median(idx_ms):.1f} ms, "
+          f"p95 {np.percentile(idx_ms, 95):.1f} ms, {np.mean(sizes) / 1e3:.0f} kB (target < 50 ms)")
+    print(f"  RGB render + RGB PNG (level 1): median {np.median(view_ms):.1f} ms, p95 {np.percentile(view_ms, 95):.1f} ms")
+    print(f"  [baseline: read the window only, median {np.median(read_ms):.1f} ms]")
 
     # -- re-propagation after a mid-recording edit ------------------------------------------------------
     t_seed = src.t_start_us + 1_000_000

@@ -1,0 +1,127 @@
+"""The view as an indexed-colour image: one byte per pixel into a fixed palette, sent as a palette PNG.
+
+The same picture as :mod:`annotator.render` (background, ON light grey, OFF blue, labelled events in their UAV's
+colour painted last; every sensor pixel a ``zoom x scale`` block, so single-pixel events stay sharp), with the
+tracker overlay drawn in palette colours without anti-aliasing. A 1280x720 frame is 0.9 MB of indices instead
+of 2.7 MB of RGB, and a PNG of colour type 3 (palette) at zlib level 1 encodes in a few milliseconds: the
+encoder is :func:`encode_png_indexed` (PNG 1.2: IHDR, PLTE, one IDAT of filter-0 rows, IEND).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+from numba import njit
+
+from annotator.render import BACKGROUND, OFF_RGB, ON_RGB, UAV_PALETTE, TrackerMark, Viewport
+
+I_BG, I_ON, I_OFF = 0, 1, 2
+I_UAV = 3  # UAV k (>= 1) is index I_UAV + (k - 1) % 12
+I_TRAIL = I_UAV + len(UAV_PALETTE)  # dimmed UAV colours for the trails
+PALETTE = np.concatenate([np.array([BACKGROUND, ON_RGB, OFF_RGB], np.uint8), UAV_PALETTE,
+                          (UAV_PALETTE.astype(np.float64) * 0.6).astype(np.uint8)]).astype(np.uint8)
+
+
+def uav_index(target: int) -> int:
+    return I_UAV + (int(target) - 1) % len(UAV_PALETTE)
+
+
+@njit(cache=True, nogil=True)
+def splat_indexed(img, x, y, p, target, npal, x0, y0, zoom):
+    """Paints events into ``img`` (H x W uint8 palette indices): polarity first, labelled events on top."""
+    h, w = img.shape[0], img.shape[1]
+    n = x.shape[0]
+    for rnd in range(2):
+        for i in range(n):
+            tg = target[i]
+            if (rnd == 0) == (tg > 0):
+                continue
+            u0 = (np.int64(x[i]) - x0) * zoom
+            v0 = (np.int64(y[i]) - y0) * zoom
+            if u0 < 0 or v0 < 0 or u0 >= w or v0 >= h:
+                continue
+            if tg > 0:
+                c = 3 + (tg - 1) % npal
+            elif p[i] > 0:
+                c = 1
+            else:
+                c = 2
+            for dv in range(zoom):
+                vv = v0 + dv
+                if vv >= h:
+                    break
+                for du in range(zoom):
+                    uu = u0 + du
+                    if uu >= w:
+                        break
+                    img[vv, uu] = c
+
+
+def render_indexed(x, y, p, target, *, width: int, height: int, viewport: Viewport = Viewport(),
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """The event image as palette indices (``scale * height x scale * width`` uint8); sensor size in px."""
+    vp = viewport.clamp(width, height)
+    shape = (height * vp.scale, width * vp.scale)
+    img = out if out is not None and out.shape == shape else np.empty(shape, np.uint8)
+    img.fill(I_BG)
+    if target is None:
+        target = np.zeros(len(x), np.int32)
+    splat_indexed(img, np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(p),
+                  np.ascontiguousarray(target, dtype=np.int32), len(UAV_PALETTE), vp.x0, vp.y0, vp.px)
+    return img
+
+
+def draw_trackers_indexed(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,
+                          selected: int | None = None) -> np.ndarray:
+    """Ellipses, ids and trails in palette colours (OpenCV, 8-connected lines) onto ``img`` in place."""
+    import cv2
+
+    h, w = img.shape[:2]
+    vp = viewport.clamp(w // max(1, viewport.scale), h // max(1, viewport.scale))
+    sg = float(np.sqrt(gate))
+    for m in marks:
+        col = uav_index(m.target)
+        if m.trail_x.size >= 2:
+            u, v = vp.to_image(m.trail_x, m.trail_y)
+            pts = np.stack([u, v], axis=1).round().astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [pts], False, col - I_UAV + I_TRAIL, 1, cv2.LINE_8)
+        u, v = vp.to_image(m.x, m.y)
+        if not (np.isfinite(u) and np.isfinite(v)):
+            continue
+        c = (int(round(float(u))), int(round(float(v))))
+        ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px))))
+        cv2.ellipse(img, c, ax, float(np.degrees(m.theta)), 0, 360, col, 2 if m.id == selected else 1, cv2.LINE_8)
+        if m.lost:
+            cv2.drawMarker(img, c, col, cv2.MARKER_TILTED_CROSS, 8, 1, cv2.LINE_8)
+        label = f"{m.id}" if not m.lost else f"{m.id} lost"
+        cv2.putText(img, label, (int(u + ax[0] + 3), int(v - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1, cv2.LINE_8)
+    return img
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+
+_PLTE = _chunk(b"PLTE", PALETTE.tobytes())
+_ROWS: dict[tuple, np.ndarray] = {}
+
+
+def encode_png_indexed(idx: np.ndarray, *, level: int = 1) -> bytes:
+    """PNG bytes (colour type 3, 8 bit, :data:`PALETTE`) of an index image (H x W uint8)."""
+    h, w = idx.shape
+    buf = _ROWS.get((h, w))
+    if buf is None:
+        buf = np.zeros((h, w + 1), np.uint8)  # column 0: filter type 0 (none) of every row
+        _ROWS.clear()
+        _ROWS[(h, w)] = buf
+    buf[:, 1:] = idx
+    ihdr = _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0))
+    return b"\x89PNG\r\n\x1a\n" + ihdr + _PLTE + _chunk(b"IDAT", zlib.compress(buf.data, level)) + \
+        _chunk(b"IEND", b"")
+
+
+def to_rgb(idx: np.ndarray) -> np.ndarray:
+    """The RGB image an index image shows."""
+    return PALETTE[idx]
