@@ -40,16 +40,24 @@ def run(args: argparse.Namespace) -> int:
     from annotator.app import serve
     from annotator.model import Annotation
 
-    path = Path(args.file) if args.file else demo_path()
+    from annotator.startup import slow_step
+
+    if args.file:
+        path = Path(args.file)
+    else:
+        with slow_step("preparing the demo scene (generated once, then cached)"):
+            path = demo_path()
     if not path.exists():
         raise EsuavError("no such file", path=path)
     project = Path(args.project) if args.project else None
     if project is not None and not project.resolve().parent.is_dir():
         raise EsuavError("the project's folder does not exist", path=project)
-    ann = Annotation.open(path, project=project, show_progress=True)
+    with slow_step(f"opening {path.name}"):
+        ann = Annotation.open(path, project=project, show_progress=True)
     try:
         ann.save()
-        app = serve(ann, host=args.host, port=args.port)
+        with slow_step("starting the web app (first run: compiling the render kernels)"):
+            app = serve(ann, host=args.host, port=args.port)
     except OSError as e:
         ann.close()
         raise EsuavError(f"cannot listen on {args.host}:{args.port} ({e.strerror or e})") from None

@@ -5,6 +5,7 @@ are stored in the project and nothing else in it changes; the timeline lanes mat
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -174,3 +175,26 @@ def test_review_hotkeys_avoid_camera_keys():
         assert key not in VISER_CAMERA_KEYS, label
         assert (key, mod) not in HOTKEYS.values(), label
     assert len(set(REVIEW_HOTKEYS.values())) == len(REVIEW_HOTKEYS)
+
+
+def test_slow_steps_say_so_and_quick_ones_do_not():
+    import io
+    import threading
+
+    from annotator.startup import slow_step
+
+    out = io.StringIO()
+    with slow_step("quick", after_s=0.5, stream=out):
+        pass
+    assert out.getvalue() == ""
+    release = threading.Event()
+
+    def said():
+        return "slow ..." in out.getvalue()
+
+    with slow_step("slow", after_s=0.05, every_s=10, stream=out):
+        end = time.monotonic() + 10
+        while not said() and time.monotonic() < end:  # the step lasts until it has been announced
+            release.wait(0.01)
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "esuav annotate: slow ..." and lines[-1].startswith("esuav annotate: slow: done in ")
