@@ -10,7 +10,6 @@ from __future__ import annotations
 import threading
 import traceback
 
-import viser
 
 from dataset.errors import EsuavError
 

@@ -27,13 +27,11 @@ def review_input(ann, *, bin_us: int = BIN_US) -> ReviewInput:
     cols = ("blob_id", "t_us", "x", "y", "vx", "vy", "l1", "l2")
     if parts:
         tracks = {c: np.concatenate([p[c] for p in parts]) for c in cols}
-        n_fwd = sum(p["t_us"].size for p in parts[:sum(1 for b in fwd if b.samples and b.samples["t_us"].size)])
         # a blob may show in both directions at one millisecond: keep the forward sample
         key = tracks["blob_id"] * (1 << 40) + (tracks["t_us"] - src.t_start_us + (1 << 39))
         _, first = np.unique(key, return_index=True)  # the first occurrence: forward rows come first
         keep = np.sort(first)
         tracks = {c: v[keep] for c, v in tracks.items()}
-        del n_fwd
     else:
         tracks = {c: np.empty(0, np.float32 if c not in ("blob_id", "t_us") else np.int64) for c in cols}
     t0 = src.t_start_us - (src.t_start_us % 1000)

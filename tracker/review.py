@@ -209,8 +209,6 @@ def end_reason(inp: ReviewInput, span: Span, trk: TrackerInfo) -> str:
         return "ended"
     if t1 + 2_000 >= inp.t_end_us or not inp.covered(t1 + 2_000):
         return "not-propagated"
-    if span.t0 < trk.seed_t_us - 1_000 and abs(span.t0 - (trk.start_us or span.t0)) <= 2_000:
-        pass
     j = span.rows[-1]
     x, y = float(inp.tracks["x"][j]), float(inp.tracks["y"][j])
     r = float(support_radius(inp.tracks["l1"][j], inp.tracks["l2"][j], 1.0))
