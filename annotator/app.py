@@ -80,6 +80,7 @@ class AnnotatorApp:
         self._build_scene()
         self._build_gui()
         self._build_commands()
+        self._build_review()
         ann.subscribe(self._on_model)
         self._render_thread = threading.Thread(target=self._render_loop, name="render", daemon=True)
         self._render_thread.start()
@@ -160,6 +161,7 @@ class AnnotatorApp:
             self.btn_cancel = g.add_button("Cancel", color="red", disabled=True)
             self.progress = g.add_progress_bar(0.0, animated=False)
             self.prop_md = g.add_markdown(self._prop_text())
+        self._review_tab = tabs.add_tab("Review", viser.Icon.FLAG)
         with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
             stem = src.recording.name.split(".")[0] or "annotation"
             self.export_name = g.add_text("file stem", initial_value=stem)
@@ -211,6 +213,12 @@ class AnnotatorApp:
             h = g.add_command(label, hotkey=key, modifier=mod)
             h.on_trigger(self._guard(actions[label]))
             self.commands[label] = h
+
+    def _build_review(self) -> None:
+        """The Review tab: timeline and review queue (annotator.panels), with their own hotkeys."""
+        from annotator.panels import ReviewPanel
+
+        self.review = ReviewPanel(self, self._review_tab)
 
     # -- helpers ---------------------------------------------------------------------------------
     def _guard(self, fn):
@@ -275,9 +283,10 @@ class AnnotatorApp:
         """Renders the current view and sends it (the latest request wins; older frames are dropped)."""
         t = time.perf_counter()
         t_us, w_us = self.t_us(), self.window_us()
-        img = self.ann.render(t_us, w_us, viewport=self.viewport, overlay=bool(self.overlay.value),
-                              selected=self.selected)
-        self.send_image(img)
+        img = self.ann.render_indexed(t_us, w_us, viewport=self.viewport, overlay=bool(self.overlay.value),
+                                      selected=self.selected, out=getattr(self, "_frame_buf", None))
+        self._frame_buf = img
+        self.send_indexed(img)
         if self.xyt.value:
             self._update_cloud(t_us, w_us)
         elif self.cloud is not None:
@@ -291,6 +300,16 @@ class AnnotatorApp:
             self.image._data = encode_png(img, level=1)
         except AttributeError:  # another viser version: let it encode
             self.image.image = img
+
+    def send_indexed(self, idx: np.ndarray) -> None:
+        """Sends an index image (annotator.indexed) as a palette PNG: a third of the bytes of RGB to encode."""
+        from annotator.indexed import encode_png_indexed, to_rgb
+
+        try:
+            self.image._data = encode_png_indexed(idx)
+        except AttributeError:  # another viser version: let it encode
+            self.image.image = to_rgb(idx)
+        self.frames_sent = getattr(self, "frames_sent", 0) + 1
 
     def _update_cloud(self, t_us: int, w_us: int) -> None:
         ev, tgt, _ = self.ann.window(t_us, w_us)
@@ -559,6 +578,7 @@ class AnnotatorApp:
     # -- lifetime --------------------------------------------------------------------------------
     def stop(self) -> None:
         self._stop.set()
+        self.review.stop()
         self.ann.save()
         self.server.stop()
 

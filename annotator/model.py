@@ -101,6 +101,7 @@ class Annotation:
         self.listeners: list[Callable[[str], None]] = []
         self.last_error: str | None = None
         self._fingerprint: dict | None = None
+        self.extra_other: dict = {}  # the project's other ``extra`` entries (review decisions, ...), kept as is
         self._gate = 9.21
         try:
             from tracker.params import BlobParams
@@ -164,6 +165,7 @@ class Annotation:
             raise EsuavError("this project was made for another recording (" + ", ".join(bad)
                              + "); it was left untouched", path=self.project_path)
         self.spec = d["spec"]
+        self.extra_other = dict(d.get("extra_other") or {})
         hist = d.get("history") or {}
         self.log.done = list(hist.get("done", []))
         self.log.undone = list(hist.get("undone", []))
@@ -185,7 +187,8 @@ class Annotation:
                 spec=self.spec, params=self.params, fingerprint=self.fingerprint(),
                 session={"t_us": self.view_t_us, "window_us": self.window_us,
                          "forward_until_us": self.forward_until_us},
-                history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]})
+                history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]},
+                extra_other=self.extra_other)
 
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -408,6 +411,22 @@ class Annotation:
                             viewport=viewport)
         if overlay:
             draw_trackers(img, self.marks(t_us, window_us), viewport=viewport, gate=self._gate, selected=selected)
+        return img
+
+    def render_indexed(self, t_us: int | None = None, window_us: int | None = None, *,
+                       viewport: Viewport = Viewport(), overlay: bool = True, selected: int | None = None,
+                       out: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`render` as palette indices (``annotator.indexed``: one byte per pixel, same picture)."""
+        from annotator.indexed import draw_trackers_indexed, render_indexed
+
+        t_us = self.view_t_us if t_us is None else int(t_us)
+        window_us = self.window_us if window_us is None else int(window_us)
+        ev, tgt, _ = self.window(t_us, window_us)
+        img = render_indexed(ev.x, ev.y, ev.p, tgt, width=self.source.width, height=self.source.height,
+                             viewport=viewport, out=out)
+        if overlay:
+            draw_trackers_indexed(img, self.marks(t_us, window_us), viewport=viewport, gate=self._gate,
+                                  selected=selected)
         return img
 
     def set_view(self, t_us: int, window_us: int | None = None) -> None:
