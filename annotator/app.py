@@ -19,7 +19,7 @@ import viser
 from dataset.errors import EsuavError
 
 from annotator import exports
-from annotator.model import Annotation
+from annotator.model import WINDOW_MAX_US, WINDOW_MIN_US, Annotation
 from annotator.project_file import safe_child
 from annotator.render import Viewport, encode_png, uav_colour
 
@@ -118,11 +118,14 @@ class AnnotatorApp:
         g.configure_theme(control_width="large", dark_mode=True)
         src = self.ann.source
         self.status = g.add_markdown(self._status_text())
+        if self.ann.notices:  # session values the page could not show, clamped when the project was opened
+            self.notice_md = g.add_markdown("**Project opened with corrections**: " + "; ".join(self.ann.notices))
         tabs = g.add_tab_group()
         with tabs.add_tab("View", viser.Icon.EYE):
             self.t_slider = g.add_slider("t (ms)", min=0, max=self.duration_ms, step=1,
                                          initial_value=int((self.ann.view_t_us - self.t0) // 1000))
-            self.window = g.add_number("window (ms)", initial_value=self.ann.window_us / 1000, min=0.1, max=2000,
+            self.window = g.add_number("window (ms)", initial_value=self.ann.window_us / 1000,
+                                       min=WINDOW_MIN_US / 1000, max=WINDOW_MAX_US / 1000,
                                        step=0.1)
             self.playback = g.add_button_group("playback", ("◀ step", "play", "pause", "step ▶"))
             self.speed = g.add_dropdown("speed", tuple(SPEEDS), initial_value="1x")

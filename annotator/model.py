@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -21,6 +21,8 @@ import numpy as np
 
 from dataset.errors import EsuavError
 from tracker.replay import run_seed
+from tracker.schema import check_recording
+from tracker.state import LOST as STATUS_LOST
 
 from annotator import project_file, spec as S
 from annotator.jobs import Job, JobRunner
@@ -29,8 +31,8 @@ from annotator.render import TrackerMark, Viewport, draw_trackers, render_events
 from annotator.source import EventSource
 
 DEFAULT_WINDOW_US = 33_000
+WINDOW_MIN_US, WINDOW_MAX_US = 100, 2_000_000  # the view window the page offers
 TRAIL_US = 300_000
-STATUS_VALID, STATUS_LOST = 2, 3
 
 
 def default_tracker_factory(width: int, height: int, params: dict | None = None) -> Callable[[int], object]:
@@ -100,6 +102,8 @@ class Annotation:
         self.jobs = JobRunner(on_update=self._job_update)
         self.listeners: list[Callable[[str], None]] = []
         self.last_error: str | None = None
+        self.notices: list[str] = []  # what opening the project corrected (shown in the page)
+        self.project = None  # the loaded tracker.project.Project (its fields the annotator does not own)
         self._fingerprint: dict | None = None
         self._gate = 9.21
         try:
@@ -163,17 +167,49 @@ class Annotation:
         if bad:
             raise EsuavError("this project was made for another recording (" + ", ".join(bad)
                              + "); it was left untouched", path=self.project_path)
+        try:
+            check_recording(d["project"], self.sensor_bounds(), fingerprint=self.fingerprint() if fp else None)
+        except EsuavError as e:
+            raise EsuavError(f"{e}; it was left untouched (fix it, or choose another project with --project)") \
+                from None
+        self.project = d["project"]
         self.spec = d["spec"]
         hist = d.get("history") or {}
         self.log.done = list(hist.get("done", []))
         self.log.undone = list(hist.get("undone", []))
-        sess = d.get("session") or {}
-        self.view_t_us = int(sess.get("t_us", self.view_t_us))
-        self.window_us = int(sess.get("window_us", self.window_us))
-        self.forward_until_us = int(sess.get("forward_until_us", self.source.t_start_us))
+        self._resume_session(d.get("session"))
         self._push_seeds()
         if self.spec.trackers:  # resume: recompute the labels where the annotator had them
             self._repropagate()
+
+    def sensor_bounds(self):
+        """The recording's sensor size, time span and event count (:class:`tracker.schema.RecordingBounds`)."""
+        from tracker.schema import RecordingBounds
+
+        s = self.source
+        return RecordingBounds(s.width, s.height, s.t_start_us, s.t_end_us, s.n_events)
+
+    def _resume_session(self, sess) -> None:
+        """Takes the saved view; values the page cannot show are clamped, with a notice."""
+        s = self.source
+        if not isinstance(sess, dict):
+            if sess:
+                self.notices.append("the saved session is not an object; the view starts at the beginning")
+            return
+        for key, attr, lo, hi, unit in (("t_us", "view_t_us", s.t_start_us, s.t_end_us, "view time"),
+                                        ("window_us", "window_us", WINDOW_MIN_US, WINDOW_MAX_US, "window"),
+                                        ("forward_until_us", "forward_until_us", s.t_start_us, s.t_end_us,
+                                         "forward propagation end")):
+            if key not in sess:
+                continue
+            v = sess[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
+                self.notices.append(f"the saved {unit} {v!r} is not a number; kept {getattr(self, attr)} us")
+                continue
+            c = int(min(max(v, lo), hi))
+            if c != v:
+                self.notices.append(f"the saved {unit} {v} us lies outside [{lo}, {hi}] us; set to {c} us")
+            setattr(self, attr, c)
 
     def save(self) -> None:
         """Writes the project file atomically (no-op without a project path)."""
@@ -182,7 +218,7 @@ class Annotation:
         with self.lock:
             project_file.dump(
                 self.project_path, recording=self.source.recording, recording_info=self.recording_info(),
-                spec=self.spec, params=self.params, fingerprint=self.fingerprint(),
+                spec=self.spec, params=self.params, fingerprint=self.fingerprint(), base=self.project,
                 session={"t_us": self.view_t_us, "window_us": self.window_us,
                          "forward_until_us": self.forward_until_us},
                 history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]})
@@ -263,10 +299,9 @@ class Annotation:
 
     def _push_seeds(self) -> None:
         # the seeds `esuav label` replays (tracker.replay.run_seed: forward over [t_us, end_us), backward over
-        # [back_us, t_us))
+        # [start_us, t_us))
         for engine in (self.forward, self.backward):
-            seeds = (run_seed(engine.direction, id=t.id, target=t.target, seed_t_us=t.t_us, x=t.x, y=t.y,
-                              end_us=t.end_us, start_us=t.back_us) for t in self.spec.trackers)
+            seeds = (run_seed(t, engine.direction) for t in self.spec.trackers)
             engine.set_seeds([s for s in seeds if s is not None])
 
     # -- propagation -----------------------------------------------------------------------------
@@ -286,12 +321,9 @@ class Annotation:
                 back_to_us = max(int(back_to_us), self.source.t_start_us)
                 lo = back_to_us
                 trackers = tuple(
-                    t if t.t_us <= lo or (t.back_us is not None and t.back_us <= lo)
-                    else S.TrackerSpec(t.id, t.target, t.t_us, t.x, t.y, t.end_us, lo)
+                    t if t.t_us <= lo or (t.start_us is not None and t.start_us <= lo) else replace(t, start_us=lo)
                     for t in self.spec.trackers)
                 if trackers != self.spec.trackers:
-                    from dataclasses import replace
-
                     before = self.spec
                     self.spec = replace(before, trackers=trackers)
                     self.log.record(f"propagate backward to {lo / 1e3:.1f} ms", before, self.spec)
@@ -305,7 +337,7 @@ class Annotation:
 
     def _repropagate(self) -> Job:
         fwd_stop = self.forward_until_us
-        backs = [t.back_us for t in self.spec.trackers if t.back_us is not None]
+        backs = [t.start_us for t in self.spec.trackers if t.start_us is not None]
         bwd_stop = min(backs) if backs else None
         last = [0.0]
 
@@ -414,7 +446,7 @@ class Annotation:
         with self.lock:
             self.view_t_us = int(min(max(t_us, self.source.t_start_us), self.source.t_end_us))
             if window_us is not None:
-                self.window_us = int(max(100, window_us))
+                self.window_us = int(min(max(WINDOW_MIN_US, window_us), WINDOW_MAX_US))
 
     def tracker_rows(self, t_us: int | None = None) -> list[TrackerRow]:
         """The trackers list: time span, status at ``t_us`` (default: the view time) and events taken."""
@@ -442,7 +474,7 @@ class Annotation:
             sp = spans.get(t.id)
             if t.end_us is not None and t_us >= t.end_us:
                 status = "ended"
-            elif t_us < t.t_us and (t.back_us is None or t_us < t.back_us):
+            elif t_us < t.t_us and (t.start_us is None or t_us < t.start_us):
                 status = "not started"
             elif fr is None or t_us >= fr[1]:
                 status = "not propagated"

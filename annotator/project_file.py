@@ -7,7 +7,11 @@ The annotator's own state lives in the project's free ``extra`` object::
                        "session": {"t_us", "window_us", "forward_until_us"},
                        "history": {"done": [[what, spec, spec], ...], "undone": [...]}}   # the undo log
 
-A tracker's backward extent is the project's ``start_us``. Saves are atomic (``tracker.project.save_project``).
+The annotator's trackers are the project's own :class:`tracker.project.TrackerSeed` values, so every field of a
+tracker (scales, ``extra``, keys of other tools) survives an edit. :func:`dump` writes the project it loaded
+with only the trackers and ``extra.annotator`` replaced: ``params``, the other keys of ``extra``, unknown
+top-level keys and the ``uavs`` entries of the UAVs that still have a tracker are written back unchanged.
+Saves are atomic (``tracker.project.save_project``) and only of projects that pass :mod:`tracker.schema`.
 A file that cannot be read as a project is never overwritten: loading raises an :class:`EsuavError` that says
 it was left untouched.
 """
@@ -19,9 +23,10 @@ from pathlib import Path
 
 from dataset.atomic import write_bytes
 from dataset.errors import EsuavError
-from tracker.project import Project, TrackerSpec as ProjTracker, load_project, recording_fingerprint, save_project
+from tracker.project import Project, TrackerSeed, load_project, recording_fingerprint, save_project
+from tracker.schema import RecordingBounds, check_bounds, parse_project, parse_tracker
 
-from annotator.spec import Spec, TrackerSpec
+from annotator.spec import Spec
 
 
 def default_project_path(recording: str | os.PathLike) -> Path:
@@ -30,22 +35,35 @@ def default_project_path(recording: str | os.PathLike) -> Path:
     return p.with_name(p.name + ".esuav.json")
 
 
+def _tracker_to_json(t: TrackerSeed) -> list | dict:
+    # compact list for the common case; the project's tracker object when it carries more
+    if t.l1 is None and t.l2 is None and not t.extra and not t.other:
+        return [t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.start_us]
+    return t.to_json()
+
+
+def _tracker_from_json(v, k: int) -> TrackerSeed:
+    if isinstance(v, dict):
+        return parse_tracker(v, k)
+    a, b, c, x, y, e, s = v
+    return TrackerSeed(int(a), int(b), int(c), float(x), float(y), None if e is None else int(e),
+                       None if s is None else int(s))
+
+
 def spec_to_json(spec: Spec) -> dict:
     """A compact JSON form of a spec (used for the undo log)."""
-    return {"trackers": [[t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us] for t in spec.trackers],
+    return {"trackers": [_tracker_to_json(t) for t in spec.trackers],
             "targets": [[k, n] for k, n in spec.targets], "next": [spec.next_tracker, spec.next_target]}
 
 
 def spec_from_json(d: dict) -> Spec:
-    trackers = tuple(TrackerSpec(int(a), int(b), int(c), float(x), float(y), None if e is None else int(e),
-                                 None if s is None else int(s)) for a, b, c, x, y, e, s in d["trackers"])
+    trackers = tuple(_tracker_from_json(v, k) for k, v in enumerate(d["trackers"]))
     return Spec(trackers, tuple((int(k), str(n)) for k, n in d["targets"]), int(d["next"][0]), int(d["next"][1]))
 
 
 def spec_from_project(proj: Project) -> Spec:
     ann = (proj.extra or {}).get("annotator") or {}
-    trackers = tuple(TrackerSpec(t.id, t.target, t.seed_t_us, t.seed_x, t.seed_y, t.end_us, t.start_us)
-                     for t in proj.trackers)
+    trackers = tuple(proj.trackers)
     names = {int(g["id"]): str(g.get("name", f"UAV {g['id']}")) for g in ann.get("targets", [])}
     for t in trackers:
         names.setdefault(t.target, f"UAV {t.target}")
@@ -68,7 +86,7 @@ def load(path: str | os.PathLike) -> dict:
     except EsuavError as e:
         raise EsuavError(f"cannot use this project file: {_strip(e, path)}; it was left untouched, nothing was "
                          f"overwritten (fix it, or choose another project with --project)", path=path) from None
-    except (ValueError, KeyError, TypeError, IndexError) as e:
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError) as e:
         raise EsuavError(f"corrupt annotator state in the project file ({e.__class__.__name__}: {e}); it was left "
                          f"untouched (fix it, or choose another project with --project)", path=path) from None
     return {"project": proj, "spec": spec, "history": history, "session": ann.get("session") or {},
@@ -85,22 +103,48 @@ def _strip(e: EsuavError, path: Path) -> str:
 
 def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_info: dict, spec: Spec,
          params: dict | None = None, session: dict | None = None, history: dict | None = None,
-         fingerprint: dict | None = None) -> None:
-    """Writes the project atomically; ``recording`` is stored relative to the project's folder when possible."""
+         fingerprint: dict | None = None, base: Project | None = None) -> Project:
+    """Writes the project atomically and returns it.
+
+    ``base`` (the project that was loaded, None: a new one) gives every field the annotator does not own; its
+    ``recording`` string is kept when it names ``recording``, else ``recording`` is stored relative to the
+    project's folder when possible. ``fingerprint`` is used when ``base`` has none.
+
+    Raises:
+        EsuavError: the result would not be a valid project on this recording (nothing is written).
+    """
     path = Path(path)
     rec = Path(recording).resolve()
-    try:
-        rec_s = os.path.relpath(rec, path.resolve().parent)
-    except ValueError:  # another drive
-        rec_s = str(rec)
-    extra = {"annotator": {
+    if base is not None and Path(base.recording_path()).resolve() == rec:
+        rec_s = base.recording
+    else:
+        try:
+            rec_s = os.path.relpath(rec, path.resolve().parent)
+        except ValueError:  # another drive
+            rec_s = str(rec)
+    annotator = {
         "targets": [{"id": k, "name": n} for k, n in spec.targets],
         "next_tracker": spec.next_tracker, "next_target": spec.next_target,
         "recording_info": recording_info, "session": dict(session or {}),
         "history": {k: [[w, spec_to_json(a), spec_to_json(b)] for w, a, b in v] for k, v in (history or {}).items()},
-    }}
-    trackers = [ProjTracker(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us) for t in spec.trackers]
-    save_project(path, Project(rec_s, trackers, fingerprint, dict(params) if params else None, extra))
+    }
+    old_extra = base.extra if base is not None else {}
+    extra = {**old_extra, "annotator": annotator}
+    uavs = None
+    if base is not None and base.uavs is not None:
+        have = {t.target for t in spec.trackers}
+        uavs = [u for u in base.uavs if u.get("target") in have]
+    fp = base.recording_fingerprint if base is not None and base.recording_fingerprint else fingerprint
+    other = dict(base.other) if base is not None else {}
+    proj = Project(rec_s, list(spec.trackers), fp, dict(params) if params else None, extra, None, uavs, other)
+    # the schema's checks on what is about to be written: the annotator never saves a project it would refuse
+    parse_project(proj.to_json(), path=path)
+    info = recording_info or {}
+    if all(info.get(k) is not None for k in ("width", "height", "t_start_us", "t_end_us")):
+        check_bounds(proj, RecordingBounds(int(info["width"]), int(info["height"]), int(info["t_start_us"]),
+                                           int(info["t_end_us"]), info.get("n_events")))
+    save_project(path, proj)
+    return proj
 
 
 def fingerprint(recording: str | os.PathLike, n_events: int | None) -> dict:

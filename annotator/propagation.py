@@ -26,7 +26,8 @@ from typing import Callable, Protocol
 import numpy as np
 
 from dataset.events import Events
-from tracker.replay import NO_TAU, RunSeed, SeededRun
+from tracker.replay import RunSeed, SeededRun
+from tracker.state import NO_END
 
 
 class Tracker(Protocol):
@@ -115,7 +116,7 @@ class PropagationEngine:
         """Replaces the seeds; drops the results from the earliest affected block on. Returns that tau."""
         with self.lock:
             new = {s.id: s for s in seeds}
-            tau_aff = NO_TAU
+            tau_aff = NO_END
             for sid in set(new) | set(self.seeds):
                 a, b = self.seeds.get(sid), new.get(sid)
                 if a == b:
@@ -126,7 +127,7 @@ class PropagationEngine:
                 else:
                     tau_aff = min(tau_aff, *(s.tau for s in (a, b) if s is not None))
             self.seeds = new
-            if tau_aff < NO_TAU:
+            if tau_aff < NO_END:
                 self.invalidate_from(tau_aff)
             return tau_aff
 
@@ -209,8 +210,8 @@ class PropagationEngine:
                 i = slot_of(s.id)
                 if i is None:
                     continue
-                if s.tau_end >= NO_TAU:
-                    trk.state.t_end[i] = np.iinfo(np.int64).max
+                if s.tau_end >= NO_END:
+                    trk.state.t_end[i] = NO_END
                 else:
                     trk.end(s.id, self.direction * s.tau_end)
 

@@ -5,9 +5,11 @@ deterministic replay of the trackers gives. Every edit here is a pure function `
 where ``t_affected`` (us) is the earliest time whose tracker state the edit changes: propagation results
 before it stay valid, everything from it on is recomputed (from the nearest checkpoint before it).
 
-A tracker ``(id, target, t_us, x, y, end_us, back_us)`` starts at its seed ``(t_us, x, y)`` (us, px), runs
-forward until ``end_us`` (None: to the end or until lost) and, when ``back_us`` is set, also backward from the
-seed down to ``back_us``. ``target`` is the UAV (>= 1) it belongs to.
+A tracker is a :class:`tracker.project.TrackerSeed`, the type of the project file: it starts at its seed
+``(t_us, x, y)`` (us, px), runs forward until ``end_us`` (None: to the end or until lost) and, when ``start_us`` is
+set, also backward from the seed down to ``start_us``. ``target`` is the UAV (>= 1) it belongs to. Edits keep
+every field they do not change (scales, ``extra``, keys of other tools). Clicks are checked with the project
+rules (:class:`tracker.schema.RecordingBounds`, here ``Sensor``).
 """
 
 from __future__ import annotations
@@ -15,33 +17,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from dataset.errors import EsuavError
-
-NEVER = 1 << 62  # "no time is affected"
-
-
-@dataclass(frozen=True)
-class TrackerSpec:
-    """One seeded blob tracker (units: us, px)."""
-
-    id: int
-    target: int
-    t_us: int
-    x: float
-    y: float
-    end_us: int | None = None
-    back_us: int | None = None
+from tracker.project import TrackerSeed
+from tracker.schema import RecordingBounds as Sensor
+from tracker.state import NO_END as NO_TIME  # "no time is affected" (after every event)
 
 
 @dataclass(frozen=True)
 class Spec:
     """All trackers and the UAV names; an immutable snapshot (the undo log stores these)."""
 
-    trackers: tuple[TrackerSpec, ...] = ()
+    trackers: tuple[TrackerSeed, ...] = ()
     targets: tuple[tuple[int, str], ...] = ()  # (uav id, name), sorted by id
     next_tracker: int = 1
     next_target: int = 1
 
-    def tracker(self, tracker_id: int) -> TrackerSpec:
+    def tracker(self, tracker_id: int) -> TrackerSeed:
         for t in self.trackers:
             if t.id == tracker_id:
                 return t
@@ -53,28 +43,8 @@ class Spec:
     def target_name(self, target: int) -> str:
         return dict(self.targets).get(target, f"UAV {target}")
 
-    def trackers_of(self, target: int) -> list[TrackerSpec]:
+    def trackers_of(self, target: int) -> list[TrackerSeed]:
         return [t for t in self.trackers if t.target == target]
-
-
-@dataclass(frozen=True)
-class Sensor:
-    """What an edit is checked against: sensor size (px) and recording time span (us)."""
-
-    width: int
-    height: int
-    t_start_us: int
-    t_end_us: int
-
-    def check_point(self, t_us: int, x: float, y: float) -> None:
-        if not (0 <= x < self.width and 0 <= y < self.height):
-            raise EsuavError(f"the point ({x:.1f}, {y:.1f}) px is outside the {self.width}x{self.height} sensor")
-        self.check_time(t_us)
-
-    def check_time(self, t_us: int) -> None:
-        if not (self.t_start_us <= t_us <= self.t_end_us):
-            raise EsuavError(f"time {t_us / 1e3:.3f} ms is outside the recording "
-                             f"({self.t_start_us / 1e3:.3f} .. {self.t_end_us / 1e3:.3f} ms)")
 
 
 def _with_target(spec: Spec, target: int | None) -> tuple[Spec, int]:
@@ -102,7 +72,7 @@ def add_seed(spec: Spec, sensor: Sensor, *, t_us: int, x: float, y: float, targe
     sensor.check_point(t_us, float(x), float(y))
     spec, target = _with_target(spec, target)
     tid = spec.next_tracker
-    trk = TrackerSpec(tid, target, t_us, float(x), float(y), None, sensor.t_start_us if back else None)
+    trk = TrackerSeed(tid, target, t_us, float(x), float(y), None, sensor.t_start_us if back else None)
     spec = replace(spec, trackers=spec.trackers + (trk,), next_tracker=tid + 1)
     return spec, t_us, tid
 
@@ -162,30 +132,30 @@ def merge_targets(spec: Spec, keep: int, other: int) -> tuple[Spec, int]:
     moved = spec.trackers_of(other)
     trackers = tuple(replace(t, target=keep) if t.target == other else t for t in spec.trackers)
     spec = _drop_unused_targets(replace(spec, trackers=trackers))
-    return spec, min((_start(t) for t in moved), default=NEVER)
+    return spec, min((_start(t) for t in moved), default=NO_TIME)
 
 
-def propagate_back(spec: Spec, sensor: Sensor, tracker_id: int, back_us: int) -> tuple[Spec, int]:
-    """Lets a tracker also run backward from its seed down to ``back_us``."""
-    sensor.check_time(int(back_us))
+def propagate_back(spec: Spec, sensor: Sensor, tracker_id: int, start_us: int) -> tuple[Spec, int]:
+    """Lets a tracker also run backward from its seed down to ``start_us``."""
+    sensor.check_time(int(start_us))
     trk = spec.tracker(tracker_id)
-    back_us = min(int(back_us), trk.t_us)
-    return _replace_tracker(spec, replace(trk, back_us=back_us)), back_us
+    start_us = min(int(start_us), trk.t_us)
+    return _replace_tracker(spec, replace(trk, start_us=start_us)), start_us
 
 
 def rename_target(spec: Spec, target: int, name: str) -> tuple[Spec, int]:
     name = " ".join(str(name).split())[:60]
     if target not in spec.target_ids() or not name:
         raise EsuavError(f"cannot rename UAV {target} to {name!r}")
-    return replace(spec, targets=tuple((k, name if k == target else n) for k, n in spec.targets)), NEVER
+    return replace(spec, targets=tuple((k, name if k == target else n) for k, n in spec.targets)), NO_TIME
 
 
-def _replace_tracker(spec: Spec, new: TrackerSpec) -> Spec:
+def _replace_tracker(spec: Spec, new: TrackerSeed) -> Spec:
     return replace(spec, trackers=tuple(new if t.id == new.id else t for t in spec.trackers))
 
 
-def _start(trk: TrackerSpec) -> int:
-    return trk.t_us if trk.back_us is None else trk.back_us
+def _start(trk: TrackerSeed) -> int:
+    return trk.t_us if trk.start_us is None else trk.start_us
 
 
 @dataclass
@@ -220,7 +190,7 @@ def affected_between(a: Spec, b: Spec) -> int:
     """Earliest time (us) at which the trackers of ``a`` and ``b`` differ (for undo / redo)."""
     ta = {t.id: t for t in a.trackers}
     tb = {t.id: t for t in b.trackers}
-    t_aff = NEVER
+    t_aff = NO_TIME
     for tid in set(ta) | set(tb):
         x, y = ta.get(tid), tb.get(tid)
         if x == y:
@@ -230,8 +200,7 @@ def affected_between(a: Spec, b: Spec) -> int:
             if s is None:
                 continue
             cands.append(_start(s))
-        if x is not None and y is not None and (x.target, x.t_us, x.x, x.y, x.back_us) == \
-                (y.target, y.t_us, y.x, y.y, y.back_us):
+        if x is not None and y is not None and replace(x, end_us=None) == replace(y, end_us=None):
             # only the end moved: the state before the earlier end is unchanged
             ends = [e for e in (x.end_us, y.end_us) if e is not None]
             cands = [min(ends)] if ends else cands

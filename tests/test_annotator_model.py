@@ -230,7 +230,7 @@ def test_replayed_labels_equal_esuav_label(scene):
     ann.delete_from(a, 900_000)
     ann.propagate(back_to_us=150_000).wait(60)  # tracker 1 also runs backward to 150 ms
     ann.propagate().wait(60)
-    assert ann.spec.tracker(a).back_us == 150_000
+    assert ann.spec.tracker(a).start_us == 150_000
     ann.save()
     res = replay_labels(load_project(ann.project_path))
     mine = ann.labels(0, ev.size)

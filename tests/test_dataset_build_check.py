@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import h5py
 import numpy as np
 
@@ -90,6 +92,11 @@ def test_every_kind_of_problem_is_reported_once_per_line(tmp_path, capsys):
     (root / "garbage" / "labels.h5").write_bytes(b"not an hdf5 file at all" * 10)
     good(root / "badmeta", ev)
     (root / "badmeta" / "meta.json").write_text("{nope")
+    # project: a project.json whose seed lies outside the 64x48 sensor of its labels
+    good(root / "proj", ev)
+    (root / "proj" / "project.json").write_text(json.dumps(
+        {"recording": "recording.h5", "trackers": [{"id": 1, "target": 1, "seed": {"t_us": 1000, "x": 70.0, "y": 3.0},
+                                                     "end_us": None}]}))
     # manifest: labels rewritten after the build (same events, different labels)
     good(root / "stale", ev)
     build_dataset(root, plots=False)
@@ -100,7 +107,7 @@ def test_every_kind_of_problem_is_reported_once_per_line(tmp_path, capsys):
     kinds = {(p.sequence, p.kind) for p in probs}
     expected = {("count", "count"), ("hash", "hash"), ("time", "time"), ("labtgt", "label-target"),
                 ("geom", "geometry"), ("nolabels", "missing"), ("notarget", "missing"), ("ambig", "ambiguous"),
-                ("garbage", "unreadable"), ("badmeta", "unreadable"), ("stale", "manifest")}
+                ("garbage", "unreadable"), ("badmeta", "unreadable"), ("stale", "manifest"), ("proj", "project")}
     assert expected <= kinds
     assert {k for _, k in kinds} == set(PROBLEM_KINDS)
     # nothing is reported for the parts that are fine
@@ -108,6 +115,9 @@ def test_every_kind_of_problem_is_reported_once_per_line(tmp_path, capsys):
     assert not any(p.sequence == "hash" and p.kind == "count" for p in probs)
     lt = [p for p in probs if p.sequence == "labtgt"]
     assert len(lt) == 2 and "label 1 but target 0" in str(lt[0]) and f"event {min(i0, i1)}" in str(lt[0])
+    pj = [str(p) for p in probs if p.sequence == "proj"]
+    assert pj == ["proj/project.json: project: trackers[0] (tracker 1).seed: seed (70.0, 3.0) px lies outside the "
+                  "64x48 sensor"], pj
     tm = next(p for p in probs if p.kind == "time")
     assert "first at event 101" in str(tm) and str(tm).startswith("time/labels.h5: time: ")
 

@@ -11,7 +11,7 @@ import pytest
 from dataset.cli import main
 from dataset.eventfile import EventFile, write_event_file
 from tracker.label import replay_labels
-from tracker.project import (Project, TrackerSpec, load_project, project_from_json, recording_fingerprint,
+from tracker.project import (Project, TrackerSeed, load_project, project_from_json, recording_fingerprint,
                              save_project)
 from tracker.testing import GaussBlob, blob_scene, drone_blobs, event_iou
 
@@ -92,7 +92,7 @@ def test_backward_from_a_mid_recording_seed(scene):
 
 
 def test_save_load_round_trip(tmp_path):
-    p = Project("r.raw", [TrackerSpec(3, 2, 10, 1.5, 2.5, end_us=99, start_us=5, l1=2.0, extra={"a": 1})],
+    p = Project("r.raw", [TrackerSeed(3, 2, 10, 1.5, 2.5, end_us=99, start_us=5, l1=2.0, extra={"a": 1})],
                 recording_fingerprint={"size": 1}, params={"support_gate": 6.0}, extra={"k": [1, 2]})
     save_project(tmp_path / "p.json", p)
     q = load_project(tmp_path / "p.json")

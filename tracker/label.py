@@ -1,8 +1,8 @@
 """Replay of an annotation project into per-event labels (``esuav label``): deterministic, streamed.
 
-1. Every check against the recording runs first (:func:`validate_project`): it exists, matches the project's
-   fingerprint (file size and hashes, event count), the seeds lie on the sensor and inside the recording's time
-   span. Nothing is written before they pass.
+1. Every check against the recording runs first (:func:`validate_project`, the rules of :mod:`tracker.schema`):
+   it exists, matches the project's fingerprint (file size and hashes, event count), the seeds lie on the sensor
+   and inside the recording's time span. Nothing is written before they pass.
 2. Backward pass, only for trackers with ``start_us``: one backward :class:`BlobTracker` over the events in
    ``[start_us, seed)``, read in reverse blocks through the event file's time index (a recording in another
    format is first copied to a temporary event file). Its labels are kept sparse (index, target): they are few.
@@ -36,6 +36,7 @@ from dataset.recording import DEFAULT_CHUNK
 from tracker.blobs import BlobTracker
 from tracker.project import Project, recording_fingerprint
 from tracker.replay import SeededRun, direction_seeds
+from tracker.schema import RecordingBounds, check_bounds, check_fingerprint
 
 TRACK_COLUMNS = ("blob_id", "target", "t_us", "x", "y", "vx", "vy", "l1", "l2", "theta", "status", "direction")
 
@@ -70,37 +71,24 @@ def _span(rec) -> tuple[int | None, int | None, int | None]:
 
 
 def validate_project(proj: Project, rec=None):
-    """Checks a project against its recording; returns ``(rec, n_events, t_start_us, t_end_us)``.
+    """Checks a project against its recording (:func:`tracker.schema.check_recording`); returns
+    ``(rec, n_events, t_start_us, t_end_us)``.
 
     Raises:
-        EsuavError: missing or different recording, seed outside the sensor or the recording's time span.
+        EsuavError: missing, empty or different recording, a field the recording does not allow.
     """
     rpath = proj.recording_path()
     if rec is None:
         if not os.path.exists(rpath):
-            raise EsuavError(f"the project's recording {rpath} does not exist", path=proj.path)
+            raise EsuavError(f"recording: the project's recording {rpath} does not exist", path=proj.path)
         rec = open_recording(rpath)
-    fp = proj.recording_fingerprint or {}
-    if fp and os.path.isfile(rpath):
-        have = recording_fingerprint(rpath)
-        for key in ("size", "sha256_head", "sha256_tail"):
-            if fp.get(key) is not None and fp[key] != have[key]:
-                raise EsuavError(f"recording {rpath} differs from the one annotated ({key} {have[key]} != {fp[key]})",
-                                 path=proj.path)
+    have = recording_fingerprint(rpath) if proj.recording_fingerprint and os.path.isfile(rpath) else None
+    check_fingerprint(proj, fingerprint=have)  # before the scan: a different file is refused at once
     n, t0, t1 = _span(rec)
-    if fp.get("n_events") is not None and n is not None and int(fp["n_events"]) != n:
-        raise EsuavError(f"recording {rpath} has {n} events, the project was annotated on {fp['n_events']}",
-                         path=proj.path)
+    check_fingerprint(proj, n_events=n)
     if not n:
         raise EsuavError(f"recording {rpath} holds no events", path=proj.path)
-    w, h = rec.info.width, rec.info.height
-    for t in proj.trackers:
-        if not (0.0 <= t.seed_x <= w - 1 and 0.0 <= t.seed_y <= h - 1):
-            raise EsuavError(f"tracker {t.id}: seed ({t.seed_x}, {t.seed_y}) lies outside the {w}x{h} sensor",
-                             path=proj.path)
-        if not (t0 <= t.seed_t_us <= t1):
-            raise EsuavError(f"tracker {t.id}: seed time {t.seed_t_us} us is outside the recording "
-                             f"[{t0}, {t1}] us", path=proj.path)
+    check_bounds(proj, RecordingBounds(rec.info.width, rec.info.height, t0, t1, n))
     return rec, n, t0, t1
 
 
@@ -133,13 +121,13 @@ def _count(assigned: dict, a: np.ndarray) -> None:
 def _backward(proj: Project, ef: EventFile, params, chunk_size: int, assigned: dict):
     """Backward pass: sparse labels (global index, target) and samples."""
     seeds = direction_seeds(proj.trackers, -1)
-    back = [t for t in proj.trackers if t.start_us is not None and t.start_us < t.seed_t_us]
+    back = [t for t in proj.trackers if t.start_us is not None and t.start_us < t.t_us]
     w, h = ef.info.width, ef.info.height
     run = SeededRun(BlobTracker(width=w, height=h, params=params, capacity=max(1, len(seeds)), direction=-1),
                     seeds)
     trk = run.tracker
     i0, _ = ef.index_range(min(t.start_us for t in back), min(t.start_us for t in back) + 1)
-    i1, _ = ef.index_range(max(t.seed_t_us for t in back), max(t.seed_t_us for t in back) + 1)
+    i1, _ = ef.index_range(max(t.t_us for t in back), max(t.t_us for t in back) + 1)
     idx_parts, tgt_parts, smp_parts = [], [], []
     stop = i1
     while stop > i0:
@@ -181,7 +169,7 @@ def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_
     b_tgt = np.empty(0, np.int32)
     parts: list[tuple[dict, int]] = []
     try:
-        if any(t.start_us is not None and t.start_us < t.seed_t_us for t in proj.trackers):
+        if any(t.start_us is not None and t.start_us < t.t_us for t in proj.trackers):
             if isinstance(rec, EventFile):
                 ef = rec
             else:  # random access for the reverse reads

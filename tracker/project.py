@@ -1,4 +1,4 @@
-"""The annotation project file (design §2.3): tracker seeds and edits; labels are its deterministic replay.
+"""The annotation project file (docs/tracker.md, "Annotation projects"): tracker seeds and edits; labels are its deterministic replay.
 
 Schema (JSON object; only ``recording`` and ``trackers`` are required, every other field is optional)::
 
@@ -7,23 +7,29 @@ Schema (JSON object; only ``recording`` and ``trackers`` are required, every oth
     recording_fingerprint  {"size": bytes, "sha256_head": hex, "sha256_tail": hex, "n_events": int | null}
                            (sha256 of the first and of the last MiB of the file)
     params                 {BlobParams field: value}: tracker settings the replay must use
-    trackers               [{"id": int, "target": int >= 1,
+    trackers               [{"id": int >= 0, "target": int >= 1,
                              "seed": {"t_us": int, "x": px, "y": px},
                              "end_us": int | null      (tracker deleted there: handles t < end_us)
                              "start_us": int | null    (also propagate backwards from the seed to start_us)
                              "l1", "l2": px | null     (initial blob scales)
                              "extra": {}}]
+    uavs                   [{"target": int (a target of some tracker), "class": "drone" | "bird" | "other",
+                             "tags": [str], ...}]   per-UAV settings and attributes
     extra                  free dict (annotator state: edits, history, review, ...), kept as is
 
-:func:`load_project` validates everything that needs no recording; :func:`tracker.label.validate_project` adds
-the checks against the recording itself.
+Keys this toolkit does not know (at the top level, in a tracker, in its ``seed``, in a UAV entry) are kept in
+``other`` and written back unchanged, so that reading and writing a project never drops a field.
+
+:class:`TrackerSeed` is the one tracker type of every layer: the project file, the annotator's edits
+(``annotator.spec``) and the replay (``tracker.replay.run_seed`` derives its processing-time view). The rules
+every field must follow are in :mod:`tracker.schema` (:func:`load_project` applies those that need no
+recording).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -35,43 +41,59 @@ PROJECT_VERSION = 1
 FINGERPRINT_BYTES = 1 << 20
 
 
-@dataclass
-class TrackerSpec:
-    """One seeded blob tracker: id (unique), target (UAV id >= 1), seed time us and position px, optional end
-    (exclusive, us), backward limit ``start_us`` (inclusive, us), initial scales px and a free ``extra`` dict."""
+@dataclass(frozen=True)
+class TrackerSeed:
+    """One seeded blob tracker, with the project file's field names.
+
+    Attributes:
+        id: tracker id (unique in a project, >= 0). target: UAV id (>= 1).
+        t_us, x, y: the seed (``seed`` object of the file): time us, position px.
+        end_us: end, exclusive (us; None: runs to the end or until lost).
+        start_us: backward limit, inclusive (us; None: no backward part).
+        l1, l2: initial blob scales, px (None: the tracker's defaults).
+        extra: the tracker's free ``extra`` object. other: keys of the tracker object this toolkit does not
+            know (``other["seed"]``: unknown keys of its ``seed`` object), written back as they are.
+
+    ``extra`` and ``other`` are never modified in place (the annotator keeps snapshots of seeds for undo).
+    """
 
     id: int
     target: int
-    seed_t_us: int
-    seed_x: float
-    seed_y: float
+    t_us: int
+    x: float
+    y: float
     end_us: int | None = None
     start_us: int | None = None
     l1: float | None = None
     l2: float | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict, hash=False)
+    other: dict = field(default_factory=dict, hash=False)
 
     def to_json(self) -> dict:
-        d = {"id": self.id, "target": self.target,
-             "seed": {"t_us": self.seed_t_us, "x": self.seed_x, "y": self.seed_y}, "end_us": self.end_us}
+        seed = {"t_us": self.t_us, "x": self.x, "y": self.y, **self.other.get("seed", {})}
+        d = {"id": self.id, "target": self.target, "seed": seed, "end_us": self.end_us}
         for k in ("start_us", "l1", "l2"):
             if getattr(self, k) is not None:
                 d[k] = getattr(self, k)
         if self.extra:
             d["extra"] = self.extra
+        d.update({k: v for k, v in self.other.items() if k != "seed"})
         return d
 
 
 @dataclass
 class Project:
-    """An annotation project. ``path`` is where it was loaded from (resolves a relative ``recording``)."""
+    """An annotation project. ``path`` is where it was loaded from (resolves a relative ``recording``);
+    ``uavs`` is the optional per-UAV list (None: the file has none); ``other`` holds unknown top-level keys."""
 
     recording: str
-    trackers: list[TrackerSpec] = field(default_factory=list)
+    trackers: list[TrackerSeed] = field(default_factory=list)
     recording_fingerprint: dict | None = None
     params: dict | None = None
     extra: dict = field(default_factory=dict)
     path: str | None = None
+    uavs: list[dict] | None = None
+    other: dict = field(default_factory=dict)
 
     def recording_path(self) -> str:
         if os.path.isabs(self.recording) or self.path is None:
@@ -82,7 +104,7 @@ class Project:
         try:
             return BlobParams.from_dict(self.params or {})
         except (TypeError, EsuavError) as e:
-            raise EsuavError(f"bad 'params': {e}", path=self.path) from None
+            raise EsuavError(f"params: {e}", path=self.path) from None
 
     def to_json(self) -> dict:
         d = {"version": PROJECT_VERSION, "recording": self.recording}
@@ -91,93 +113,22 @@ class Project:
         if self.params:
             d["params"] = self.params
         d["trackers"] = [t.to_json() for t in self.trackers]
+        if self.uavs is not None:
+            d["uavs"] = self.uavs
         d["extra"] = self.extra
+        d.update(self.other)
         return d
 
 
-def _int(v, what: str, path) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        if isinstance(v, float) and v.is_integer():
-            return int(v)
-        raise EsuavError(f"{what} must be an integer, got {v!r}", path=path)
-    return int(v)
-
-
-def _num(v, what: str, path) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise EsuavError(f"{what} must be a finite number, got {v!r}", path=path)
-    return float(v)
-
-
 def project_from_json(d, *, path: str | None = None) -> Project:
-    """Validates a parsed project object (no recording access)."""
-    if not isinstance(d, dict):
-        raise EsuavError("project must be a JSON object", path=path)
-    if not isinstance(d.get("recording"), str) or not d["recording"]:
-        raise EsuavError("project has no 'recording' path", path=path)
-    ver = d.get("version", PROJECT_VERSION)
-    if ver != PROJECT_VERSION:
-        raise EsuavError(f"unsupported project version {ver!r} (this toolkit reads {PROJECT_VERSION})", path=path)
-    trs = d.get("trackers")
-    if not isinstance(trs, list):
-        raise EsuavError("project has no 'trackers' list", path=path)
-    out: list[TrackerSpec] = []
-    seen: set[int] = set()
-    for k, t in enumerate(trs):
-        where = f"trackers[{k}]"
-        if not isinstance(t, dict):
-            raise EsuavError(f"{where} is not an object", path=path)
-        if "id" not in t or "target" not in t or "seed" not in t:
-            raise EsuavError(f"{where} needs 'id', 'target' and 'seed'", path=path)
-        tid = _int(t["id"], f"{where}.id", path)
-        if tid in seen:
-            raise EsuavError(f"duplicate tracker id {tid}", path=path)
-        seen.add(tid)
-        tgt = _int(t["target"], f"{where}.target", path)
-        if tgt < 1:
-            raise EsuavError(f"tracker {tid}: target must be >= 1, got {tgt}", path=path)
-        seed = t["seed"]
-        if not isinstance(seed, dict) or not all(key in seed for key in ("t_us", "x", "y")):
-            raise EsuavError(f"tracker {tid}: seed needs t_us, x, y", path=path)
-        st = _int(seed["t_us"], f"tracker {tid} seed.t_us", path)
-        sx = _num(seed["x"], f"tracker {tid} seed.x", path)
-        sy = _num(seed["y"], f"tracker {tid} seed.y", path)
-        end = t.get("end_us")
-        end = None if end is None else _int(end, f"tracker {tid} end_us", path)
-        if end is not None and end <= st:
-            raise EsuavError(f"tracker {tid}: end_us {end} is not after its seed time {st}", path=path)
-        start = t.get("start_us")
-        start = None if start is None else _int(start, f"tracker {tid} start_us", path)
-        if start is not None and start > st:
-            raise EsuavError(f"tracker {tid}: start_us {start} is after its seed time {st}", path=path)
-        ls = []
-        for key in ("l1", "l2"):
-            v = t.get(key)
-            if v is not None:
-                v = _num(v, f"tracker {tid} {key}", path)
-                if v <= 0:
-                    raise EsuavError(f"tracker {tid}: {key} must be > 0", path=path)
-            ls.append(v)
-        extra = t.get("extra") or {}
-        if not isinstance(extra, dict):
-            raise EsuavError(f"tracker {tid}: extra must be an object", path=path)
-        out.append(TrackerSpec(tid, tgt, st, sx, sy, end, start, ls[0], ls[1], extra))
-    fp = d.get("recording_fingerprint")
-    if fp is not None and not isinstance(fp, dict):
-        raise EsuavError("recording_fingerprint must be an object", path=path)
-    params = d.get("params")
-    if params is not None and not isinstance(params, dict):
-        raise EsuavError("params must be an object", path=path)
-    extra = d.get("extra") or {}
-    if not isinstance(extra, dict):
-        raise EsuavError("extra must be an object", path=path)
-    proj = Project(d["recording"], out, fp, params, extra, path)
-    proj.blob_params()  # validates params
-    return proj
+    """Validates a parsed project object (no recording access; :func:`tracker.schema.parse_project`)."""
+    from tracker.schema import parse_project  # the schema builds the types defined here
+
+    return parse_project(d, path=path)
 
 
 def load_project(path: str | os.PathLike) -> Project:
-    """Reads and validates a project file."""
+    """Reads and validates a project file (the checks that need no recording)."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise EsuavError("no such project file", path=path)
@@ -186,6 +137,8 @@ def load_project(path: str | os.PathLike) -> Project:
             d = json.load(f)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise EsuavError(f"not valid JSON ({e})", path=path) from None
+    except RecursionError:
+        raise EsuavError("not valid JSON (nested too deeply)", path=path) from None
     return project_from_json(d, path=path)
 
 

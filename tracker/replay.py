@@ -4,10 +4,13 @@ Both ``esuav label`` (:mod:`tracker.label`, one pass per direction) and the anno
 (``annotator.propagation``, checkpointed blocks) feed events through a :class:`SeededRun`, so that they give
 identical labels by construction. Everything is in *processing time* ``tau = direction * t_us`` (us):
 
+A :class:`RunSeed` is derived from a project tracker (:class:`tracker.project.TrackerSeed`, seeded at ``t_us``)
+by :func:`run_seed`:
+
 * Forward seeds (:func:`direction_seeds`, ``direction=+1``): every tracker whose end is after its seed,
-  at ``tau = seed_t_us``, ending at ``tau_end = end_us`` (exclusive).
-* Backward seeds (``direction=-1``): every tracker with ``start_us < seed_t_us``, propagated over
-  ``[start_us, seed_t_us)``: ``tau = -(seed_t_us - 1)``, ``tau_end = -(start_us - 1)``.
+  at ``tau = t_us``, ending at ``tau_end = end_us`` (exclusive; ``NO_END``: no end).
+* Backward seeds (``direction=-1``): every tracker with ``start_us < t_us``, propagated over
+  ``[start_us, t_us)``: ``tau = -(t_us - 1)``, ``tau_end = -(start_us - 1)``.
 * Seeds are placed in the order ``(tau, id)``; a seed at ``tau_s`` is placed after every event with
   ``tau < tau_s`` and before the others (how the stream is cut into chunks or blocks does not matter).
 * The tracker starts with the first seed: events before it are not given to the tracker at all, so its state
@@ -23,44 +26,42 @@ import numpy as np
 
 from dataset.events import Events
 from tracker.blobs import StepResult
-from tracker.state import UNASSOCIATED
-
-NO_TAU = 1 << 62  # no end
+from tracker.project import TrackerSeed
+from tracker.state import NO_END, UNASSOCIATED
 
 
 @dataclass(frozen=True)
 class RunSeed:
-    """A tracker as one direction sees it, in processing time (``tau_end`` = NO_TAU: no end); scales px."""
+    """A tracker as one direction sees it, in processing time (``tau_end`` = NO_END: no end); scales px."""
 
     id: int
     target: int
     tau: int
     x: float
     y: float
-    tau_end: int = NO_TAU
+    tau_end: int = NO_END
     l1: float | None = None
     l2: float | None = None
 
 
-def run_seed(direction: int, *, id: int, target: int, seed_t_us: int, x: float, y: float,
-             end_us: int | None = None, start_us: int | None = None, l1: float | None = None,
-             l2: float | None = None) -> RunSeed | None:
-    """The seed one direction (+1 / -1) runs for a tracker seeded at ``seed_t_us`` that ends at ``end_us``
-    (exclusive) and reaches back to ``start_us`` (us; None: no end / no backward part), or None when that
-    direction has nothing to do for it (the rules at the top of this module)."""
+def run_seed(seed: TrackerSeed, direction: int) -> RunSeed | None:
+    """The processing-time view of ``seed`` for one direction (+1 / -1), or None when that direction has
+    nothing to do for it (the rules at the top of this module)."""
+    t_us, end_us, start_us = int(seed.t_us), seed.end_us, seed.start_us
     if direction == 1:
-        if end_us is not None and end_us <= seed_t_us:
+        if end_us is not None and end_us <= t_us:
             return None
-        return RunSeed(id, target, int(seed_t_us), x, y, NO_TAU if end_us is None else int(end_us), l1, l2)
-    if start_us is None or start_us >= seed_t_us:
+        return RunSeed(seed.id, seed.target, t_us, seed.x, seed.y, NO_END if end_us is None else int(end_us),
+                       seed.l1, seed.l2)
+    if start_us is None or start_us >= t_us:
         return None
-    return RunSeed(id, target, -(int(seed_t_us) - 1), x, y, -(int(start_us) - 1), l1, l2)
+    return RunSeed(seed.id, seed.target, -(t_us - 1), seed.x, seed.y, -(int(start_us) - 1), seed.l1, seed.l2)
 
 
 def direction_seeds(trackers, direction: int) -> list[RunSeed]:
-    """The seeds of ``direction`` (+1 / -1) for project trackers (:class:`tracker.project.TrackerSpec`)."""
-    seeds = (run_seed(direction, id=t.id, target=t.target, seed_t_us=t.seed_t_us, x=t.seed_x, y=t.seed_y,
-                      end_us=t.end_us, start_us=t.start_us, l1=t.l1, l2=t.l2) for t in trackers)
+    """The seeds of ``direction`` (+1 / -1) for project trackers (:class:`tracker.project.TrackerSeed`),
+    in placing order ``(tau, id)``."""
+    seeds = (run_seed(t, direction) for t in trackers)
     return sorted((s for s in seeds if s is not None), key=lambda s: (s.tau, s.id))
 
 
@@ -89,7 +90,7 @@ class SeededRun:
     def _place(self, s) -> None:
         d = self.direction
         self.tracker.seed(blob_id=s.id, target=s.target, t_us=d * s.tau, x=s.x, y=s.y,
-                          end_us=None if s.tau_end >= NO_TAU else d * s.tau_end,
+                          end_us=None if s.tau_end >= NO_END else d * s.tau_end,
                           l1=getattr(s, "l1", None), l2=getattr(s, "l2", None))
 
     def place_until(self, tau: int) -> None:

@@ -53,11 +53,13 @@ LOST_REMOVED = 5
 LOST_REASONS = {LOST_NONE: "", LOST_OUT_OF_FRAME: "out_of_frame", LOST_INACTIVE: "inactive",
                 LOST_DEGENERATE: "degenerate", LOST_ENDED: "ended", LOST_REMOVED: "removed"}
 
+# per-event association codes (``assign`` is the tracker id otherwise)
 UNASSOCIATED = -1
 AMBIGUOUS = -2
 
-NO_END = np.iinfo(np.int64).max
-NO_TICK = np.iinfo(np.int64).min
+# the time sentinels of the core, the replay (``tracker.replay``) and the annotator (``annotator.spec``):
+NO_END = np.iinfo(np.int64).max  # after every event, us or processing time: no end / no time affected
+NO_TICK = np.iinfo(np.int64).min  # before every event: no time yet
 TICK_US = 1000
 
 

@@ -15,6 +15,8 @@ time           timestamps decrease somewhere (the event file needs non-decreasin
 geometry       events outside the sensor given by the file's width x height
 label-target   label and target disagree (label == 1 iff target >= 1; label in {0, 1}; target >= 0)
 manifest       a file changed since ``manifest.json`` was built (its hash differs from the manifest's)
+project        ``project.json`` breaks a rule of ``tracker.schema`` (the message names the field), checked
+               against labels.h5's sensor size, time span and event count
 ============== ==========================================================================================
 """
 
@@ -25,13 +27,13 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dataset.build.layout import Sequence, find_sequences, motion_types
+from dataset.build.layout import PROJECT_NAME, Sequence, find_sequences, motion_types
 from dataset.build.scan import (SIZE_MIN_EVENTS, SIZE_WINDOW_US, LabelScan, StreamScan, file_sha256,
                                 scan_labels, scan_recording)
 from dataset.errors import EsuavError
 
 PROBLEM_KINDS = ("missing", "ambiguous", "unreadable", "count", "hash", "time", "geometry", "label-target",
-                 "manifest")
+                 "manifest", "project")
 
 
 @dataclass(frozen=True)
@@ -168,6 +170,11 @@ def _survey_sequence(root: Path, seq: Sequence, window_us: int, min_events: int,
                 elif a.events_sha256 != b.events_sha256:
                     add(seq.labels, "hash", f"labels.h5 and {rp.name} hold the same number of events "
                                             f"({a.n_events}) but different events (events hash differs)")
+    project = seq.folder / PROJECT_NAME
+    if project.is_file():
+        msg = project_problem(project, lab)
+        if msg:
+            add(project, "project", msg)
     if old:
         for key, path, now in (("labels", seq.labels, r.labels_sha256), ("recording", seq.recording,
                                                                             r.recording_sha256)):
@@ -176,6 +183,23 @@ def _survey_sequence(root: Path, seq: Sequence, window_us: int, min_events: int,
                 add(path, "manifest", f"file changed since manifest.json was built (sha256 {now[:12]}..., "
                                       f"manifest {was[:12]}...)")
     return r
+
+
+def project_problem(path: Path, lab: LabelScan | None) -> str | None:
+    """Why the sequence's ``project.json`` is not a valid project for its labels.h5 (None: it is). Without a
+    readable labels.h5 only the checks that need no recording run."""
+    from tracker.schema import RecordingBounds, check_bounds, check_fingerprint
+    from tracker.project import load_project
+
+    try:
+        proj = load_project(path)
+        if lab is not None and lab.stream.n_events:
+            s = lab.stream
+            check_fingerprint(proj, n_events=s.n_events)
+            check_bounds(proj, RecordingBounds(lab.width, lab.height, s.t_start_us, s.t_end_us, s.n_events))
+    except EsuavError as e:
+        return _strip(str(e), path)
+    return None
 
 
 def _stream_problems(add, path: Path, s: StreamScan) -> None:
