@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from dataset.errors import EsuavError
+from dataset.errors import EXIT_OK, EXIT_PROBLEMS, EsuavError
 
 
 def register(sub) -> None:
@@ -50,8 +50,8 @@ def cmd_build(args) -> int:
         print(p)
     if res.problems:
         print(f"{len(res.problems)} problem(s)", file=sys.stderr)
-        return 1
-    return 0
+        return EXIT_PROBLEMS
+    return EXIT_OK
 
 
 def cmd_check(args) -> int:
@@ -62,6 +62,6 @@ def cmd_check(args) -> int:
         print(p)
     if probs:
         print(f"{len(probs)} problem(s)", file=sys.stderr)
-        return 1
+        return EXIT_PROBLEMS
     print("ok: no problem found")
-    return 0
+    return EXIT_OK

@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from dataset.errors import EsuavError
+from dataset.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EsuavError
 
 # (module, description) in the order shown by --help
 COMMAND_MODULES = ("dataset.commands", "tracker.cli", "annotator.cli", "eval.cli", "eval.bench.cli")
@@ -38,15 +38,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "handler", None):
         parser.print_help()
-        return 2
+        return EXIT_BAD_INPUT
     try:
-        return int(args.handler(args) or 0)
+        return int(args.handler(args) or EXIT_OK)
     except EsuavError as e:
         print(f"esuav {args.command}: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"esuav {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,8 +1,13 @@
-"""The one error type every command turns into a one-line message and a non-zero exit."""
+"""The one error type every command turns into a one-line message and a non-zero exit, and the exit codes."""
 
 from __future__ import annotations
 
 import os
+
+EXIT_OK = 0  # done
+EXIT_PROBLEMS = 1  # ran, and found problems it reports (``esuav dataset check``, ``dataset build``)
+EXIT_BAD_INPUT = 2  # refused: an EsuavError (bad file, option, project), or no command given
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
 
 
 class EsuavError(Exception):

@@ -17,8 +17,8 @@ Schema (JSON object; only ``recording`` and ``trackers`` are required, every oth
                              "tags": [str], ...}]   per-UAV settings and attributes
     extra                  free dict (annotator state: edits, history, review, ...), kept as is
 
-Keys this toolkit does not know (at the top level, in a tracker, in its ``seed``, in a UAV entry) are kept in
-``other`` and written back unchanged, so that reading and writing a project never drops a field.
+Keys this toolkit does not know (at the top level, in a tracker, in its ``seed``) are kept in ``other``, and
+``uavs`` entries are kept whole, so that reading and writing a project never drops a field.
 
 :class:`TrackerSeed` is the one tracker type of every layer: the project file, the annotator's edits
 (``annotator.spec``) and the replay (``tracker.replay.run_seed`` derives its processing-time view). The rules
