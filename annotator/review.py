@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tracker.review import BIN_US, Problem, ReviewInput, ReviewParams, TrackerInfo, review
+from tracker.review import BIN_US, Problem, ReviewInput, ReviewParams, review
 
 MATCH_US = 100_000
 DECISIONS = ("reviewed", "dismissed")
@@ -20,7 +20,7 @@ def review_input(ann, *, bin_us: int = BIN_US) -> ReviewInput:
     """What :func:`tracker.review.review` reads, from an :class:`annotator.model.Annotation`'s propagation."""
     src = ann.source
     with ann.lock:
-        trackers = [TrackerInfo(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us) for t in ann.spec.trackers]
+        trackers = list(ann.spec.trackers)
         fwd, bwd = ann.forward.all_blocks(), ann.backward.all_blocks()
         done = [r for r in (ann.forward.valid_t_range, ann.backward.valid_t_range) if r is not None]
     parts = [b.samples for b in fwd + bwd if b.samples and b.samples["t_us"].size]

@@ -37,7 +37,7 @@ class Lane:
 def lanes(inp: ReviewInput) -> list[Lane]:
     """The lanes, UAVs in id order, each followed by its trackers in id order."""
     info = {k.id: k for k in inp.trackers}
-    by_trk: dict[int, Lane] = {k.id: Lane(k.target, k.id, seeds=[k.seed_t_us]) for k in inp.trackers}
+    by_trk: dict[int, Lane] = {k.id: Lane(k.target, k.id, seeds=[k.t_us]) for k in inp.trackers}
     for sp in spans(inp):
         ln = by_trk.get(sp.tracker)
         if ln is None:

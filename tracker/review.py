@@ -46,6 +46,8 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from tracker.project import TrackerSeed
+
 BIN_US = 50_000
 REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "unlabelled-blob")
 
@@ -66,19 +68,6 @@ class Problem:
         d = asdict(self)
         d["x"], d["y"], d["score"] = round(float(self.x), 2), round(float(self.y), 2), round(float(self.score), 4)
         return d
-
-
-@dataclass(frozen=True)
-class TrackerInfo:
-    """A project tracker as the review sees it (us, px)."""
-
-    id: int
-    target: int
-    seed_t_us: int
-    x: float
-    y: float
-    end_us: int | None = None
-    start_us: int | None = None
 
 
 class EventWindow(Protocol):
@@ -106,7 +95,7 @@ class ReviewInput:
     t_start_us: int
     t_end_us: int
     done: list[tuple[int, int]]
-    trackers: list[TrackerInfo]
+    trackers: list[TrackerSeed]
     tracks: dict[str, np.ndarray]
     bin_t0: int
     bin_us: int
@@ -202,7 +191,7 @@ def support_radius(l1, l2, gate: float):
     return np.sqrt(gate) * np.maximum(np.asarray(l1, np.float64), np.asarray(l2, np.float64))
 
 
-def end_reason(inp: ReviewInput, span: Span, trk: TrackerInfo) -> str:
+def end_reason(inp: ReviewInput, span: Span, trk: TrackerSeed) -> str:
     """Why a span ends: ``ended`` (its end), ``not-propagated`` (end of the replay), ``out_of_frame``, ``lost``."""
     t1 = span.t1
     if trk.end_us is not None and t1 + 2_000 >= trk.end_us:
