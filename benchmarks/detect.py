@@ -56,7 +56,7 @@ def one(args) -> dict:
         return {"variant": "core, no blobs", "events": ev.size - 1000, "seconds": secs,
                 "ev_per_s": (ev.size - 1000) / secs}
     from tracker.detector.pipeline import Detector
-    from tracker.detector.verifier import flops_per_patch
+    from tracker.detector.verifier_net import flops_per_patch
 
     cfg = DetectorConfig(tiny=(args.one == "tiny"))
     warm = Detector(width=W, height=H, config=cfg, verifier=args.weights)
@@ -77,7 +77,7 @@ def one(args) -> dict:
         lat[a:b] = (edges[k + 1] - ev.t[a:b]) * 1e-6 + wall
     secs = time.perf_counter() - t_all
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    fl = flops_per_patch(det.verifier.net) if det.verifier is not None else 0
+    fl = flops_per_patch() if det.verifier is not None else 0
     return {"variant": "detect --tiny" if args.one == "tiny" else "detect (full)", "events": int(ev.size),
             "seconds": secs, "ev_per_s": ev.size / secs, "lat_median_ms": float(np.median(lat) * 1e3),
             "lat_p99_ms": float(np.percentile(lat, 99) * 1e3), "peak_rss_mib": rss / 1024,

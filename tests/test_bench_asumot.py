@@ -54,7 +54,7 @@ def test_full_asumot_reports_the_verifier_gflops(dataset, tmp_path):
     if not weights.exists():
         pytest.skip("verifier weights not shipped yet")
     from eval.bench.job import load_result
-    from tracker.detector.verifier import flops_per_patch
+    from tracker.detector.verifier_net import flops_per_patch
 
     out = tmp_path / "out"
     res = run_bench(dataset, out, detectors=["asumot"])

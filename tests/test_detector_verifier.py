@@ -7,8 +7,10 @@ import pytest
 import torch
 
 from dataset.errors import EsuavError
-from tracker.detector.verifier import (FoldedVerifierNet, VerifierNet, Verifier, flops_per_patch, load_weights,
-                                       render_patch, save_weights, verifier_loss)
+from tracker.detector.verifier import DEFAULT_WEIGHTS, Verifier, render_patch
+from tracker.detector.verifier_forward import ArrayVerifierNet, forward_dense, load_arrays, save_arrays
+from tracker.detector.verifier_net import (DEFAULT_TORCH_WEIGHTS, VerifierNet, export_arrays, flops_per_patch,
+                                           load_weights, save_weights, verifier_loss)
 
 
 def test_loss_is_bce_plus_direction_term_on_positives_only():
@@ -80,15 +82,60 @@ def test_flop_counter_matches_layer_by_layer_count():
     assert size and flops_per_patch(net) == expected
 
 
-def test_packaged_default_weights_load_and_are_small():
-    from tracker.detector.verifier import DEFAULT_WEIGHTS
-
+def test_packaged_default_weights_load_are_small_and_the_arrays_are_the_torch_network():
+    assert DEFAULT_TORCH_WEIGHTS.exists() and DEFAULT_TORCH_WEIGHTS.stat().st_size < 2 * 1024 * 1024
     assert DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.stat().st_size < 2 * 1024 * 1024
-    net, meta = load_weights(DEFAULT_WEIGHTS)
-    assert meta.get("n_patches", 0) > 0
+    net, meta = load_weights(DEFAULT_TORCH_WEIGHTS)
+    arrays, meta_np = load_arrays(DEFAULT_WEIGHTS)
+    assert meta.get("n_patches", 0) > 0 and meta_np == meta
+    fresh = export_arrays(net.eval())   # the shipped .npz is exactly the shipped .pt, folded
+    for a, b in zip(_leaves(fresh), _leaves(arrays)):
+        np.testing.assert_array_equal(a, b)
 
 
-def test_folded_inference_net_equals_the_eager_network():
+def _leaves(arrays):
+    out = [arrays.stem_w, arrays.stem_b, arrays.head_w, arrays.head_b]
+    for blk in arrays.blocks:
+        out += [blk.w1, blk.b1, blk.w2, blk.b2, blk.ws, blk.bs, np.array(blk.stride)]
+    return out
+
+
+def test_arrays_file_round_trip_and_bad_files(tmp_path):
+    torch.manual_seed(3)
+    arrays = export_arrays(VerifierNet().eval())
+    path = tmp_path / "v.npz"
+    save_arrays(arrays, path, note="x", files=["a.h5"])
+    back, meta = load_arrays(path)
+    assert meta == {"note": "x", "files": ["a.h5"]}
+    for a, b in zip(_leaves(arrays), _leaves(back)):
+        np.testing.assert_array_equal(a, b)
+    (tmp_path / "junk.npz").write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(EsuavError, match="junk.npz"):
+        load_arrays(tmp_path / "junk.npz")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(EsuavError, match="not a verifier arrays file"):
+        load_arrays(tmp_path / "other.npz")
+    d = dict(np.load(path))
+    d["block1_w2"] = d["block1_w2"][:, :, :3]
+    np.savez(tmp_path / "shape.npz", **d)
+    with pytest.raises(EsuavError, match="inconsistent shapes"):
+        load_arrays(tmp_path / "shape.npz")
+    with pytest.raises(EsuavError, match="no such"):
+        load_arrays(tmp_path / "missing.npz")
+
+
+def _event_patches(rng, n, spread):
+    """Event-patch-like inputs: ~200 signed pixels in [-1, 1] around a centre (``spread`` px), one at a border."""
+    p = np.zeros((n, 128, 128), np.float32)
+    for b in range(n):
+        c = rng.integers(20, 108, 2)
+        xy = np.clip(np.round(c + rng.normal(0, spread, (200, 2))), 0, 127).astype(int)
+        p[b, xy[:, 0], xy[:, 1]] = rng.uniform(-1, 1, 200)
+    p[0, 0, 5] = p[0, 127, 127] = 0.5   # the zero padding next to marked pixels
+    return p
+
+
+def test_numba_forward_equals_the_torch_network():
     torch.manual_seed(1)
     net = VerifierNet()
     # non-trivial batch-norm statistics, as after training (fresh ones would make the folding an identity)
@@ -98,25 +145,45 @@ def test_folded_inference_net_equals_the_eager_network():
             m.running_var.uniform_(0.5, 2.0)
             m.weight.data.uniform_(0.5, 1.5)
             m.bias.data.uniform_(-0.3, 0.3)
-    net.eval()
     with pytest.raises(ValueError, match="eval"):
-        FoldedVerifierNet(VerifierNet().train())
-    fast = FoldedVerifierNet(net)
+        export_arrays(VerifierNet().train())
+    net.eval()
+    arrays = export_arrays(net)
+    fast = ArrayVerifierNet(arrays)
     rng = np.random.default_rng(2)
-    sparse = np.zeros((5, 1, 128, 128), np.float32)   # event-patch-like: a few signed pixels in [-1, 1]
-    idx = rng.integers(0, 128, (5, 300, 2))
-    for b in range(5):
-        sparse[b, 0, idx[b, :, 0], idx[b, :, 1]] = rng.uniform(-1, 1, 300)
-    for x in (sparse, rng.uniform(-1, 1, (1, 1, 128, 128)).astype(np.float32), sparse[:3]):
-        xt = torch.from_numpy(x)
+    cases = (_event_patches(rng, 6, 8.0), _event_patches(rng, 3, 40.0),
+             rng.uniform(-1, 1, (2, 128, 128)).astype(np.float32), np.zeros((2, 128, 128), np.float32))
+    for x in cases:
         with torch.inference_mode():
-            ref, got = net(xt).numpy(), fast(xt).numpy()
+            ref = net(torch.from_numpy(x[:, None])).numpy().astype(np.float64)
+        got = fast(x)
         assert got.shape == ref.shape
-        assert np.max(np.abs(got - ref)) < 1e-4
-    # the packaged weights, through the Verifier wrapper
+        assert np.max(np.abs(got - ref)) < 1e-5
+        # and the dense float64 reference (every pixel of every map) agrees with both
+        assert np.max(np.abs(forward_dense(arrays, x) - ref)) < 1e-5
+    # the packaged weights, through the Verifier wrapper (no torch inside it)
     v = Verifier()
+    tnet, _ = load_weights(DEFAULT_TORCH_WEIGHTS)
+    x = cases[0]
     with torch.inference_mode():
-        logit = v.net(torch.from_numpy(sparse)).numpy()
-    y, phi = v(sparse[:, 0])
-    np.testing.assert_allclose(y, 1 / (1 + np.exp(-logit[:, 0].astype(np.float64))), atol=1e-5)
-    np.testing.assert_allclose(np.cos(phi), np.cos(np.arctan2(logit[:, 2], logit[:, 1])), atol=1e-4)
+        logit = tnet.eval()(torch.from_numpy(x[:, None])).numpy().astype(np.float64)
+    y, phi = v(x)
+    np.testing.assert_allclose(y, 1 / (1 + np.exp(-logit[:, 0])), atol=1e-6)
+    np.testing.assert_allclose(phi, np.arctan2(logit[:, 2], logit[:, 1]), atol=1e-5)
+    assert v.n_patches == x.shape[0]
+
+
+def test_detect_runs_without_importing_torch(tmp_path):
+    import subprocess
+    import sys
+
+    from dataset.synth import write_scene
+
+    scene = tmp_path / "s.h5"
+    write_scene(str(scene), seed=5, duration_s=0.3, drones=1)
+    code = ("import sys; from dataset.cli import main; rc = main(['detect', sys.argv[1], '--out', sys.argv[2]]); "
+            "print('TORCH' if 'torch' in sys.modules else 'NO-TORCH'); sys.exit(rc)")
+    r = subprocess.run([sys.executable, "-c", code, str(scene), str(tmp_path / "p.h5")], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "NO-TORCH"

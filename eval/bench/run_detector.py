@@ -77,7 +77,7 @@ def _run_asumot(spec: DetectorSpec, labels: str, pred: str) -> dict:
         g = 0.0
         if sw["use_mt"] and info["patches"]:
             from dataset.eventfile import EventFile
-            from tracker.detector.verifier import flops_per_patch
+            from tracker.detector.verifier_net import flops_per_patch
 
             with EventFile(labels) as ef:
                 dur = max(int(ef.info.t_end_us) - int(ef.info.t_start_us), 1)

@@ -20,16 +20,16 @@ def register(sub) -> None:
     p.add_argument("--no-mce", action="store_true", help="ablation: linear-regression (plane fit) trigger")
     p.add_argument("--no-mt", action="store_true", help="ablation: AEMOT covariance/size promotion, no verifier")
     p.add_argument("--tiny", action="store_true", help="ASUMOT-Tiny: intermittent motion estimation")
-    p.add_argument("--weights", default=None, help="verifier weights (.pt; default: the packaged ones)")
+    p.add_argument("--weights", default=None, help="verifier weights (.npz from train-verifier, or its .pt; default: the packaged ones)")
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
-    p.add_argument("--threads", type=int, default=1, help="torch threads for the verifier (default 1)")
+    p.add_argument("--threads", type=int, default=1, help="BLAS threads for the verifier (default 1)")
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.set_defaults(handler=cmd_detect)
 
     q = sub.add_parser("train-verifier", help="train the ASUMOT verifier on labelled event files")
     q.add_argument("inputs", nargs="+", help="labelled event files (labels/target or /tracks/gt_drones)")
-    q.add_argument("--out", required=True, help="weights file to write (.pt)")
+    q.add_argument("--out", required=True, help="weights to write: OUT.pt (torch) and OUT.npz (the detector's arrays)")
     q.add_argument("--epochs", type=int, default=8)
     q.add_argument("--max-per-class", type=int, default=3000, help="patches per class per file at most")
     q.add_argument("--seed", type=int, default=0)
@@ -46,16 +46,18 @@ def detector_config(args):
 
 
 def run_detect(input_path, out_path, config, *, weights=None, chunk=DEFAULT_CHUNK, compression="lzf",
-               show_progress=False) -> dict:
+               show_progress=False, threads: int = 1) -> dict:
     """Streams ``input_path`` through the detector into ``out_path`` (atomic); returns a summary."""
     from dataset.eventfile import EventFileWriter
     from dataset.progress import progress
     from dataset.readers import open_recording
     from tracker.detector.pipeline import Detector
+    from tracker.detector.verifier import Verifier
 
     rec = open_recording(input_path)
     info = rec.info
-    det = Detector(width=info.width, height=info.height, config=config, verifier=weights)
+    verifier = Verifier(weights, threads=threads) if config.use_mt else None
+    det = Detector(width=info.width, height=info.height, config=config, verifier=verifier)
     t0 = time.perf_counter()
     attrs = {"source": "esuav detect", "detector": "ASUMOT", "detector_config": repr(config)}
     with EventFileWriter(out_path, width=info.width, height=info.height, compression=compression,
@@ -82,17 +84,16 @@ def boxes_table(tracks: dict, frame_us: float) -> dict:
 
 
 def cmd_detect(args) -> int:
-    import torch
-
     if args.chunk <= 0:
         raise EsuavError("--chunk must be a positive number of events")
+    if args.threads < 1:
+        raise EsuavError("--threads must be at least 1")
     if os.path.abspath(args.out) == os.path.abspath(args.input):
         raise EsuavError("--out would overwrite the input", path=args.out)
-    torch.set_num_threads(max(1, args.threads))
     cfg = detector_config(args)
     res = run_detect(args.input, args.out, cfg, weights=args.weights, chunk=args.chunk,
                      compression=None if args.compression == "none" else args.compression,
-                     show_progress=args.progress)
+                     show_progress=args.progress, threads=args.threads)
     st = res["stats"]
     print(f"{res['path']}: {res['events']} events in {res['seconds']:.2f} s "
           f"({res['events'] / max(res['seconds'], 1e-9) / 1e6:.2f} Mev/s), {res['uav_tracks']} UAV tracks, "
@@ -110,7 +111,8 @@ def cmd_train(args) -> int:
     torch.set_num_threads(max(1, args.threads))
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
                             seed=args.seed, lr=args.lr, log=lambda m: print(m, file=sys.stderr))
-    print(f"{args.out}: verifier trained on {meta['n_patches']} patches from {len(args.inputs)} file(s)")
+    print(f"{meta['pt']} and {meta['npz']}: verifier trained on {meta['n_patches']} patches from "
+          f"{len(args.inputs)} file(s)")
     return 0
 
 

@@ -25,7 +25,8 @@ from dataset.errors import EsuavError
 from dataset.eventfile import EventFile
 from dataset.events import Events
 from tracker.detector.config import DetectorConfig
-from tracker.detector.verifier import VerifierNet, save_weights, verifier_loss
+from tracker.detector.verifier_forward import save_arrays
+from tracker.detector.verifier_net import VerifierNet, export_arrays, save_weights, verifier_loss
 
 GT_COLUMNS = ("t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1")
 
@@ -201,7 +202,12 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
 
 def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 8, max_per_class: int = 3000,
                      seed: int = 0, log=print, **kw) -> dict:
-    """Collects patches from every file, trains, writes the weights; returns the metadata stored with them."""
+    """Collects patches from every file, trains, and writes the weights twice: ``OUT.pt`` (the torch network,
+    for more training and the FLOP count) and ``OUT.npz`` (its folded arrays, which the detector loads without
+    torch); ``out`` may name either. Returns the metadata stored with them (plus the two paths)."""
+    out = Path(out)
+    if out.suffix not in (".pt", ".npz"):
+        raise EsuavError("verifier weights must be written as OUT.pt or OUT.npz", path=out)
     ps, ys, phs = [], [], []
     for i, path in enumerate(paths):
         p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=seed + i)
@@ -211,5 +217,7 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
     net = train_verifier(P, Y, PH, epochs=epochs, seed=seed, log=log, **kw)
     meta = {"files": [Path(p).name for p in paths], "n_patches": int(P.shape[0]), "epochs": int(epochs),
             "seed": int(seed)}
-    save_weights(net, out, **meta)
-    return meta
+    pt, npz = out.with_suffix(".pt"), out.with_suffix(".npz")
+    save_weights(net, pt, **meta)
+    save_arrays(export_arrays(net.eval()), npz, **meta)
+    return {**meta, "pt": str(pt), "npz": str(npz)}

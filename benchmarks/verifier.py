@@ -1,0 +1,92 @@
+"""Verifier inference speed: the Numba forward pass (``tracker.detector.verifier_forward``) against the PyTorch
+network it was folded from, one thread each, on the patches the detector really scores.
+
+    python benchmarks/verifier.py [--seed 301] [--duration 1.0] [--repeat 3]
+
+The patches come from running the detector on an ``esuav synth`` scene (``--seed``) and recording every batch
+the verifier scores; both paths then replay the same batches. Prints ms per patch (process CPU time, so a
+busy machine disturbs it less than wall time), patches/s, the largest logit difference, and peak RSS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import tempfile
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+
+def record_batches(seed: int, duration: float) -> list[np.ndarray]:
+    from dataset.eventfile import EventFile
+    from dataset.synth import write_scene
+    from tracker.detector.pipeline import Detector
+    from tracker.detector.verifier import Verifier
+
+    batches: list[np.ndarray] = []
+
+    class Recording(Verifier):
+        def __call__(self, patches):
+            batches.append(np.array(patches, np.float32))
+            return super().__call__(patches)
+
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "scene.h5")
+        write_scene(path, seed=seed, duration_s=duration, drones=3, event_rate_scale=2.5)
+        with EventFile(path) as ef:
+            det = Detector(width=ef.info.width, height=ef.info.height, verifier=Recording())
+            for ch in ef.chunks(1 << 18):
+                det.process(ch)
+    return batches
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seed", type=int, default=301)
+    ap.add_argument("--duration", type=float, default=1.0, help="scene length, s")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    batches = record_batches(args.seed, args.duration)
+    n = sum(b.shape[0] for b in batches)
+    print(f"{len(batches)} batches, {n} patches (seed {args.seed}, {args.duration} s at 2.5x rate); "
+          f"mean non-zero pixels per patch {np.mean([np.count_nonzero(p) for b in batches for p in b]):.0f}")
+
+    from tracker.detector.verifier import Verifier
+    v = Verifier()
+    v(batches[0])                                     # compile
+    best_np = min(_cpu(lambda: [v.net(b) for b in batches]) for _ in range(args.repeat))
+    rss_np = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    import torch
+    from tracker.detector.verifier_net import DEFAULT_TORCH_WEIGHTS, load_weights
+    torch.set_num_threads(1)
+    net, _ = load_weights(DEFAULT_TORCH_WEIGHTS)
+    net.eval()
+    with torch.inference_mode():
+        run = lambda: [net(torch.from_numpy(b[:, None])) for b in batches]  # noqa: E731
+        run()
+        best_t = min(_cpu(run) for _ in range(args.repeat))
+        diff = max(float(np.abs(net(torch.from_numpy(b[:, None])).numpy() - v.net(b)).max()) for b in batches)
+    rss_t = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"{'path':<34}{'ms/patch':>10}{'patches/s':>12}")
+    print(f"{'numba, sparse maps (no torch)':<34}{best_np / n * 1e3:>10.3f}{n / best_np:>12.0f}")
+    print(f"{'torch eager, 1 thread (baseline)':<34}{best_t / n * 1e3:>10.3f}{n / best_t:>12.0f}")
+    print(f"max |logit difference| {diff:.2e}; peak RSS {rss_np:.0f} MiB before importing torch, "
+          f"{rss_t:.0f} MiB after")
+    return 0
+
+
+def _cpu(fn) -> float:
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
