@@ -221,6 +221,8 @@ def test_predict_cv_equals_predict_with_the_cv_matrices():
 
 @pytest.mark.parametrize("j_max", [100, 5])
 def test_prune_merge_kernel_equals_the_reference(j_max):
+    from detector_reference import prune_merge_reference
+
     rng = np.random.default_rng(2)
     w, m, P, lab = _mixture(rng, 40)
     m[20:] = m[:20] + rng.normal(0, 0.5, (20, 4))  # pairs that merge
@@ -229,7 +231,7 @@ def test_prune_merge_kernel_equals_the_reference(j_max):
     for f in (a, b):
         f.add(w, m, P, label=lab)
     a.prune_merge()
-    b.prune_merge_reference()
+    prune_merge_reference(b)
     assert a.w.size == b.w.size <= j_max and a.w.size < 40
     np.testing.assert_array_equal(a.label, b.label)
     np.testing.assert_allclose(a.w, b.w, rtol=1e-14)
@@ -258,7 +260,7 @@ def test_extract_and_heaviest_per_label_equal_the_python_versions():
     np.testing.assert_array_equal(means, m[sel])
     np.testing.assert_array_equal(weights, w[sel])
     assert f._next_label == nxt and np.array_equal(f.label, ref_lab)
-    # the former Detector._tracks: the heaviest component of each live label, labels ascending
+    # UavLayer.tracks: the heaviest component of each live label, labels ascending
     f.label[:] = [3, 3, 5, BIRTH, 5, 3, 9]
     labels, means = f.heaviest_per_label(np.array([9, 3, 7], np.int64))
     assert labels.tolist() == [3, 9]

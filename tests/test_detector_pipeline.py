@@ -142,12 +142,15 @@ def test_full_model_beats_no_mcc_and_tiny_detects_drones(synth_runs):
 
 @pytest.mark.parametrize("cfg", [DetectorConfig(), DetectorConfig(use_mt=False)], ids=["mt", "no-mt"])
 def test_numba_control_kernels_equal_their_python_references(cfg):
-    """lifecycle_kernel and promotion_kernel (Detector._lifecycle, _verify) against the NumPy/Python code they
-    replaced (Detector._lifecycle_reference, _verify_reference): same labels, tracks, stats and blob state."""
+    """lifecycle_kernel and promotion_kernel (Detector._lifecycle, _verify) against the NumPy/Python code of
+    tests/detector_reference.py: same labels, tracks, stats and blob state."""
+    from detector_reference import lifecycle_reference, verify_reference
+
     scene = toy_scene(seed=11, duration_s=0.8, drones=2, clutter=4, width=480, height=320)
     fast = Detector(width=scene.width, height=scene.height, config=cfg)
     ref = Detector(width=scene.width, height=scene.height, config=cfg, verifier=fast.verifier)
-    ref._lifecycle, ref._verify = ref._lifecycle_reference, ref._verify_reference
+    ref._lifecycle = lambda t_b: lifecycle_reference(ref, t_b)
+    ref._verify = lambda t_b: verify_reference(ref, t_b)
     outs = [[d.process(scene.events.slice(s, s + 30_000)) for s in range(0, scene.events.size, 30_000)]
             for d in (fast, ref)]
     for a, b in zip(*outs):
@@ -157,7 +160,7 @@ def test_numba_control_kernels_equal_their_python_references(cfg):
         assert fast.stats.promoted > 5 and fast.stats.rejected > 0  # both branches of the buffer ran
     assert fast.stats == ref.stats
     for name in ("conf", "n_conf", "y_hat", "dir_set", "verified_at", "uav_of"):
-        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name))
+        np.testing.assert_array_equal(getattr(fast.state, name), getattr(ref.state, name))
     for name in ("x", "status", "reason", "target", "head", "nxt", "prv"):
         np.testing.assert_array_equal(getattr(fast.trk.state, name), getattr(ref.trk.state, name))
     ta, tb = fast.finish(), ref.finish()
@@ -166,11 +169,12 @@ def test_numba_control_kernels_equal_their_python_references(cfg):
 
 
 def test_seed_candidate_kernel_equals_blob_tracker_seed():
-    """pipeline.seed_candidate (the detector's one-call candidate seeding) leaves the state exactly as
+    """initiation.seed_candidate (the detector's one-call candidate seeding) leaves the state exactly as
     BlobTracker.seed(status=CANDIDATE) does: slot choice (FREE first, then LOST), every state array, the grid;
     -1 without a free or lost slot, -2 for an active id, -3 outside the sensor."""
     from tracker.blobs import BlobTracker
-    from tracker.detector.pipeline import detector_blob_params, seed_candidate
+    from tracker.detector.initiation import seed_candidate
+    from tracker.detector.pipeline import detector_blob_params
     from tracker.state import CANDIDATE, LOST
 
     p = detector_blob_params()
@@ -196,9 +200,9 @@ def test_seed_candidate_kernel_equals_blob_tracker_seed():
 
 
 def test_near_blobs_kernel_equals_the_numpy_expression():
-    """pipeline.near_blobs gives NumPy's np.min((bx - ex) ** 2 + (by - ey) ** 2) < clear2 for the cells of one
+    """initiation.near_blobs gives NumPy's np.min((bx - ex) ** 2 + (by - ey) ** 2) < clear2 for the cells of one
     chunk of the evaluation order (others untouched), a NaN blob position included."""
-    from tracker.detector.pipeline import near_blobs
+    from tracker.detector.initiation import near_blobs
 
     rng = np.random.default_rng(11)
     ex = rng.integers(0, 1280, 200).astype(np.int32)
@@ -223,8 +227,8 @@ def test_near_blobs_kernel_equals_the_numpy_expression():
 
 
 def test_valid_measurements_kernel_equals_the_numpy_expressions():
-    """pipeline.valid_measurements (the MCC inputs of the VALID blobs) equals the NumPy expressions bit for bit."""
-    from tracker.detector.pipeline import valid_measurements
+    """uav.valid_measurements (the MCC inputs of the VALID blobs) equals the NumPy expressions bit for bit."""
+    from tracker.detector.uav import valid_measurements
     from tracker.state import CANDIDATE, LOST, VALID
 
     rng = np.random.default_rng(3)

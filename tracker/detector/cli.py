@@ -10,6 +10,7 @@ import numpy as np
 
 from dataset.errors import EsuavError
 from dataset.recording import DEFAULT_CHUNK
+from tracker.detector.reporting import boxes_table  # noqa: F401  (also part of this module's API)
 
 
 def register(sub) -> None:
@@ -69,16 +70,6 @@ def run_detect(input_path, out_path, config, *, weights=None, chunk=DEFAULT_CHUN
     secs = time.perf_counter() - t0
     return {"path": os.fspath(out_path), "events": det.stats.events, "seconds": secs,
             "uav_tracks": len(np.unique(tracks["target"])), "rows": int(tracks["t_us"].size), "stats": det.stats}
-
-
-def boxes_table(tracks: dict, frame_us: float) -> dict:
-    """Per-frame boxes (frame 0-based on the frame grid of the tracks, id, corners px, score)."""
-    t = tracks["t_us"]
-    if t.size == 0:
-        return {k: np.zeros(0, np.float32) for k in ("frame", "id", "x0", "y0", "x1", "y1", "score")}
-    frame = np.rint((t - t.min()) / frame_us).astype(np.int64)
-    return {"frame": frame, "t_us": t, "id": tracks["target"], "x0": tracks["x0"], "y0": tracks["y0"],
-            "x1": tracks["x1"], "y1": tracks["y1"], "score": tracks["score"]}
 
 
 def cmd_detect(args) -> int:

@@ -12,9 +12,15 @@ import dataclasses
 from dataclasses import dataclass
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DetectorConfig:
-    """Configuration of :class:`tracker.detector.pipeline.Detector`. Units: px, us, s^-1 as stated."""
+    """Configuration of :class:`tracker.detector.pipeline.Detector` (keyword-only). Units: px, us, s^-1 as stated.
+
+    Only what the tracker core does not own: the blob filter, association, the inactivity limit of valid blobs
+    (``inactive_us``), the degenerate-shape limits checked after every update (``lambda_max``,
+    ``max_axis_ratio``) are :class:`tracker.params.BlobParams` fields (the detector's values:
+    :func:`tracker.detector.pipeline.detector_blob_params`). ``max_lambda`` is the detector's own, tighter size
+    rule, applied once per control step (:mod:`tracker.detector.promotion`)."""
 
     # -- switches (the paper's ablation) ----------------------------------------------------------------
     use_mcc: bool = True           # motion-consistency clustering; False: every valid blob is its own UAV
@@ -52,7 +58,6 @@ class DetectorConfig:
     tiny_max_per_step: int = 8     # 1, MCE evaluations per MCE step in Tiny  [ours: 16 -> 8, docs/detector.md "Tiny at 3 Mev/s"]
 
     # -- verifier (MT) -------------------------------------------------------------------------------------
-    patch_size: int = 128          # px, verifier input side                                        [paper]
     patch_tau_us: float = 20_000.0 # us, exponential decay time constant of the event patch          [ours; AEMOT alpha=50/s]
     ring_len: int = 512            # events per blob kept to render its patch                       [ours]
     tau_y: float = 0.5             # 1, promotion threshold on the UAV confidence y_hat              [ours; AEMOT 0.9]
@@ -60,7 +65,6 @@ class DetectorConfig:
     reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
     verify_buffer: int = 2         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
     reject_threshold: float = 0.3  # 1, a blob is deleted when all of its buffer is below this        [ours]
-    lambda_dir: float = 1.0        # 1, weight of the direction loss                                 [ours]
 
     # -- --no-mt promotion (AEMOT no-classifier mode) --------------------------------------------------------
     nomt_pos_cov: float = 15.0     # px^2, P_xx and P_yy below this                                  [AEMOT]
@@ -72,10 +76,9 @@ class DetectorConfig:
 
     # -- blob lifecycle ------------------------------------------------------------------------------------
     candidate_timeout_us: int = 5_000   # us, a candidate with no event for this long is deleted    [AEMOT 0.5 x 10 ms]
-    valid_timeout_us: int = 50_000      # us, a valid blob with no event for this long is deleted   [ours; AEMOT 10 ms]
-    max_axis_ratio: float = 10.0        # 1, lambda_1/lambda_2 beyond this deletes the blob          [AEMOT]
     max_blobs: int = 256                # 1, blob capacity                                           [ours]
-    max_lambda: float = 15.0            # px, a blob larger than this is deleted (not a small UAV)   [ours]
+    max_lambda: float = 15.0            # px, at a control step a blob larger than this is deleted (not a
+                                        #   small UAV; the core's per-update limit is lambda_max)    [ours]
 
     # -- motion-consistency clustering (MCC) -----------------------------------------------------------------
     lambda_p: float = 1.0          # 1, weight of the position term                                   [ours]

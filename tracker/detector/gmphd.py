@@ -167,22 +167,6 @@ class GmPhd:
             np.ascontiguousarray(self.w), np.ascontiguousarray(self.m), np.ascontiguousarray(self.P),
             np.ascontiguousarray(self.label), self.prune_t, self.merge_u, self.w_cap, self.j_max)
 
-    def prune_merge_reference(self) -> None:
-        """:meth:`prune_merge` with NumPy's inverse and the merge loop alone in Numba (the reference of the
-        tests)."""
-        keep = self.w >= self.prune_t
-        w, m, P, lab = self.w[keep], self.m[keep], self.P[keep], self.label[keep]
-        if w.size == 0:
-            self.w, self.m, self.P, self.label = w, m, P, lab
-            return
-        ow, om, oP, ol, k = _merge(np.ascontiguousarray(w), np.ascontiguousarray(m), np.ascontiguousarray(P),
-                                   np.ascontiguousarray(lab), np.linalg.inv(P), self.merge_u, self.w_cap)
-        w, m, P, lab = ow[:k], om[:k], oP[:k], ol[:k]
-        if w.size > self.j_max:
-            top = np.argsort(-w, kind="stable")[: self.j_max]
-            w, m, P, lab = w[top], m[top], P[top], lab[top]
-        self.w, self.m, self.P, self.label = w, m, P, lab
-
     def extract(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(labels[K], means[K,4], weights[K]) of components above the extraction threshold, one per label."""
         sel, self._next_label = extract_kernel(self.w, self.label, self.extract_t, self._next_label)

@@ -19,10 +19,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tracker.associate import blob_near_a, grid_remove
-from tracker.lifecycle import check_blob
+from tracker.associate import blob_near_a
 from tracker.propagate import event_a
-from tracker.state import CANDIDATE, LOST, LOST_DEGENERATE, LOST_REMOVED, UNASSOCIATED, VALID
+from tracker.state import UNASSOCIATED
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -110,23 +109,6 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
 
 
 @njit(cache=True, nogil=True)
-def check_all(s, t, prm):
-    """The core's lifecycle test (inactive, out of frame, degenerate shape) on every active slot at time t."""
-    for i in range(s.status.shape[0]):
-        st = s.status[i]
-        if st == VALID or st == CANDIDATE:
-            check_blob(s, i, t, prm)
-
-
-@njit(cache=True, nogil=True)
-def _max_nan(a, b):
-    """np.maximum of two scalars (NaN if either is NaN)."""
-    if np.isnan(a) or np.isnan(b):
-        return np.nan
-    return a if a >= b else b
-
-
-@njit(cache=True, nogil=True)
 def time_ordered(t):
     """True when ``t`` never decreases."""
     for k in range(1, t.shape[0]):
@@ -134,30 +116,3 @@ def time_ordered(t):
             return False
     return True
 
-
-@njit(cache=True, nogil=True)
-def lifecycle_kernel(s, t, prm, candidate_timeout_us, valid_timeout_us, max_lambda, uav_of):
-    """The detector's blob lifecycle at time t (us), in place: :func:`check_all`; then a candidate idle for more
-    than ``candidate_timeout_us`` or a valid blob idle for more than ``valid_timeout_us`` is removed
-    (LOST_REMOVED), any other active blob with max(lambda_1, lambda_2) > ``max_lambda`` px is degenerate
-    (LOST_DEGENERATE); every LOST slot loses its target and its UAV label (``uav_of``)."""
-    check_all(s, t, prm)
-    status = s.status
-    for i in range(status.shape[0]):
-        st = status[i]
-        if st != CANDIDATE and st != VALID:
-            continue
-        idle = t - s.t_update[i]
-        if (st == CANDIDATE and idle > candidate_timeout_us) or (st == VALID and idle > valid_timeout_us):
-            reason = LOST_REMOVED
-        elif _max_nan(s.x[i, 4], s.x[i, 5]) > max_lambda:
-            reason = LOST_DEGENERATE
-        else:
-            continue
-        status[i] = LOST
-        s.reason[i] = reason
-        grid_remove(s, i)
-    for i in range(status.shape[0]):
-        if status[i] == LOST:
-            s.target[i] = 0
-            uav_of[i] = 0

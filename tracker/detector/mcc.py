@@ -18,7 +18,7 @@ blob whose affinity to it exceeds tau_a joins. Each group m gives::
 
 and only groups with omega_m > tau_omega become measurements. ``use_mcc=False``: every blob is its own group
 (each continuing the track it alone claims). The detector's ``--no-mcc`` ablation does not call this at all:
-there every VALID blob is its own UAV with the blob's identity (``Detector._blob_objects``).
+there every VALID blob is its own UAV with the blob's identity (:meth:`tracker.detector.uav.UavLayer.blob_objects`).
 """
 
 from __future__ import annotations

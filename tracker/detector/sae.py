@@ -6,16 +6,12 @@ The SAE holds, per pixel xi, the timestamp T(xi) of the latest event there that 
 cell: the MCE runs at most once per cell and step, on that latest event ("run on unassociated events only,
 throttled").
 
-State (a tuple of preallocated arrays, house style)::
-
-    T          int64[H, W]   latest unassociated timestamp, us; NEVER = -2**62 where none yet
-    cell_n     int32[GH, GW] unassociated events in the current step
-    cell_x     int32[GH, GW] x of the cell's latest unassociated event, px
-    cell_y     int32[GH, GW] y of it, px
-    cell_t     int64[GH, GW] t of it, us
+State: :class:`Sae`, a NamedTuple of preallocated arrays (like :class:`tracker.state.BlobState`).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -23,15 +19,33 @@ from numba import njit
 NEVER = -(2 ** 62)
 
 
-def new_sae(width: int, height: int, *, cell: int = 32):
+class Sae(NamedTuple):
+    """The SAE and its throttling grid (``GH x GW`` cells of ``cell`` px).
+
+    Fields:
+        T       int64[H, W]    latest unassociated timestamp, us; ``NEVER`` = -2**62 where none yet
+        cell_n  int32[GH, GW]  unassociated events in the current control step
+        cell_x  int32[GH, GW]  x of the cell's latest unassociated event, px
+        cell_y  int32[GH, GW]  y of it, px
+        cell_t  int64[GH, GW]  t of it, us
+    """
+
+    T: np.ndarray
+    cell_n: np.ndarray
+    cell_x: np.ndarray
+    cell_y: np.ndarray
+    cell_t: np.ndarray
+
+
+def new_sae(width: int, height: int, *, cell: int = 32) -> Sae:
     """Fresh SAE state for a ``width x height`` px sensor and a throttling grid of ``cell`` px."""
     gw, gh = (width + cell - 1) // cell, (height + cell - 1) // cell
-    return (
-        np.full((height, width), NEVER, np.int64),
-        np.zeros((gh, gw), np.int32),
-        np.zeros((gh, gw), np.int32),
-        np.zeros((gh, gw), np.int32),
-        np.zeros((gh, gw), np.int64),
+    return Sae(
+        T=np.full((height, width), NEVER, np.int64),
+        cell_n=np.zeros((gh, gw), np.int32),
+        cell_x=np.zeros((gh, gw), np.int32),
+        cell_y=np.zeros((gh, gw), np.int32),
+        cell_t=np.zeros((gh, gw), np.int64),
     )
 
 
