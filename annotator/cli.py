@@ -1,4 +1,5 @@
-"""``esuav annotate [FILE | PROJECT.json] [--project PATH] [--host 127.0.0.1] [--port 8080]``."""
+"""Handler of ``esuav annotate [FILE | PROJECT.json] [--project PATH] [--host 127.0.0.1] [--port 8080]``
+(arguments: annotator/cli_parser.py)."""
 
 from __future__ import annotations
 
@@ -7,17 +8,6 @@ import time
 from pathlib import Path
 
 from dataset.errors import EsuavError
-
-
-def register(sub) -> None:
-    p = sub.add_parser("annotate", help="annotate a recording in the browser (no FILE: the demo scene)",
-                       description="Opens a recording (any supported format; RAW is indexed once) or a project "
-                                   "file in a web app: seed trackers on the drones, propagate, fix, export.")
-    p.add_argument("file", nargs="?", help="recording or PROJECT.json (default: the built-in demo scene)")
-    p.add_argument("--project", help="project file to autosave to (default: <recording>.esuav.json beside it)")
-    p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
-    p.set_defaults(handler=run)
 
 
 def demo_path() -> Path:

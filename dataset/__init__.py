@@ -5,6 +5,15 @@ Events in memory are a struct of arrays (:class:`dataset.events.Events`): ``x, y
 """
 
 from dataset.errors import EsuavError
-from dataset.events import Events
 
 __all__ = ["EsuavError", "Events"]
+
+
+def __getattr__(name: str):
+    """``Events`` resolves on first use (PEP 562): the command line's parser modules import ``dataset.*``
+    without NumPy."""
+    if name == "Events":
+        from dataset.events import Events
+
+        return Events
+    raise AttributeError(f"module 'dataset' has no attribute {name!r}")

@@ -1,30 +1,10 @@
-"""``esuav dataset build DIR`` and ``esuav dataset check DIR``."""
+"""Handlers of ``esuav dataset build DIR`` and ``esuav dataset check DIR`` (arguments: dataset/cli_parser.py)."""
 
 from __future__ import annotations
 
 import sys
 
 from dataset.errors import EsuavError
-
-
-def register(sub) -> None:
-    p = sub.add_parser("dataset", help="build and check a dataset folder (manifest, statistics, card)")
-    dsub = p.add_subparsers(dest="dataset_command", metavar="ACTION")
-    p.set_defaults(handler=lambda args: (p.print_help(), 2)[1])
-
-    b = dsub.add_parser("build", help="manifest, statistics, PNG plots and a markdown card of DIR")
-    b.add_argument("dir", help="dataset folder: DIR/<sequence>/labels.h5 [+ recording.*] [+ meta.json]")
-    b.add_argument("--out", default=None, help="output folder (default: DIR itself)")
-    b.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    b.add_argument("--size-window-ms", type=float, default=33.333, help="window of a target size sample, ms")
-    b.add_argument("--size-min-events", type=int, default=3, help="fewest events for a size sample")
-    b.add_argument("--title", default=None, help="title of the dataset card (default: the folder name)")
-    b.set_defaults(handler=cmd_build)
-
-    c = dsub.add_parser("check", help="labels aligned with recordings, time order, label/target consistency")
-    c.add_argument("dir")
-    c.add_argument("--no-manifest", action="store_true", help="do not compare file hashes with manifest.json")
-    c.set_defaults(handler=cmd_check)
 
 
 def _progress(r) -> None:

@@ -1,8 +1,15 @@
-"""The ``esuav`` command line: one entry point, sub-commands registered by each part of the toolkit.
+"""The ``esuav`` command line: one entry point and the one registry of its commands.
 
-Each package that contributes commands has a ``cli`` module with ``register(subparsers)``; a command's
-handler takes the parsed arguments and returns an exit code. Any :class:`EsuavError` becomes one line on
-stderr and exit status 2.
+Every part of the toolkit that contributes commands has one parser module, listed in :data:`PARSER_MODULES`
+in the order ``esuav --help`` shows its commands. A parser module has ``register(subparsers)``, which declares
+the commands' arguments and names each command's handler as a ``"module:function"`` string
+(``set_defaults(handler=...)``). Parser modules import only the standard library and light constants (never
+NumPy, Numba, h5py, PyTorch or viser), and a handler's module is imported only when its command runs, so
+``esuav --help`` and ``esuav info`` start without loading the rest of the toolkit (benchmarks/startup.py
+measures it). A module missing from the list is an import error, never a silently absent command.
+
+A handler takes the parsed arguments and returns an exit status (:mod:`dataset.errors`); any
+:class:`EsuavError` becomes one line on stderr and :data:`EXIT_BAD_INPUT`, Ctrl-C :data:`EXIT_INTERRUPTED`.
 """
 
 from __future__ import annotations
@@ -10,43 +17,59 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from typing import Callable
 
-from dataset.errors import EsuavError
+from dataset.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EsuavError
 
-# (module, description) in the order shown by --help
-COMMAND_MODULES = ("dataset.commands", "tracker.cli", "annotator.cli", "eval.cli", "eval.bench.cli")
+PARSER_MODULES = (
+    "dataset.cli_parser",  # info, convert, dataset build | check, synth
+    "tracker.cli_parser",  # label
+    "tracker.detector.cli_parser",  # detect, train-verifier
+    "annotator.cli_parser",  # annotate
+    "eval.cli_parser",  # eval
+    "eval.bench.cli_parser",  # bench
+)
+
+Handler = Callable[[argparse.Namespace], int]
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``esuav`` parser with every command of :data:`PARSER_MODULES` (imports no handler)."""
     parser = argparse.ArgumentParser(
         prog="esuav", description="Event-camera anti-UAV toolkit (ES-UAV annotation, ASUMOT detection, evaluation)."
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:  # that part of the toolkit is not built yet
-                continue
-            raise
-        module.register(sub)
+    for name in PARSER_MODULES:
+        importlib.import_module(name).register(sub)
     return parser
+
+
+def resolve_handler(ref: str | Handler) -> Handler:
+    """The function a command's ``handler`` default names: ``"package.module:function"`` is imported now; a
+    callable (a parser's own help printer) is returned as it is."""
+    if callable(ref):
+        return ref
+    module, sep, func = ref.partition(":")
+    if not sep or not module or not func:
+        raise ValueError(f"a handler is named 'module:function', got {ref!r}")
+    return getattr(importlib.import_module(module), func)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if not getattr(args, "handler", None):
+    ref = getattr(args, "handler", None)
+    if not ref:
         parser.print_help()
-        return 2
+        return EXIT_BAD_INPUT
     try:
-        return int(args.handler(args) or 0)
+        return int(resolve_handler(ref)(args) or EXIT_OK)
     except EsuavError as e:
         print(f"esuav {args.command}: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"esuav {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

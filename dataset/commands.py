@@ -1,26 +1,15 @@
-"""``esuav info`` and ``esuav convert``."""
+"""Handlers of ``esuav info`` and ``esuav convert`` (arguments: dataset/cli_parser.py)."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-
-import numpy as np
 
 from dataset.errors import EsuavError
 from dataset.eventfile import EventFileWriter
 from dataset.progress import progress
 from dataset.readers import open_recording
-from dataset.recording import DEFAULT_CHUNK
-
-
-def _add_reader_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", default=None, help="force the input format instead of sniffing it")
-    p.add_argument("--width", type=int, default=None, help="sensor width, px (RAW files without geometry)")
-    p.add_argument("--height", type=int, default=None, help="sensor height, px")
-    p.add_argument("--time-unit", choices=["us", "ms", "s"], default=None,
-                   help="CSV/TXT only: unit of the time column (default: us for integers, s for decimals)")
+from dataset.scan import scan
 
 
 def _reader_options(args) -> dict:
@@ -32,38 +21,6 @@ def _reader_options(args) -> dict:
     if getattr(args, "time_unit", None):
         opts["time_unit"] = args.time_unit
     return opts
-
-
-def register(sub) -> None:
-    p = sub.add_parser("info", help="format, resolution, event count, duration, rate")
-    p.add_argument("file")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    _add_reader_options(p)
-    p.set_defaults(handler=cmd_info)
-
-    p = sub.add_parser("convert", help="any supported format -> the event file (.h5)")
-    p.add_argument("input")
-    p.add_argument("output")
-    p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
-    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
-    _add_reader_options(p)
-    p.set_defaults(handler=cmd_convert)
-    from dataset.build_cli import register as _rb; _rb(sub)  # noqa: E702  esuav dataset build / check
-    from dataset.synth_cli import register as _rs; _rs(sub)  # noqa: E702  esuav synth
-
-
-def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool = False) -> dict:
-    """Counts events and the time span by streaming the whole recording."""
-    n, t0, t1, n_on = 0, None, None, 0
-    for c in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="scan"):
-        if c.size == 0:
-            continue
-        n += c.size
-        n_on += int(np.count_nonzero(c.p))
-        lo, hi = int(c.t.min()), int(c.t.max())
-        t0 = lo if t0 is None else min(t0, lo)
-        t1 = hi if t1 is None else max(t1, hi)
-    return {"n_events": n, "t_start_us": t0, "t_end_us": t1, "n_on": n_on}
 
 
 def cmd_info(args) -> int:

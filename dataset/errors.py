@@ -1,8 +1,14 @@
-"""The one error type every command turns into a one-line message and a non-zero exit."""
+"""The one error type every command turns into a one-line message and a non-zero exit, and the exit statuses."""
 
 from __future__ import annotations
 
 import os
+
+# The exit statuses of every ``esuav`` command.
+EXIT_OK = 0
+EXIT_PROBLEMS = 1  # the command ran and found problems: failed bench jobs, a dataset check's findings
+EXIT_BAD_INPUT = 2  # an EsuavError (bad file, option or project) or a usage error (argparse exits 2 too)
+EXIT_INTERRUPTED = 130  # Ctrl-C: 128 + SIGINT, the shell's convention
 
 
 class EsuavError(Exception):

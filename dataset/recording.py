@@ -5,9 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterator, Protocol
 
+from dataset.defaults import DEFAULT_CHUNK  # noqa: F401  (the readers import it from here)
 from dataset.events import Events
-
-DEFAULT_CHUNK = 1 << 20  # events per chunk (about 13 MiB of arrays)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""``esuav synth``: a synthetic drone scene with ground truth, as an event file (and optionally RAW EVT 3.0)."""
+"""Handler of ``esuav synth`` (arguments: dataset/cli_parser.py): a synthetic drone scene with ground truth, as
+an event file (and optionally RAW EVT 3.0)."""
 
 from __future__ import annotations
 
@@ -8,28 +9,6 @@ import os
 import sys
 
 from dataset.errors import EsuavError
-
-
-def register(sub) -> None:
-    from dataset.synth.defaults import DEFAULT_SEED
-
-    p = sub.add_parser("synth", help="generate a synthetic drone scene with ground truth (.h5, optional .raw)",
-                       description="Simulates an event camera watching drones over a cluttered city scene and "
-                                   "writes the events with per-event labels and per-millisecond truth tables.")
-    p.add_argument("--out", required=True, help="output event file (.h5)")
-    p.add_argument("--raw", default=None, help="also write the same events as Prophesee RAW EVT 3.0")
-    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"random seed (default {DEFAULT_SEED})")
-    p.add_argument("--duration", type=float, default=10.0, help="length, s (default 10)")
-    p.add_argument("--drones", type=int, default=3, help="number of drones (default 3)")
-    p.add_argument("--width", type=int, default=1280, help="sensor width, px (default 1280)")
-    p.add_argument("--height", type=int, default=720, help="sensor height, px (default 720)")
-    p.add_argument("--no-clutter", action="store_true", help="no cars, pedestrians, birds or trees")
-    p.add_argument("--event-rate-scale", type=float, default=1.0,
-                   help="multiply clutter and noise (2.5 gives about 1e6 events/s at 1280x720)")
-    p.add_argument("--render-hz", type=int, default=1000, help="log-intensity render rate, Hz (default 1000)")
-    p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.set_defaults(handler=cmd_synth)
 
 
 def cmd_synth(args: argparse.Namespace) -> int:

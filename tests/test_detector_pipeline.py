@@ -114,7 +114,7 @@ def synth_runs(tmp_path_factory):
     (docs/detector.md, Results)."""
     from dataset.synth import write_scene
     from eval import evaluate
-    from tracker.detector.cli import run_detect
+    from tracker.detector.api import detect_file
 
     d = tmp_path_factory.mktemp("synth_ablation")
     scene = d / "scene.h5"
@@ -123,7 +123,7 @@ def synth_runs(tmp_path_factory):
     for name, cfg in (("full", DetectorConfig()), ("no-mcc", DetectorConfig(use_mcc=False)),
                       ("tiny", DetectorConfig(tiny=True))):
         pred = d / f"{name}.h5"
-        run_detect(scene, pred, cfg)
+        detect_file(scene, pred, cfg)
         m = evaluate([(scene, pred)], field="label").metrics
         with EventFile(pred) as ef:
             ids = np.unique(ef.tables["uav_tracks"]["target"]).size

@@ -1,4 +1,4 @@
-"""Command-line commands of the tracker part: ``esuav label``."""
+"""Handler of ``esuav label`` (arguments: tracker/cli_parser.py)."""
 
 from __future__ import annotations
 
@@ -6,18 +6,6 @@ import os
 import sys
 
 from dataset.errors import EsuavError
-from dataset.recording import DEFAULT_CHUNK
-
-
-def register(sub) -> None:
-    p = sub.add_parser("label", help="replay an annotation project headless -> labelled event file")
-    p.add_argument("project", help="annotation project (.json)")
-    p.add_argument("--out", required=True, help="labelled event file to write (.h5)")
-    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
-    p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
-    p.set_defaults(handler=cmd_label)
-    __import__("tracker.detector.cli", fromlist=["register"]).register(sub)  # esuav detect, train-verifier
 
 
 def cmd_label(args) -> int:

@@ -63,7 +63,7 @@ def _span(rec) -> tuple[int | None, int | None, int | None]:
     info = rec.info
     if info.n_events is not None and info.t_start_us is not None and info.t_end_us is not None:
         return info.n_events, info.t_start_us, info.t_end_us
-    from dataset.commands import scan
+    from dataset.scan import scan
 
     sc = scan(rec)
     return sc["n_events"], sc["t_start_us"], sc["t_end_us"]

@@ -27,9 +27,6 @@ from dataclasses import asdict, dataclass, field
 
 from dataset.errors import EsuavError
 
-ASUMOT_FLAGS = {"use_mcc": "--no-mcc", "use_mce": "--no-mce", "use_mt": "--no-mt"}
-
-
 @dataclass(frozen=True)
 class DetectorSpec:
     """One detector of a benchmark.
@@ -126,22 +123,8 @@ def parse_detectors(items) -> list[DetectorSpec]:
 
 
 def asumot_available() -> bool:
-    """Whether the ASUMOT detector (``tracker.detector``'s ``run_detect``, or an ``esuav detect`` command) is
-    installed in this tree."""
-    global _ASUMOT
-    if _ASUMOT is None:
-        try:
-            from tracker.detector.cli import run_detect  # noqa: F401
+    """Whether the ASUMOT detector can run here: its Python API (:mod:`tracker.detector.api`) and PyTorch, which
+    its verifier needs, are installed. Looks the modules up without importing them."""
+    from importlib.util import find_spec
 
-            _ASUMOT = True
-        except ImportError:
-            import argparse
-
-            from dataset.cli import build_parser
-
-            sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-            _ASUMOT = "detect" in sub.choices
-    return _ASUMOT
-
-
-_ASUMOT: bool | None = None
+    return find_spec("torch") is not None and find_spec("tracker.detector.api") is not None

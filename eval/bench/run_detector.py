@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from dataset.errors import EsuavError
-from eval.bench.detectors import ASUMOT_FLAGS, DetectorSpec
+from eval.bench.detectors import DetectorSpec
 
 
 def run_detector(spec: DetectorSpec, labels: str | os.PathLike, pred: str | os.PathLike, *,
@@ -47,33 +47,25 @@ def run_detector(spec: DetectorSpec, labels: str | os.PathLike, pred: str | os.P
 
 
 def _run_asumot(spec: DetectorSpec, labels: str, pred: str) -> dict:
-    """The ASUMOT detector through its Python entry (``tracker.detector.cli.run_detect``, what ``esuav detect``
-    runs), or the command itself when that entry is missing.
+    """The ASUMOT detector through its Python API, :func:`tracker.detector.api.detect_file` (what
+    ``esuav detect`` runs).
 
     GFLOPs: the detector's own report when its prediction file carries one (a ``gflops`` root attribute);
     otherwise the verifier's cost per 33.33 ms frame, ``flops_per_patch * patches / frames / 1e9``, with
     ``frames`` the sequence's duration over 33.33 ms (the unit of the frame methods' GFLOPs column). The
     per-event Numba parts (association, EKF, SAE) are not counted, as in the paper's column.
     """
-    from eval.bench.detectors import asumot_available
+    from tracker.detector.api import detect_file
+    from tracker.detector.config import DetectorConfig
 
-    if not asumot_available():
-        raise EsuavError("the ASUMOT detector (esuav detect) is not installed in this tree")
     sw = spec.switches
-    try:
-        from tracker.detector.cli import run_detect
-        from tracker.detector.config import DetectorConfig
-    except ImportError:
-        run_detect = None
-    if run_detect is None:
-        return _run_asumot_command(sw, labels, pred)
     cfg = DetectorConfig(use_mcc=sw["use_mcc"], use_mce=sw["use_mce"], use_mt=sw["use_mt"], tiny=sw["tiny"])
-    res = run_detect(labels, pred, cfg)
-    st = res.get("stats")
-    info = {"uav_tracks": res.get("uav_tracks"), "patches": getattr(st, "patches", None),
-            "candidates": getattr(st, "candidates", None), "promoted": getattr(st, "promoted", None)}
+    res = detect_file(labels, pred, cfg)
+    st = res["stats"]
+    info = {"uav_tracks": res["uav_tracks"], "patches": st.patches, "candidates": st.candidates,
+            "promoted": st.promoted}
     g = _gflops_of(pred)
-    if g is None and info["patches"] is not None:
+    if g is None:
         g = 0.0
         if sw["use_mt"] and info["patches"]:
             from dataset.eventfile import EventFile
@@ -86,24 +78,6 @@ def _run_asumot(spec: DetectorSpec, labels: str, pred: str) -> dict:
             g = info["flops_per_patch"] * info["patches"] / frames / 1e9
     info["gflops"] = g
     return info
-
-
-def _run_asumot_command(sw: dict, labels: str, pred: str) -> dict:
-    import contextlib
-    import io
-
-    from dataset.cli import main
-
-    argv = ["detect", labels, "--out", pred]
-    argv += [flag for name, flag in ASUMOT_FLAGS.items() if not sw[name]]
-    if sw["tiny"]:
-        argv.append("--tiny")
-    err = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    if rc != 0 or not os.path.exists(pred):
-        raise EsuavError(f"esuav detect failed: {err.getvalue().strip()[-300:]}")
-    return {"gflops": _gflops_of(pred)}
 
 
 def _gflops_of(pred: str) -> float | None:

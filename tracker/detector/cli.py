@@ -1,41 +1,12 @@
-"""``esuav detect`` and ``esuav train-verifier`` (register with :func:`register` from tracker/cli.py)."""
+"""Handlers of ``esuav detect`` and ``esuav train-verifier`` (arguments: tracker/detector/cli_parser.py)."""
 
 from __future__ import annotations
 
 import os
 import sys
-import time
-
-import numpy as np
 
 from dataset.errors import EsuavError
-from dataset.recording import DEFAULT_CHUNK
-
-
-def register(sub) -> None:
-    p = sub.add_parser("detect", help="the ASUMOT detector: events -> per-event UAV labels and UAV tracks")
-    p.add_argument("input", help="recording (any supported format)")
-    p.add_argument("--out", required=True, help="prediction event file to write (.h5)")
-    p.add_argument("--no-mcc", action="store_true", help="ablation: every valid blob is its own UAV")
-    p.add_argument("--no-mce", action="store_true", help="ablation: linear-regression (plane fit) trigger")
-    p.add_argument("--no-mt", action="store_true", help="ablation: AEMOT covariance/size promotion, no verifier")
-    p.add_argument("--tiny", action="store_true", help="ASUMOT-Tiny: intermittent motion estimation")
-    p.add_argument("--weights", default=None, help="verifier weights (.pt; default: the packaged ones)")
-    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
-    p.add_argument("--threads", type=int, default=1, help="torch threads for the verifier (default 1)")
-    p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
-    p.set_defaults(handler=cmd_detect)
-
-    q = sub.add_parser("train-verifier", help="train the ASUMOT verifier on labelled event files")
-    q.add_argument("inputs", nargs="+", help="labelled event files (labels/target or /tracks/gt_drones)")
-    q.add_argument("--out", required=True, help="weights file to write (.pt)")
-    q.add_argument("--epochs", type=int, default=8)
-    q.add_argument("--max-per-class", type=int, default=3000, help="patches per class per file at most")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--lr", type=float, default=5e-4)
-    q.add_argument("--threads", type=int, default=1)
-    q.set_defaults(handler=cmd_train)
+from tracker.detector.api import detect_file
 
 
 def detector_config(args):
@@ -43,42 +14,6 @@ def detector_config(args):
 
     return DetectorConfig(use_mcc=not args.no_mcc, use_mce=not args.no_mce, use_mt=not args.no_mt,
                           tiny=bool(args.tiny))
-
-
-def run_detect(input_path, out_path, config, *, weights=None, chunk=DEFAULT_CHUNK, compression="lzf",
-               show_progress=False) -> dict:
-    """Streams ``input_path`` through the detector into ``out_path`` (atomic); returns a summary."""
-    from dataset.eventfile import EventFileWriter
-    from dataset.progress import progress
-    from dataset.readers import open_recording
-    from tracker.detector.pipeline import Detector
-
-    rec = open_recording(input_path)
-    info = rec.info
-    det = Detector(width=info.width, height=info.height, config=config, verifier=weights)
-    t0 = time.perf_counter()
-    attrs = {"source": "esuav detect", "detector": "ASUMOT", "detector_config": repr(config)}
-    with EventFileWriter(out_path, width=info.width, height=info.height, compression=compression,
-                         labels=("label", "target", "score"), attrs=attrs) as w:
-        for ch in progress(rec.chunks(chunk), rec, enabled=show_progress, desc="detect"):
-            lab, tgt, sc = det.process(ch)
-            w.append(ch, label=lab, target=tgt, score=sc)
-        tracks = det.finish()
-        w.add_table("uav_tracks", tracks)
-        w.add_table("boxes", boxes_table(tracks, config.frame_us))
-    secs = time.perf_counter() - t0
-    return {"path": os.fspath(out_path), "events": det.stats.events, "seconds": secs,
-            "uav_tracks": len(np.unique(tracks["target"])), "rows": int(tracks["t_us"].size), "stats": det.stats}
-
-
-def boxes_table(tracks: dict, frame_us: float) -> dict:
-    """Per-frame boxes (frame 0-based on the frame grid of the tracks, id, corners px, score)."""
-    t = tracks["t_us"]
-    if t.size == 0:
-        return {k: np.zeros(0, np.float32) for k in ("frame", "id", "x0", "y0", "x1", "y1", "score")}
-    frame = np.rint((t - t.min()) / frame_us).astype(np.int64)
-    return {"frame": frame, "t_us": t, "id": tracks["target"], "x0": tracks["x0"], "y0": tracks["y0"],
-            "x1": tracks["x1"], "y1": tracks["y1"], "score": tracks["score"]}
 
 
 def cmd_detect(args) -> int:
@@ -90,7 +25,7 @@ def cmd_detect(args) -> int:
         raise EsuavError("--out would overwrite the input", path=args.out)
     torch.set_num_threads(max(1, args.threads))
     cfg = detector_config(args)
-    res = run_detect(args.input, args.out, cfg, weights=args.weights, chunk=args.chunk,
+    res = detect_file(args.input, args.out, cfg, weights=args.weights, chunk_size=args.chunk,
                      compression=None if args.compression == "none" else args.compression,
                      show_progress=args.progress)
     st = res["stats"]

@@ -1,0 +1,3 @@
+"""Constants of the event I/O that light modules (the command line's parser modules) need without NumPy."""
+
+DEFAULT_CHUNK = 1 << 20  # events per chunk (about 13 MiB of arrays)

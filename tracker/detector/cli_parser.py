@@ -1,0 +1,32 @@
+"""Arguments of ``esuav detect`` and ``esuav train-verifier`` (handlers: tracker/detector/cli.py). A parser
+module: imports nothing heavy (see dataset/cli.py)."""
+
+from __future__ import annotations
+
+from dataset.defaults import DEFAULT_CHUNK
+
+
+def register(sub) -> None:
+    p = sub.add_parser("detect", help="the ASUMOT detector: events -> per-event UAV labels and UAV tracks")
+    p.add_argument("input", help="recording (any supported format)")
+    p.add_argument("--out", required=True, help="prediction event file to write (.h5)")
+    p.add_argument("--no-mcc", action="store_true", help="ablation: every valid blob is its own UAV")
+    p.add_argument("--no-mce", action="store_true", help="ablation: linear-regression (plane fit) trigger")
+    p.add_argument("--no-mt", action="store_true", help="ablation: AEMOT covariance/size promotion, no verifier")
+    p.add_argument("--tiny", action="store_true", help="ASUMOT-Tiny: intermittent motion estimation")
+    p.add_argument("--weights", default=None, help="verifier weights (.pt; default: the packaged ones)")
+    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
+    p.add_argument("--threads", type=int, default=1, help="torch threads for the verifier (default 1)")
+    p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    p.set_defaults(handler="tracker.detector.cli:cmd_detect")
+
+    q = sub.add_parser("train-verifier", help="train the ASUMOT verifier on labelled event files")
+    q.add_argument("inputs", nargs="+", help="labelled event files (labels/target or /tracks/gt_drones)")
+    q.add_argument("--out", required=True, help="weights file to write (.pt)")
+    q.add_argument("--epochs", type=int, default=8)
+    q.add_argument("--max-per-class", type=int, default=3000, help="patches per class per file at most")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--lr", type=float, default=5e-4)
+    q.add_argument("--threads", type=int, default=1)
+    q.set_defaults(handler="tracker.detector.cli:cmd_train")
