@@ -33,15 +33,25 @@ PARSER_MODULES = (
 Handler = Callable[[argparse.Namespace], int]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``esuav`` parser with every command of :data:`PARSER_MODULES` (imports no handler)."""
+def _build() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     parser = argparse.ArgumentParser(
         prog="esuav", description="Event-camera anti-UAV toolkit (ES-UAV annotation, ASUMOT detection, evaluation)."
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in PARSER_MODULES:
         importlib.import_module(name).register(sub)
-    return parser
+    return parser, dict(sub.choices)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``esuav`` parser with every command of :data:`PARSER_MODULES` (imports no handler)."""
+    return _build()[0]
+
+
+def command_parsers() -> dict[str, argparse.ArgumentParser]:
+    """Each command's own parser by name, in the order of ``esuav --help``; ``get_default("handler")`` of one
+    is its handler's name."""
+    return _build()[1]
 
 
 def resolve_handler(ref: str | Handler) -> Handler:
