@@ -1,6 +1,6 @@
 """Exports of an annotation: the labelled event file, an EV-UAV-style ``.npz``, and MOT boxes per frame.
 
-* Event file (design §2.2): the recording's events with ``labels/label`` and ``labels/target`` row-aligned,
+* Event file (:mod:`dataset.eventfile`): the recording's events with ``labels/label`` and ``labels/target`` row-aligned,
   plus ``/tracks/blobs`` (trajectory samples, one row per tracker per ms) and ``/tracks/boxes`` (the MOT boxes).
 * ``.npz`` like EV-UAV's per-sequence files: columns ``x, y, t`` (us), ``p`` (+1 / -1), ``label`` (0 / 1),
   ``id`` (UAV identity, 0 = background), one row per event (holds the whole recording in memory).
@@ -90,7 +90,7 @@ def _samples_table(ann) -> dict[str, np.ndarray]:
 
 
 def export_event_file(ann, path: str | os.PathLike) -> Path:
-    """The labelled event file (design §2.2) with blob trajectories and boxes as track tables."""
+    """The labelled event file (:mod:`dataset.eventfile`) with blob trajectories and boxes as track tables."""
     src = ann.source
     with EventFileWriter(path, width=src.width, height=src.height, labels=("label", "target"),
                          attrs={"source": str(src.recording), "annotation": str(ann.project_path or "")}) as w:

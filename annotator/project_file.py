@@ -1,4 +1,4 @@
-"""The project file: read and written through ``tracker.project`` (design §2.3), so ``esuav label`` replays it.
+"""The project file: read and written through ``tracker.project``, so ``esuav label`` replays it.
 
 The annotator's own state lives in the project's free ``extra`` object::
 

@@ -1,6 +1,6 @@
 """The annotation itself: tracker seeds grouped into UAVs, as immutable values, and the edits on them.
 
-An annotation is not its labels: it is the set of seeds and cuts (design §2.3); the labels are what a
+An annotation is not its labels: it is the set of seeds and cuts (the project file); the labels are what a
 deterministic replay of the trackers gives. Every edit here is a pure function ``spec -> (spec, t_affected)``
 where ``t_affected`` (us) is the earliest time whose tracker state the edit changes: propagation results
 before it stay valid, everything from it on is recomputed (from the nearest checkpoint before it).

@@ -1,4 +1,4 @@
-"""The event file (design §2.2): events, row-aligned labels, a millisecond time index and track tables in HDF5.
+"""The event file: events, row-aligned labels, a millisecond time index and track tables in HDF5.
 
 Layout::
 

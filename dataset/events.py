@@ -1,4 +1,4 @@
-"""Events in memory: a struct of contiguous arrays, never a Python object per event (design §2.1)."""
+"""Events in memory: a struct of contiguous arrays, never a Python object per event."""
 
 from __future__ import annotations
 

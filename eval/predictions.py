@@ -2,7 +2,7 @@
 
 Accepted inputs (``load_prediction`` sniffs them):
 
-* **event file** (``.h5``, design §2.2): ``labels/score`` (positive when ``>= threshold``, 0.9) or, without
+* **event file** (``.h5``, :mod:`dataset.eventfile`): ``labels/score`` (positive when ``>= threshold``, 0.9) or, without
   scores, ``labels/label``; optional ``labels/target`` (track ids) and ``/tracks/uav_tracks``. Its events must
   be the ground truth's, row for row: same count, and ``x, y, t`` equal chunk by chunk (``check="full"``,
   default; stored HDF5 chunks that are identical bytes in both files are accepted without decompressing

@@ -19,7 +19,7 @@ MAY_IMPORT = {
     "eval": {"readers"},
     "dataset-build": {"readers"},
     "detector": {"core", "readers"},
-    "annotator": {"labels", "core", "readers", "synth"},
+    "annotator": {"labels", "core", "readers"},
     "bench": {"eval", "detector", "dataset-build", "readers"},
     "cli": {"bench", "annotator", "detector", "dataset-build", "eval", "labels", "core", "synth", "readers"},
 }

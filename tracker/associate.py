@@ -1,4 +1,4 @@
-"""Event-to-blob association (AEMOT, reference §2.1-2.2) over a uniform spatial grid.
+"""Event-to-blob association (AEMOT, ``angus-apps/AEMOT`` ``DataAssociation.cpp``) over a uniform spatial grid.
 
 Grid: square cells of ``coarse_gate_px`` px; every active blob sits in the cell of its *last updated* centre
 (doubly linked lists ``head``/``nxt``/``prv``). An event looks only at the 3x3 cells around its pixel and keeps

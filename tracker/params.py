@@ -1,7 +1,7 @@
 """Parameters of the per-event blob tracker (AEB EKF + AEMOT association and lifecycle).
 
 Defaults follow AEMOT's ``configs/bees.yaml`` (a 1280x720 sensor, like the EVK5 of ES-UAV), see
-``docs/shared/reference/aeb_aemot.md`` §2.5-2.6, with the deliberate changes listed in ``docs/tracker.md``:
+the public code ``angus-apps/AEMOT``, with the deliberate changes listed in ``docs/tracker.md``:
 true squared Mahalanobis distance for the gate, a unit projector in the anisotropic velocity noise, a smaller
 coarse gate (the spatial-grid cell size) and an absolute inactivity limit for seeded blobs.
 

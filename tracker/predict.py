@@ -1,4 +1,4 @@
-"""EKF prediction of one blob to an event's own timestamp (AEB tracker, reference §1.3 and §2.5).
+"""EKF prediction of one blob to an event's own timestamp (AEB tracker ``kalman.cpp``, AEMOT ``Kalman.cpp``).
 
 Motion model, with ``dt = (t - t_pred) * 1e-6`` s the event's own time step::
 

@@ -1,4 +1,4 @@
-"""The annotation project file (design §2.3): tracker seeds and edits; labels are its deterministic replay.
+"""The annotation project file: tracker seeds and edits; labels are its deterministic replay.
 
 Schema (JSON object; only ``recording`` and ``trackers`` are required, every other field is optional)::
 

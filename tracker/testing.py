@@ -103,7 +103,7 @@ def seeds_from_parts(gt_parts: dict, *, width: int, height: int, min_events: int
 
     The first millisecond at which a drone has a part of ``parts`` (body and rotors by default; arms overlap
     them) with ``>= min_events`` events inside the sensor (``margin`` px) gives one tracker per such part, seeded at
-    its centre with scales ``radius_px / 2``. Returns project tracker dicts (design §2.3 schema).
+    its centre with scales ``radius_px / 2``. Returns project tracker dicts (the schema of :mod:`tracker.project`).
     """
     t = np.asarray(gt_parts["t_us"]); tg = np.asarray(gt_parts["target"]); pt = np.asarray(gt_parts["part"])
     cx = np.asarray(gt_parts["cx"], np.float64); cy = np.asarray(gt_parts["cy"], np.float64)

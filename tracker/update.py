@@ -1,4 +1,4 @@
-"""EKF measurement update of one blob with one event (AEB tracker, reference §1.2-1.3, AEMOT §2.5).
+"""EKF measurement update of one blob with one event (AEB tracker ``kalman.cpp``, AEMOT ``Kalman.cpp``).
 
 With the state already predicted to the event time (:func:`tracker.predict.predict_blob`), an event
 ``e = (u, v)`` of signed polarity ``s`` gives::

@@ -1,7 +1,7 @@
 """Every threshold and weight of the ASUMOT detector in one typed, frozen dataclass.
 
 Each field's comment gives its unit and where the default comes from: ``[paper]`` the seed paper (ASUMOT),
-``[AEMOT]`` the AEMOT public code (reference/aeb_aemot.md §2), ``[Vo&Ma]`` the GM-PHD paper, ``[ours]`` a value
+``[AEMOT]`` the AEMOT public code (``angus-apps/AEMOT``), ``[Vo&Ma]`` the GM-PHD paper, ``[ours]`` a value
 chosen here (the paper leaves it open) and tuned on synthetic scenes with seeds 0-9 and 10-13 only
 (docs/detector.md, Results; seeds 101-108 and 201 are kept for evaluation).
 """

@@ -1,5 +1,5 @@
 """Weighted Gaussian-mixture PHD filter with labels (Vo & Ma 2006; labels after Clark, Panta & Vo 2006), the
-UAV-level backend of ASUMOT (reference/aeb_aemot.md §4).
+UAV-level backend of ASUMOT (docs/detector.md).
 
 Intensity D(x) = sum_j w_j N(x; m_j, P_j) over the state x = (px, py, vx, vy) (px, px/s). Constant velocity
 with white acceleration of density sigma_a^2 over a step of dt s::

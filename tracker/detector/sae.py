@@ -1,7 +1,7 @@
 """Surface of Active Events (SAE) fed by unassociated events, with the throttling grid of the MCE.
 
 The SAE holds, per pixel xi, the timestamp T(xi) of the latest event there that no blob took (Benosman et al.
-2013; AEMOT feeds it only unassociated events, reference/aeb_aemot.md §2.1 step 3). Beside it a coarse grid of
+2013; AEMOT feeds it only unassociated events, ``angus-apps/AEMOT`` ``main.cpp``). Beside it a coarse grid of
 ``cell x cell`` px counts the unassociated events of the current control step and remembers the latest one per
 cell: the MCE runs at most once per cell and step, on that latest event ("run on unassociated events only,
 throttled").
