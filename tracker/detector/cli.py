@@ -26,8 +26,8 @@ def cmd_detect(args) -> int:
     torch.set_num_threads(max(1, args.threads))
     cfg = detector_config(args)
     res = detect_file(args.input, args.out, cfg, weights=args.weights, chunk_size=args.chunk,
-                     compression=None if args.compression == "none" else args.compression,
-                     show_progress=args.progress)
+                      compression=None if args.compression == "none" else args.compression,
+                      show_progress=args.progress)
     st = res["stats"]
     print(f"{res['path']}: {res['events']} events in {res['seconds']:.2f} s "
           f"({res['events'] / max(res['seconds'], 1e-9) / 1e6:.2f} Mev/s), {res['uav_tracks']} UAV tracks, "
