@@ -4,7 +4,8 @@ Each figure is the median over ``--repeat`` fresh processes (trees alternate, so
 
 - ``--help`` wall, ``info`` wall: whole-process wall time of ``python -m dataset.cli --help`` and of
   ``python -m dataset.cli info SMALL.h5`` (an event file of 1000 events written to a temporary folder), with
-  the tree on ``PYTHONPATH``; peak RSS of that process from ``os.wait4``.
+  the tree on ``PYTHONPATH``; peak RSS of that process from ``os.wait4`` (it cannot read below this script's
+  own ~19 MiB: a forked child's maximum counts the pages it was forked with).
 - ``to handler``: wall time from just before the process is spawned to the moment ``esuav info``'s handler
   function is in hand (parser built, arguments parsed, the handler's module imported), i.e. what the user waits
   before the handler starts work.
