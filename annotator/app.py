@@ -8,17 +8,19 @@ at the top; a click ray is intersected with that plane to get the pixel.
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 import traceback
 from pathlib import Path
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import viser
 
 from dataset.errors import EsuavError
 
-from annotator import exports
+from annotator import access, exports
 from annotator.model import Annotation
 from annotator.project_file import safe_child
 from annotator.render import Viewport, encode_png, uav_colour
@@ -50,23 +52,70 @@ HOTKEYS: dict[str, tuple[str, str | None]] = {
 }
 
 
+# the camera every tab starts with (_place_camera): vertical field of view (rad), the canvas aspect it frames
+# the image for, and the margin around the image
+CAMERA_FOV = 0.9
+CAMERA_ASPECT = 16 / 9
+CAMERA_MARGIN = 1.08
+
+
+class CameraPose(NamedTuple):
+    """A camera as viser reports it: ``wxyz`` rotates camera to world (OpenCV axes: x right, y down, z
+    forward), ``position`` in world units (sensor px), vertical ``fov`` (rad), canvas size (CSS px)."""
+
+    wxyz: tuple[float, float, float, float]
+    position: tuple[float, float, float]
+    fov: float
+    image_width: int
+    image_height: int
+
+
+class Frame(NamedTuple):
+    """The latest view handed to viser: ``version`` counts frames sent since start (1 = the first)."""
+
+    version: int
+    t_us: int
+    window_us: int
+    zoom: int
+    x0: int
+    y0: int
+
+
+def start_pose(width: int, height: int, *, canvas: tuple[int, int] = (1280, 720)) -> CameraPose:
+    """The camera each tab gets on connect: looking at the image plane along +z, row 0 at the top."""
+    d = max(height / 2 / np.tan(CAMERA_FOV / 2), width / 2 / np.tan(CAMERA_FOV / 2) / CAMERA_ASPECT) * CAMERA_MARGIN
+    # camera axes in world coordinates: x right = +x, y down = +y, z forward = +z: the identity rotation
+    return CameraPose((1.0, 0.0, 0.0, 0.0), (width / 2, height / 2, -d), CAMERA_FOV, int(canvas[0]), int(canvas[1]))
+
+
 class AnnotatorApp:
     """Serves one annotation in the browser.
 
     Args:
         ann: the annotation model.
         host: interface to bind (default loopback only).
-        port: TCP port (0: any free one; see :attr:`port`).
+        port: TCP port (0: any free one; see :attr:`port`). A port in use is refused
+            (:class:`annotator.access.PortTaken`), never replaced by another.
+        require_token: ask every request for this launch's token (:attr:`token`, in :attr:`url`); False for a
+            trusted machine. Host and Origin are checked either way (``annotator/access.py``).
+        allow_hosts: more host names the browser may use to reach the server (a reverse proxy's, say).
     """
 
-    def __init__(self, ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(self, ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080, require_token: bool = True,
+                 allow_hosts: Sequence[str] = ()) -> None:
         self.ann = ann
         src = ann.source
         self.W, self.H = src.width, src.height
         self.t0 = src.t_start_us
         self.duration_ms = max(1, (src.t_end_us - src.t_start_us) // 1000)
-        self.server = viser.ViserServer(host=host, port=port, label="ES-UAV annotator", verbose=False)
+        self.token = access.new_token() if require_token else None
+        self.access = access.AccessPolicy(access.host_names(host, allow_hosts), self.token)
+        self.server = access.start_server(host=host, port=port, label="ES-UAV annotator", policy=self.access)
         self.port = self.server.get_port()
+        self.url = access.app_url(host, self.port, self.token)
+        self._frames = itertools.count(1)
+        self.frame = Frame(0, 0, 0, 1, 0, 0)
+        self.cameras: dict[int, CameraPose] = {}  # client id -> the camera that tab last reported
         self.scale = int(min(8, max(1, 1280 // self.W)))  # sharp pixels for small sensors
         self.viewport = Viewport(scale=self.scale)
         self.selected: int | None = None
@@ -101,17 +150,40 @@ class AnnotatorApp:
 
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
+            client.camera.on_update(self._on_camera)
             self._place_camera(client)
 
+        @self.server.on_client_disconnect
+        def _(client: viser.ClientHandle) -> None:
+            self.cameras.pop(client.client_id, None)
+
     def _place_camera(self, client: viser.ClientHandle) -> None:
-        fov = 0.9
-        aspect = 16 / 9
-        d = max(self.H / 2 / np.tan(fov / 2), self.W / 2 / np.tan(fov / 2) / aspect) * 1.08
+        pose = start_pose(self.W, self.H)
         with client.atomic():
-            client.camera.fov = fov
+            client.camera.fov = pose.fov
             client.camera.up_direction = (0.0, -1.0, 0.0)
-            client.camera.position = (self.W / 2, self.H / 2, -d)
+            client.camera.position = pose.position
             client.camera.look_at = (self.W / 2, self.H / 2, 0.0)
+
+    def _on_camera(self, camera) -> None:
+        """Keeps the camera a tab reports (only the browser's own messages call this, not our settings)."""
+        self.cameras[camera.client.client_id] = CameraPose(
+            tuple(float(v) for v in camera.wxyz), tuple(float(v) for v in camera.position), float(camera.fov),
+            int(camera.image_width), int(camera.image_height))
+
+    def screen_of_pixel(self, x: float, y: float, camera: CameraPose | None = None) -> tuple[float, float]:
+        """Where sensor pixel ``(x, y)`` (its centre is ``x + 0.5``) shows on a tab's canvas, CSS px from the
+        canvas' top-left: the inverse of a click (:meth:`pixel_of_ray`). ``camera``: a tab's pose from
+        :attr:`cameras` (default: the pose every tab starts with, :func:`start_pose`)."""
+        pose = camera if camera is not None else start_pose(self.W, self.H)
+        vp = self.viewport
+        p = np.array([(x - vp.x0) * vp.zoom, (y - vp.y0) * vp.zoom, 0.0])  # on the image plane
+        rot = viser.transforms.SO3(np.asarray(pose.wxyz, float)).as_matrix()
+        pc = rot.T @ (p - np.asarray(pose.position, float))
+        if pc[2] <= 0:
+            raise ValueError(f"pixel ({x}, {y}) is behind the camera")
+        f = pose.image_height / 2 / np.tan(pose.fov / 2)
+        return float(pose.image_width / 2 + f * pc[0] / pc[2]), float(pose.image_height / 2 + f * pc[1] / pc[2])
 
     def _build_gui(self) -> None:
         g = self.server.gui
@@ -274,10 +346,10 @@ class AnnotatorApp:
     def render_now(self) -> np.ndarray:
         """Renders the current view and sends it (the latest request wins; older frames are dropped)."""
         t = time.perf_counter()
-        t_us, w_us = self.t_us(), self.window_us()
-        img = self.ann.render(t_us, w_us, viewport=self.viewport, overlay=bool(self.overlay.value),
-                              selected=self.selected)
+        t_us, w_us, vp = self.t_us(), self.window_us(), self.viewport
+        img = self.ann.render(t_us, w_us, viewport=vp, overlay=bool(self.overlay.value), selected=self.selected)
         self.send_image(img)
+        self.frame = Frame(next(self._frames), t_us, w_us, vp.zoom, vp.x0, vp.y0)
         if self.xyt.value:
             self._update_cloud(t_us, w_us)
         elif self.cloud is not None:
@@ -559,10 +631,12 @@ class AnnotatorApp:
     # -- lifetime --------------------------------------------------------------------------------
     def stop(self) -> None:
         self._stop.set()
+        self._render_thread.join(timeout=5.0)  # no frame is sent to a stopped server
         self.ann.save()
         self.server.stop()
 
 
-def serve(ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080) -> AnnotatorApp:
+def serve(ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080, require_token: bool = True,
+          allow_hosts: Sequence[str] = ()) -> AnnotatorApp:
     """Starts the app (returns at once; the server runs in background threads)."""
-    return AnnotatorApp(ann, host=host, port=port)
+    return AnnotatorApp(ann, host=host, port=port, require_token=require_token, allow_hosts=allow_hosts)

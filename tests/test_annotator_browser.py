@@ -67,7 +67,7 @@ def test_demo_click_propagate_export(tmp_path):
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
             page = browser.new_page(viewport={"width": 1280, "height": 720})
-            page.goto(f"http://127.0.0.1:{app.port}")
+            page.goto(app.url)
             assert wait_until(lambda: len(app.server.get_clients()) > 0), "the page never connected"
             time.sleep(2.5)  # first render
             for btn in page.locator(".mantine-Notification-closeButton").all():  # "software WebGL" notice

@@ -81,7 +81,7 @@ def test_two_tabs_click_seed_propagate(tmp_path):
     ev, gt = make_scene(path, drones=(1,))
     ann = Annotation.open(path, block_us=100_000)
     app = AnnotatorApp(ann, port=0)
-    url = f"ws://127.0.0.1:{app.port}"
+    url = f"ws://127.0.0.1:{app.port}/?token={app.token}"
     t_ms = 300
     cx, cy = (float(v) for v in drone_centre(ann.source.t_start_us + t_ms * 1000 + 16_500, 1))
 
