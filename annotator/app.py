@@ -71,7 +71,8 @@ class CameraPose(NamedTuple):
 
 
 class Frame(NamedTuple):
-    """The latest view handed to viser: ``version`` counts frames sent since start (1 = the first)."""
+    """The latest view handed to viser: ``version`` counts frames sent since start (1 = the first); ``png``
+    the bytes sent (empty where viser encodes)."""
 
     version: int
     t_us: int
@@ -79,6 +80,7 @@ class Frame(NamedTuple):
     zoom: int
     x0: int
     y0: int
+    png: bytes
 
 
 def start_pose(width: int, height: int, *, canvas: tuple[int, int] = (1280, 720)) -> CameraPose:
@@ -114,7 +116,7 @@ class AnnotatorApp:
         self.port = self.server.get_port()
         self.url = access.app_url(host, self.port, self.token)
         self._frames = itertools.count(1)
-        self.frame = Frame(0, 0, 0, 1, 0, 0)
+        self.frame = Frame(0, 0, 0, 1, 0, 0, b"")
         self.cameras: dict[int, CameraPose] = {}  # client id -> the camera that tab last reported
         self.scale = int(min(8, max(1, 1280 // self.W)))  # sharp pixels for small sensors
         self.viewport = Viewport(scale=self.scale)
@@ -348,8 +350,8 @@ class AnnotatorApp:
         t = time.perf_counter()
         t_us, w_us, vp = self.t_us(), self.window_us(), self.viewport
         img = self.ann.render(t_us, w_us, viewport=vp, overlay=bool(self.overlay.value), selected=self.selected)
-        self.send_image(img)
-        self.frame = Frame(next(self._frames), t_us, w_us, vp.zoom, vp.x0, vp.y0)
+        png = self.send_image(img)
+        self.frame = Frame(next(self._frames), t_us, w_us, vp.zoom, vp.x0, vp.y0, png)
         if self.xyt.value:
             self._update_cloud(t_us, w_us)
         elif self.cloud is not None:
@@ -357,12 +359,16 @@ class AnnotatorApp:
         self.render_ms = (time.perf_counter() - t) * 1e3
         return img
 
-    def send_image(self, img: np.ndarray) -> None:
-        """Sends the view as PNG encoded here at the fastest zlib level (viser's own encoder uses level 3)."""
+    def send_image(self, img: np.ndarray) -> bytes:
+        """Sends the view as PNG encoded here at the fastest zlib level (viser's own encoder uses level 3);
+        returns the PNG sent (empty where viser encodes)."""
+        png = encode_png(img, level=1)
         try:
-            self.image._data = encode_png(img, level=1)
+            self.image._data = png
         except AttributeError:  # another viser version: let it encode
             self.image.image = img
+            return b""
+        return png
 
     def _update_cloud(self, t_us: int, w_us: int) -> None:
         ev, tgt, _ = self.ann.window(t_us, w_us)

@@ -8,10 +8,9 @@ from pathlib import Path
 
 import pytest
 
+import tracker.detector.cli  # noqa: F401  (the detector's command must be importable)
 from eval import evaluate
 from eval.bench.runner import run_bench
-
-pytest.importorskip("tracker.detector.cli")
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +30,7 @@ def _rows(out: Path, name: str) -> list[dict]:
 def test_blob_and_ablation_rows(dataset, tmp_path):
     out = tmp_path / "out"
     res = run_bench(dataset, out, detectors=["blob", "asumot-no-mt"])
-    if any(r["status"] != "ok" for r in res.results):
-        pytest.skip("ASUMOT detector not ready: " + "; ".join(str(r.get("error")) for r in res.results))
+    assert all(r["status"] == "ok" for r in res.results), [r.get("error") for r in res.results]
     det = {r["method"]: r for r in _rows(out, "detection")}
     assert list(det) == ["Blob-level tracker"]  # ablation variants go to the ablation table only
     ref = evaluate([(dataset / "s0" / "labels.h5", out / "runs" / "blob" / "s0.pred.h5")], field="label").metrics
@@ -51,8 +49,7 @@ def test_blob_and_ablation_rows(dataset, tmp_path):
 
 def test_full_asumot_reports_the_verifier_gflops(dataset, tmp_path):
     weights = Path(__file__).resolve().parents[1] / "tracker" / "detector" / "weights" / "verifier.pt"
-    if not weights.exists():
-        pytest.skip("verifier weights not shipped yet")
+    assert weights.exists(), f"{weights} is not in the repository"
     from eval.bench.job import load_result
     from tracker.detector.verifier import flops_per_patch
 

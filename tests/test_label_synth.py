@@ -6,12 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-synth = pytest.importorskip("dataset.synth")
-
-from dataset.eventfile import write_event_file  # noqa: E402
-from tracker.label import replay_labels  # noqa: E402
-from tracker.project import project_from_json  # noqa: E402
-from tracker.testing import event_iou, seeds_from_parts  # noqa: E402
+from dataset import synth
+from dataset.eventfile import write_event_file
+from tracker.label import replay_labels
+from tracker.project import project_from_json
+from tracker.testing import event_iou, seeds_from_parts
 
 
 @pytest.mark.parametrize("seed", [3, 4])

@@ -181,7 +181,6 @@ def test_event_rate_scale_adds_clutter_and_noise():
 
 
 def test_raw_output_decodes_to_exactly_the_event_file(tmp_path):
-    pytest.importorskip("dataset.raw.evt3_encode", reason="the EVT 3.0 encoder is not available")
     from dataset.readers import open_recording
 
     h5, raw = tmp_path / "s.h5", tmp_path / "s.raw"
