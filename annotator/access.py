@@ -33,10 +33,12 @@ so the app never runs unguarded (``tests/test_annotator_access.py`` covers this)
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hmac
 import http
 import http.cookies
+import io
 import ipaddress
 import secrets
 import socket
@@ -315,9 +317,15 @@ def start_server(*, host: str, port: int, label: str, policy: AccessPolicy):
     with _install_lock:
         ws_server.serve = serve
         try:
-            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+            # viser prints its address without the token (a URL that would only get a 403): the caller prints
+            # the URL to open (:func:`app_url`)
+            with contextlib.redirect_stdout(io.StringIO()):
+                server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
         finally:
             ws_server.serve = real
+    # viser's share button opens a public tunnel through share.viser.studio: no network at run time (the
+    # app also hides the button; this refuses a request sent anyway)
+    server.request_share_url = _no_share_url
     if not guarded_ports:
         server.stop()
         raise RuntimeError(f"viser {viser.__version__} no longer serves through websockets.asyncio.server.serve: "
@@ -326,6 +334,10 @@ def start_server(*, host: str, port: int, label: str, policy: AccessPolicy):
         server.stop()
         raise PortTaken(_taken(host, port))
     return server
+
+
+def _no_share_url(verbose: bool = True) -> None:
+    return None
 
 
 def app_url(host: str, port: int, token: str | None) -> str:

@@ -189,7 +189,7 @@ class AnnotatorApp:
 
     def _build_gui(self) -> None:
         g = self.server.gui
-        g.configure_theme(control_width="large", dark_mode=True)
+        g.configure_theme(control_width="large", dark_mode=True, show_share_button=False)
         src = self.ann.source
         self.status = g.add_markdown(self._status_text())
         tabs = g.add_tab_group()

@@ -184,6 +184,21 @@ def test_live_server_refuses_foreign_pages(app):
     status, _, _ = handshake(port, f"/anything.js?token={tok}", {"Host": own}, websocket=False)
     assert status == 404
     assert not app.server.get_clients()
+    assert app.server.request_share_url() is None  # viser's public share tunnel is refused, no network
+
+
+def test_viser_banner_without_token_is_not_printed(tmp_path, capfd):
+    path = tmp_path / "scene.h5"
+    make_scene(path, drones=(1,), duration_us=300_000)
+    ann = Annotation.open(path)
+    capfd.readouterr()
+    app = AnnotatorApp(ann, port=0)
+    try:
+        out = capfd.readouterr().out
+        assert f"127.0.0.1:{app.port}" not in out, out  # its URL lacks the token: it would only get a 403
+    finally:
+        app.stop()
+        ann.close()
 
 
 def test_live_server_serves_its_own_page_and_websocket(app):
@@ -264,3 +279,39 @@ def test_viser_still_serves_through_the_hooked_call():
     src = inspect.getsource(viser.infra._infra.WebsockServer._background_worker)
     assert "websockets.asyncio.server.serve(" in src and "process_request=" in src
     assert access.start_server.__doc__ and "RuntimeError" in access.start_server.__doc__
+
+
+@pytest.mark.parametrize("no_token", [False, True])
+def test_esuav_annotate_prints_the_url_with_its_token(tmp_path, no_token):
+    import re
+    import signal
+    import urllib.error
+    import urllib.request
+
+    path = tmp_path / "scene.h5"
+    make_scene(path, drones=(1,), duration_us=300_000)
+    cmd = [sys.executable, "-u", "-m", "dataset.cli", "annotate", str(path), "--port", "0"]
+    proc = subprocess.Popen(cmd + (["--no-token"] if no_token else []), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    try:
+        line = proc.stdout.readline()  # blocks until the server is up (or the command ended)
+        m = re.search(r"-> (http://127\.0\.0\.1:(\d+)/(\?token=([\w-]+))?)\s", line)
+        assert m, (line, proc.stderr.read() if proc.poll() is not None else "")
+        url, port, tok = m.group(1), int(m.group(2)), m.group(4)
+        assert (tok is None) == no_token
+        with urllib.request.urlopen(url, timeout=20) as r:
+            assert r.status == 200 and b"<html" in r.read(4096).lower()
+        status, _, _ = handshake(port, "/", {"Host": f"127.0.0.1:{port}", "Origin": "http://evil.example"},
+                                 websocket=True)
+        assert status == 403
+        if not no_token:
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=20)
+            assert e.value.code == 403
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+        proc.stdout.close()
+        proc.stderr.close()
+    assert proc.returncode == 0

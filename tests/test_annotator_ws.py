@@ -116,11 +116,11 @@ def test_two_tabs_click_seed_propagate(tmp_path):
             await a.click_from(pose.position, cx, cy)
             await until(lambda: len(ann.spec.trackers) == 1, "the click to seed a tracker")
             await b.press("Propagate forward")  # the other tab propagates
-            await until(lambda: ann.jobs.current is not None and ann.jobs.current.state == "done" and ann.forward.k_valid == ann.forward.n_blocks,
+            await until(lambda: ann.jobs.current is not None and ann.jobs.current.state == "done"
+                        and ann.forward.k_valid == ann.forward.n_blocks,
                         "the forward propagation to finish", 120)
-            want = app.trackers_md.content
-            await until(lambda: a.tracker_table() == want and b.tracker_table() == want,
-                        "both tabs to show the final tracker list")
+            await until(lambda: a.tracker_table() == app.trackers_md.content == b.tracker_table(),
+                        "both tabs to show the app's tracker list")
             for t in (a, b):
                 t.reader.cancel()
             return a, b
