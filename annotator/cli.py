@@ -1,5 +1,6 @@
-"""Handlers of ``esuav annotate [FILE | PROJECT.json] [--project PATH] [--host 127.0.0.1] [--port 8080]`` and
-``esuav review PROJECT.json [--json] [--all]`` (arguments: annotator/cli_parser.py)."""
+"""Handlers of ``esuav annotate [FILE | PROJECT.json] [--project PATH] [--host 127.0.0.1] [--port 8080]
+[--no-token] [--allow-host NAME]`` and ``esuav review PROJECT.json [--json] [--all]`` (arguments:
+annotator/cli_parser.py)."""
 
 from __future__ import annotations
 
@@ -35,17 +36,23 @@ def run(args: argparse.Namespace) -> int:
     project = Path(args.project) if args.project else None
     if project is not None and not project.resolve().parent.is_dir():
         raise EsuavError("the project's folder does not exist", path=project)
+    from annotator.access import check_port
+
+    check_port(args.host, args.port)  # before the (maybe long) conversion of the recording
     with slow_step(f"opening {path.name}"):
         ann = Annotation.open(path, project=project, show_progress=True)
     try:
         ann.save()
         with slow_step("starting the web app (first run: compiling the render kernels)"):
-            app = serve(ann, host=args.host, port=args.port)
+            app = serve(ann, host=args.host, port=args.port, require_token=not args.no_token,
+                        allow_hosts=args.allow_host)
     except OSError as e:
         ann.close()
         raise EsuavError(f"cannot listen on {args.host}:{args.port} ({e.strerror or e})") from None
-    print(f"esuav annotate: {ann.source.recording} -> http://{args.host}:{app.port}  (project {ann.project_path})",
-          flush=True)
+    except BaseException:
+        ann.close()
+        raise
+    print(f"esuav annotate: {ann.source.recording} -> {app.url}  (project {ann.project_path})", flush=True)
     try:
         while True:
             time.sleep(1.0)

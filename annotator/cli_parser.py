@@ -11,7 +11,13 @@ def register(sub) -> None:
     p.add_argument("file", nargs="?", help="recording or PROJECT.json (default: the built-in demo scene)")
     p.add_argument("--project", help="project file to autosave to (default: <recording>.esuav.json beside it)")
     p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
+    p.add_argument("--port", type=int, default=8080,
+                   help="TCP port (default 8080; 0: any free one). A port in use is an error, never replaced")
+    p.add_argument("--no-token", action="store_true",
+                   help="do not ask for the launch token (only on a machine where every local user and web page "
+                        "is trusted); Host and Origin are still checked")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="another host name the browser may use to reach the server (repeatable)")
     p.set_defaults(handler="annotator.cli:run")
     r = sub.add_parser("review", help="the review queue of a project: where its labels probably went wrong",
                        description="Replays a project headless (as far as the annotator had propagated) and lists "

@@ -44,11 +44,9 @@ def wait_until(cond, timeout=60.0, what="condition"):
 
 
 def screen_of(app, x: float, y: float) -> tuple[float, float]:
-    """Screen point (1280x720 page) of sensor pixel (x, y) under the app's camera (image plane framed with 8 %
-    margin, centred) and viewport."""
-    vp = app.viewport
-    u, v = (x - vp.x0) * vp.zoom, (y - vp.y0) * vp.zoom
-    return 640 + (u - 640) / 1.08, 360 + (v - 360) / 1.08
+    """Screen point of sensor pixel (x, y) under the camera the tab reported (the app's own projection)."""
+    cams = list(app.cameras.values())
+    return app.screen_of_pixel(x, y, cams[0] if cams else None)
 
 
 def click_until(page, app, x, y, cond, what):
@@ -66,7 +64,7 @@ def click_until(page, app, x, y, cond, what):
 
 
 def test_seed_propagate_review_reseed_export(tmp_path):
-    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+    from playwright.sync_api import sync_playwright
     from dataset.eventfile import EventFile, write_event_file
     from tracker.testing import GaussBlob, blob_scene
 
@@ -88,8 +86,8 @@ def test_seed_propagate_review_reseed_export(tmp_path):
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
             page = browser.new_page(viewport={"width": 1280, "height": 720})
-            page.goto(f"http://127.0.0.1:{app.port}")
-            wait_until(lambda: len(app.server.get_clients()) > 0, what="the page to connect")
+            page.goto(app.url)
+            wait_until(lambda: len(app.server.get_clients()) > 0 and app.cameras, what="the page to connect")
             page.wait_for_selector("canvas")
 
             # 1. seed the drone with a click at 200 ms
