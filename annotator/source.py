@@ -102,23 +102,24 @@ class EventSource:
         Returns:
             (t_s, rate): bin centres in s since the recording start, and the rate in events/s per bin.
         """
-        ms = getattr(self.file, "_ms", None)
-        if ms is None or ms.size < 2:  # unindexed HDF5: sample the timestamps
+        occ = self.file.ms_counts() if hasattr(self.file, "ms_counts") else None
+        if occ is None:  # unindexed HDF5: sample the timestamps
             edges_t = np.linspace(self.t_start_us, self.t_end_us + 1, bins + 1)
             idx = np.array([self.file.index_range(int(a), int(a))[0] for a in edges_t], np.int64)
             counts = np.diff(idx).astype(np.float64)
             dt = np.diff(edges_t) * 1e-6
             centres = 0.5 * (edges_t[:-1] + edges_t[1:])
-        else:
-            ms_t0 = int(getattr(self.file, "_ms_t0", 0)) + int(self.file.t_offset)
-            per_ms = np.diff(ms).astype(np.float64)
-            n_ms = per_ms.size
+        else:  # whole milliseconds per bin, from the index's occupied milliseconds
+            start_us, per_ms = occ
+            ms0 = (int(start_us[0]) // 1000) if start_us.size else self.t_start_us // 1000
+            n_ms = (int(start_us[-1]) // 1000 - ms0 + 1) if start_us.size else 1
             group = max(1, int(np.ceil(n_ms / bins)))
-            m = (n_ms // group) * group
-            counts = per_ms[:m].reshape(-1, group).sum(axis=1)
-            if m < n_ms:
-                counts = np.append(counts, per_ms[m:].sum() * group / (n_ms - m))
-            dt = np.full(counts.size, group * 1e-3)
-            centres = ms_t0 + 1000.0 * group * (np.arange(counts.size) + 0.5)
+            nb = -(-n_ms // group)
+            counts = np.bincount((start_us // 1000 - ms0) // group, weights=per_ms.astype(np.float64),
+                                 minlength=nb)[:nb]
+            dt = np.full(nb, group * 1e-3)
+            if n_ms % group:  # the last bin covers fewer milliseconds
+                dt[-1] = (n_ms % group) * 1e-3
+            centres = 1000.0 * (ms0 + group * np.arange(nb)) + 0.5 * dt * 1e6
         t_s = (centres - self.t_start_us) * 1e-6
         return t_s.astype(np.float64), (counts / dt).astype(np.float64)

@@ -7,7 +7,9 @@ temporary matches :data:`TEMP_GLOB`). When the writer's block succeeds the tempo
 (any ``BaseException``: errors, ``KeyboardInterrupt``, ``SystemExit``) the temporary is deleted, the
 exception goes on, and a target that existed before is left exactly as it was. Readers therefore see either
 the old file or the complete new one, never a partial one. Only a hard kill (``SIGKILL``, power loss) can
-leave a temporary behind; :func:`remove_temporaries` clears those.
+leave a temporary behind; :func:`remove_stale_temporaries` clears those whose writer no longer runs (the
+process id in the name is how it knows; every command that writes into a folder calls it first and says what
+it removed), :func:`remove_temporaries` clears all of them.
 
 The temporary gets the permissions a new file would get (``0o666`` less the umask), or the replaced
 target's permissions when there is one. Writers whose library appends its own extension to a file name
@@ -18,9 +20,11 @@ in that extension also works, but such temporaries do not match :data:`TEMP_GLOB
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
+import re
 import secrets
 import stat
 from contextlib import contextmanager
@@ -31,6 +35,7 @@ from dataset.errors import EsuavError
 
 TEMP_SUFFIX = ".part"
 TEMP_GLOB = ".*" + TEMP_SUFFIX  # matches every temporary made with the default suffix
+_TEMP_NAME = re.compile(r"^\..+\.(\d+)-[0-9a-f]{8}" + re.escape(TEMP_SUFFIX) + "$")  # .<name>.<pid>-<hex>.part
 
 
 class PendingFile:
@@ -222,3 +227,106 @@ def remove_temporaries(folder: str | os.PathLike, *, recursive: bool = True) -> 
         except OSError:
             pass
     return n
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id exists on this machine (one that cannot be signalled still exists)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError as e:
+        return e.errno != errno.ESRCH
+    return True
+
+
+def temporary_owner(name: str) -> int | None:
+    """The process id in a temporary's name (``.<name>.<pid>-<hex>.part``), None for other names."""
+    m = _TEMP_NAME.match(name)
+    return int(m.group(1)) if m else None
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[tuple[str, int]]:
+    """Deletes the temporaries in ``folder`` (not below it) whose writing process no longer runs.
+
+    A temporary of a live process (this one included) is kept, so this is safe beside running writers on the
+    same machine. Returns ``(path, bytes)`` of each file removed.
+    """
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        pid = temporary_owner(name)
+        if pid is None or pid == os.getpid() or pid_alive(pid):
+            continue
+        path = os.path.join(folder, name)
+        try:
+            st = os.lstat(path)
+            if not stat.S_ISREG(st.st_mode):
+                continue
+            os.unlink(path)
+        except OSError:
+            continue
+        removed.append((path, int(st.st_size)))
+    return removed
+
+
+def make_work_dir(folder: str | os.PathLike, prefix: str) -> str:
+    """Creates a hidden scratch folder ``<folder>/<prefix><pid>-<hex>`` (the caller removes it when done;
+    :func:`remove_stale_work_dirs` removes it once this process has ended, if a hard kill left it)."""
+    while True:
+        path = os.path.join(os.fspath(folder), f"{prefix}{os.getpid()}-{secrets.token_hex(4)}")
+        try:
+            os.mkdir(path, 0o700)
+        except FileExistsError:
+            continue
+        return path
+
+
+def remove_stale_work_dirs(folder: str | os.PathLike, prefix: str) -> list[tuple[str, int]]:
+    """Deletes the :func:`make_work_dir` folders under ``folder`` whose process no longer runs; returns
+    ``(path, bytes)`` of each folder removed."""
+    import shutil
+
+    pattern = re.compile("^" + re.escape(prefix) + r"(\d+)-[0-9a-f]{8}$")
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        m = pattern.match(name)
+        if not m or int(m.group(1)) == os.getpid() or pid_alive(int(m.group(1))):
+            continue
+        path = os.path.join(os.fspath(folder), name)
+        if not os.path.isdir(path) or os.path.islink(path):
+            continue
+        size = 0
+        for root, _, files in os.walk(path):
+            for f in files:
+                try:
+                    size += os.lstat(os.path.join(root, f)).st_size
+                except OSError:
+                    pass
+        shutil.rmtree(path, ignore_errors=True)
+        if not os.path.exists(path):
+            removed.append((path, size))
+    return removed
+
+
+def report_removed(command: str, removed: list[tuple[str, int]], stream=None) -> None:
+    """One stderr line saying what :func:`remove_stale_temporaries` / :func:`remove_stale_work_dirs` removed."""
+    import sys
+
+    if not removed:
+        return
+    size = sum(b for _, b in removed)
+    names = ", ".join(os.path.basename(p) for p, _ in removed[:3]) + (" ..." if len(removed) > 3 else "")
+    print(f"esuav {command}: removed {len(removed)} leftover temporary file(s)/folder(s) ({size / 2**20:.1f} MiB) "
+          f"of processes that no longer run: {names}", file=stream or sys.stderr)

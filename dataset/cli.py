@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from dataset.errors import EsuavError
+from dataset.errors import EsuavError, Terminated, terminate_like_interrupt
 
 # (module, description) in the order shown by --help
 COMMAND_MODULES = ("dataset.commands", "tracker.cli", "annotator.cli", "eval.cli", "eval.bench.cli")
@@ -39,14 +39,21 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "handler", None):
         parser.print_help()
         return 2
+    previous = terminate_like_interrupt()  # SIGTERM unwinds like Ctrl-C: no temporaries left
     try:
         return int(args.handler(args) or 0)
     except EsuavError as e:
         print(f"esuav {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"esuav {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        print(f"esuav {args.command}: {'terminated' if isinstance(e, Terminated) else 'interrupted'}",
+              file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 
 import numpy as np
 
+from dataset import options
+from dataset.atomic import remove_stale_temporaries, report_removed
 from dataset.errors import EsuavError
-from dataset.eventfile import EventFileWriter
+from dataset.eventfile import DEFAULT_MAX_GAP_US, EventFileWriter, describe_gap
 from dataset.progress import progress
 from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
@@ -39,6 +42,7 @@ def register(sub) -> None:
     p.add_argument("file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _add_reader_options(p)
+    options.add_gap_options(p, DEFAULT_MAX_GAP_US / 1e6)
     p.set_defaults(handler=cmd_info)
 
     p = sub.add_parser("convert", help="any supported format -> the event file (.h5)")
@@ -47,33 +51,70 @@ def register(sub) -> None:
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
     _add_reader_options(p)
+    options.add_gap_options(p, DEFAULT_MAX_GAP_US / 1e6)
     p.set_defaults(handler=cmd_convert)
     from dataset.build_cli import register as _rb; _rb(sub)  # noqa: E702  esuav dataset build / check
     from dataset.synth_cli import register as _rs; _rs(sub)  # noqa: E702  esuav synth
 
 
-def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool = False) -> dict:
-    """Counts events and the time span by streaming the whole recording."""
+def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool = False,
+         max_gap_us: int | None = None) -> dict:
+    """Counts events and the time span by streaming the whole recording.
+
+    ``largest_gap`` is ``(gap us, index of the event after it, t before it)`` or None; a gap longer than
+    ``max_gap_us`` raises :class:`EsuavError` (None: no limit).
+    """
     n, t0, t1, n_on = 0, None, None, 0
+    gap = None
+    t_last = None
     for c in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="scan"):
         if c.size == 0:
             continue
+        cand = [] if t_last is None else [(int(c.t[0]) - t_last, n, t_last)]
+        if c.size > 1:
+            d = c.t[1:] - c.t[:-1]
+            i = int(np.argmax(d))
+            cand.append((int(d[i]), n + i + 1, int(c.t[i])))
+        for g in cand:
+            if gap is None or g[0] > gap[0]:
+                gap = g
         n += c.size
         n_on += int(np.count_nonzero(c.p))
         lo, hi = int(c.t.min()), int(c.t.max())
         t0 = lo if t0 is None else min(t0, lo)
         t1 = hi if t1 is None else max(t1, hi)
-    return {"n_events": n, "t_start_us": t0, "t_end_us": t1, "n_on": n_on}
+        t_last = int(c.t[-1])
+        if max_gap_us is not None and gap is not None and gap[0] > max_gap_us:
+            _refuse_gap(gap, t0, max_gap_us, getattr(rec.info, "source", None))
+    return {"n_events": n, "t_start_us": t0, "t_end_us": t1, "n_on": n_on, "largest_gap": gap}
+
+
+def _refuse_gap(gap, t_start, max_gap_us, path) -> None:
+    raise EsuavError(describe_gap(gap[0], gap[1], gap[2], t_start) + f", longer than the "
+                     f"{max_gap_us / 1e6:g} s limit (a corrupt clock?); pass --allow-gaps to accept it, or "
+                     f"raise --max-gap-s", path=path)
+
+
+def _gap_note(gap, t_start, max_gap_s: float) -> str | None:
+    if gap is None or gap[0] <= max_gap_s * 1e6:
+        return None
+    return describe_gap(gap[0], gap[1], gap[2], t_start) + " (accepted: --allow-gaps)"
 
 
 def cmd_info(args) -> int:
+    limit = options.max_gap_us(args)
     rec = open_recording(args.file, format=args.format, **_reader_options(args))
     info = rec.info
+    gap = None
     if info.n_events is not None and info.t_start_us is not None:
         n, t0, t1 = info.n_events, info.t_start_us, info.t_end_us
+        if hasattr(rec, "largest_gap"):  # event files: from the time index, without reading the events
+            gap = rec.largest_gap()
+            if limit is not None and gap is not None and gap[0] > limit:
+                _refuse_gap(gap, t0, limit, info.source)
     else:
-        s = scan(rec, show_progress=True)
-        n, t0, t1 = s["n_events"], s["t_start_us"], s["t_end_us"]
+        s = scan(rec, show_progress=True, max_gap_us=limit)
+        n, t0, t1, gap = s["n_events"], s["t_start_us"], s["t_end_us"], s["largest_gap"]
     duration = (t1 - t0) / 1e6 if n else 0.0
     out = {
         "file": info.source,
@@ -86,11 +127,16 @@ def cmd_info(args) -> int:
         "duration_s": duration,
         "rate_ev_per_s": (n / duration) if duration > 0 else None,
     }
+    if gap is not None:
+        out["largest_gap_us"] = gap[0]
     stats = getattr(rec, "stats", None)
     if stats:  # decoder counters (RAW / DAT): TIME_LOW back-steps, events clamped to the running max t
         out.update(stats)
     if getattr(rec, "label_names", ()):
         out["labels"] = list(rec.label_names)
+    note = _gap_note(gap, t0, args.max_gap_s)
+    if note:
+        print(f"esuav info: note: {note}", file=sys.stderr)
     if args.json:
         print(json.dumps(out))
     else:
@@ -115,29 +161,41 @@ def _fixed_mmap_threshold() -> None:
 
 def cmd_convert(args) -> int:
     _fixed_mmap_threshold()
-    if args.chunk <= 0:
-        raise EsuavError(f"--chunk must be positive, got {args.chunk}")
+    options.count(args.chunk, "--chunk")
+    limit = options.max_gap_us(args)
     if os.path.abspath(args.input) == os.path.abspath(args.output):
         raise EsuavError("output would overwrite the input", path=args.output)
+    out_dir = os.path.dirname(os.path.abspath(args.output))
+    report_removed("convert", remove_stale_temporaries(out_dir))
     rec = open_recording(args.input, format=args.format, **_reader_options(args))
     info = rec.info
     compression = None if args.compression == "none" else args.compression
     attrs = {"source": os.path.basename(info.source), "source_format": info.format}
     labels = tuple(getattr(rec, "label_names", ()))
     with EventFileWriter(args.output, width=info.width, height=info.height, compression=compression,
-                         labels=labels, attrs=attrs) as w:
-        if labels:  # EV-UAV npz: per-event label / target travel with the events
-            for chunk, lab in rec.chunks_with_labels(args.chunk):
-                w.append(chunk, **lab)
-        else:
-            for chunk in progress(rec.chunks(args.chunk), rec, desc="convert"):
-                w.append(chunk)
+                         labels=labels, attrs=attrs, max_gap_us=limit) as w:
+        try:
+            if labels:  # labelled inputs (event files, EV-UAV npz): the label arrays travel with the events
+                for chunk, lab in rec.chunks_with_labels(args.chunk):
+                    w.append(chunk, **lab)
+            else:
+                for chunk in progress(rec.chunks(args.chunk), rec, desc="convert"):
+                    w.append(chunk)
+        except EsuavError as e:
+            if e.path is None:  # the writer's checks: name the input they concern
+                raise EsuavError(str(e), path=args.input) from None
+            raise
         if w.n == 0:
             raise EsuavError("recording holds no events", path=args.input)
+        for name, cols in (getattr(rec, "tables", None) or {}).items():
+            w.add_table(name, cols)
     stats = getattr(rec, "stats", None) or {}
     note = ""
     if stats.get("events_clamped"):
         note = (f" ({stats['events_clamped']} events had t below the running maximum and were clamped to it; "
                 f"largest time back-step {stats['max_backstep_us']} us)")
+    gap_note = _gap_note(w.largest_gap, w.t_first, args.max_gap_s)
+    if gap_note:
+        print(f"esuav convert: note: {gap_note}", file=sys.stderr)
     print(f"wrote {w.n} events to {args.output}{note}")
     return 0

@@ -15,3 +15,22 @@ class EsuavError(Exception):
         self.path = None if path is None else os.fspath(path)
         text = " ".join(str(message).split())  # one line, always
         super().__init__(f"{self.path}: {text}" if self.path else text)
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on SIGTERM, so a terminated command unwinds like Ctrl-C (temporaries removed)."""
+
+
+def terminate_like_interrupt():
+    """Makes SIGTERM raise :class:`Terminated` in the main thread; returns the previous handler (None when
+    not in the main thread, where Python cannot install one)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, handler)

@@ -21,11 +21,13 @@ def register(sub) -> None:
 
 
 def cmd_label(args) -> int:
-    from tracker.label import replay_labels
+    from dataset.atomic import report_removed
+    from tracker.label import remove_leftovers, replay_labels
     from tracker.project import load_project
 
     if args.chunk <= 0:
         raise EsuavError("--chunk must be a positive number of events")
+    report_removed("label", remove_leftovers(args.out))
     proj = load_project(args.project)
     if os.path.abspath(args.out) == os.path.abspath(proj.recording_path()):
         raise EsuavError("--out would overwrite the recording", path=args.out)

@@ -22,11 +22,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from dataset.atomic import make_work_dir, remove_stale_temporaries, remove_stale_work_dirs
 from dataset.errors import EsuavError
 from dataset.eventfile import EventFile, EventFileWriter
 from dataset.events import Events
@@ -37,6 +37,7 @@ from tracker.blobs import BlobTracker
 from tracker.project import Project, recording_fingerprint
 from tracker.replay import SeededRun, direction_seeds
 
+WORK_PREFIX = ".esuav-label-"  # scratch folders: .esuav-label-<pid>-<hex>
 TRACK_COLUMNS = ("blob_id", "target", "t_us", "x", "y", "vx", "vy", "l1", "l2", "theta", "status", "direction")
 
 
@@ -160,6 +161,13 @@ def _backward(proj: Project, ef: EventFile, params, chunk_size: int, assigned: d
     return idx[order], tgt[order], smp
 
 
+def remove_leftovers(out: str | os.PathLike) -> list[tuple[str, int]]:
+    """Removes what killed runs left beside ``out``: scratch folders and output temporaries of processes that
+    no longer run. Returns ``(path, bytes)`` of each."""
+    folder = os.path.dirname(os.path.abspath(out))
+    return remove_stale_work_dirs(folder, WORK_PREFIX) + remove_stale_temporaries(folder)
+
+
 def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_size: int = DEFAULT_CHUNK,
                   show_progress: bool = False, compression: str | None = "lzf") -> LabelResult:
     """Replays ``proj`` on its recording.
@@ -185,7 +193,7 @@ def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_
             if isinstance(rec, EventFile):
                 ef = rec
             else:  # random access for the reverse reads
-                tmpdir = tempfile.mkdtemp(prefix=".esuav-label-", dir=os.path.dirname(os.path.abspath(out or ".")))
+                tmpdir = make_work_dir(os.path.dirname(os.path.abspath(out or ".")), WORK_PREFIX)
                 tmp = os.path.join(tmpdir, "events.h5")
                 with EventFileWriter(tmp, width=w, height=h, compression=None) as wr:
                     for c in rec.chunks(chunk_size):

@@ -36,9 +36,9 @@ class Header:
     def format_spec(self) -> dict:
         """``% format EVT3;height=720;width=1280`` as ``{"name": "EVT3", "height": "720", ...}`` (empty if absent)."""
         spec = self.fields.get("format")
-        if not spec:
+        parts = [s.strip() for s in (spec or "").split(";") if s.strip()]
+        if not parts:  # absent, or only separators ('% format ;')
             return {}
-        parts = [s.strip() for s in spec.split(";") if s.strip()]
         out = {"name": parts[0].upper()}
         for s in parts[1:]:
             k, _, v = s.partition("=")
@@ -85,7 +85,7 @@ def geometry(h: Header, path: str, width: int | None, height: int | None, *,
     spec = h.format_spec
     if "width" in spec and "height" in spec:
         try:
-            return int(spec["width"]), int(spec["height"]), "format"
+            return _dims(int(spec["width"]), int(spec["height"]), "format", h, path)
         except ValueError:
             raise EsuavError(f"bad geometry in '% format {h.fields.get('format')}'", path=path) from None
     g = h.fields.get("geometry")
@@ -93,10 +93,10 @@ def geometry(h: Header, path: str, width: int | None, height: int | None, *,
         m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", g)
         if not m:
             raise EsuavError(f"bad '% geometry {g}' header line", path=path)
-        return int(m.group(1)), int(m.group(2)), "geometry"
+        return _dims(int(m.group(1)), int(m.group(2)), "geometry", h, path)
     if "width" in h.fields and "height" in h.fields:
         try:
-            return int(h.fields["width"]), int(h.fields["height"]), "header"
+            return _dims(int(h.fields["width"]), int(h.fields["height"]), "header", h, path)
         except ValueError:
             raise EsuavError("bad '% Width' / '% Height' header lines", path=path) from None
     if width is not None and height is not None:
@@ -109,3 +109,10 @@ def geometry(h: Header, path: str, width: int | None, height: int | None, *,
         return None
     raise EsuavError("header gives no sensor geometry (no % format / % geometry / known plugin_name); "
                      "pass --width and --height", path=path)
+
+
+def _dims(w: int, hh: int, origin: str, h: Header, path: str) -> tuple[int, int, str]:
+    """Header geometry, refused unless both sides are 1 .. 65536 px (the event file's uint16 coordinates)."""
+    if not (0 < w <= 65536 and 0 < hh <= 65536):
+        raise EsuavError(f"impossible sensor geometry {w}x{hh} in the header ({origin})", path=path)
+    return w, hh, origin
