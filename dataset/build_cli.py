@@ -35,6 +35,9 @@ def _progress(r) -> None:
 def cmd_build(args) -> int:
     from dataset.build import build_dataset
 
+    from dataset import options
+
+    options.number(args.size_window_ms, "--size-window-ms", positive=True)
     if args.size_window_ms <= 0 or args.size_min_events <= 0:
         raise EsuavError("--size-window-ms and --size-min-events must be positive")
     res = build_dataset(args.dir, out=args.out, plots=not args.no_plots,

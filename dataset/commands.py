@@ -29,8 +29,8 @@ def _add_reader_options(p: argparse.ArgumentParser) -> None:
 def _reader_options(args) -> dict:
     opts = {}
     if args.width is not None or args.height is not None:
-        if args.width is None or args.height is None or args.width <= 0 or args.height <= 0:
-            raise EsuavError("--width and --height must be given together, as positive integers")
+        if args.width is None or args.height is None or not (0 < args.width <= 65535 and 0 < args.height <= 65535):
+            raise EsuavError("--width and --height must be given together, as whole numbers 1..65535")
         opts.update(width=args.width, height=args.height)
     if getattr(args, "time_unit", None):
         opts["time_unit"] = args.time_unit

@@ -35,6 +35,14 @@ def register(sub) -> None:
 def cmd_synth(args: argparse.Namespace) -> int:
     from dataset.synth.api import write_scene
 
+    from dataset import options
+
+    options.number(args.duration, "--duration", positive=True)
+    options.count(args.drones, "--drones", minimum=0)
+    options.count(args.width, "--width", maximum=65535)
+    options.count(args.height, "--height", maximum=65535)
+    options.number(args.event_rate_scale, "--event-rate-scale", non_negative=True)
+    options.count(args.render_hz, "--render-hz")
     out = args.out
     if os.path.isdir(out):
         raise EsuavError("is a folder; --out needs a file name", path=out)

@@ -69,9 +69,8 @@ def int_column(a, *, field: str, lo: int, hi: int, row0: int = 0, path=None) -> 
 
 
 def time_column(a, *, field: str = "t", scale: float = 1.0, row0: int = 0, path=None) -> np.ndarray:
-    """Times in us (``a * scale``, rounded to the microsecond when ``a`` is fractional) as ``int64``,
-    checked finite and within ``+-T_LIMIT_US``. Fractional values are allowed only when ``scale != 1``
-    (seconds or milliseconds); microseconds must be whole numbers."""
+    """Times in us (``a * scale``, rounded to the nearest microsecond) as ``int64``, checked finite and within
+    ``+-T_LIMIT_US``."""
     a = np.asarray(a)
     if a.dtype.kind == "f" or scale != 1.0:
         v = a.astype(np.float64) * scale
@@ -80,11 +79,6 @@ def time_column(a, *, field: str = "t", scale: float = 1.0, row0: int = 0, path=
             if bad.any():
                 i = int(np.argmax(bad))
                 _fail(field, row0 + i, a[i], "is not a finite time", path)
-            if scale == 1.0:
-                bad = v != np.floor(v)
-                if bad.any():
-                    i = int(np.argmax(bad))
-                    _fail(field, row0 + i, a[i], "is not a whole number of microseconds", path)
             bad = np.abs(v) > T_LIMIT_US
             if bad.any():
                 i = int(np.argmax(bad))

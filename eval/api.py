@@ -21,6 +21,7 @@ from typing import Iterable, Sequence
 import h5py
 import numpy as np
 
+from dataset import validate
 from dataset.errors import EsuavError
 from dataset.eventfile import EventFile
 from dataset.events import Events
@@ -194,8 +195,10 @@ def _one(gt_path, pred_in, *, threshold, field, bin_us, min_fraction, bins, trac
         for ev in progress(_xyt_chunks(gt, chunk_size), gt, enabled=show_progress, desc="eval"):
             i1 = i0 + ev.size
             if has_label:
-                label = gt.read_labels("label", i0, i1).astype(np.uint8, copy=False)
-            target = gt.read_labels("target", i0, i1).astype(np.int32, copy=False) if has_target else None
+                label = validate.label_column(gt.read_labels("label", i0, i1), field="labels/label", row0=i0,
+                                              path=gt.path)
+            target = (validate.target_column(gt.read_labels("target", i0, i1), field="labels/target", row0=i0,
+                                             path=gt.path) if has_target else None)
             if not has_label:
                 label = (target > 0).astype(np.uint8)
             if target is None:
@@ -233,13 +236,25 @@ def _xyt_chunks(ef: EventFile, chunk_size: int):
     with h5py.File(ef.path, "r") as h:
         ev = h["events"]
         dx, dy, dt = ev["x"], ev["y"], ev["t"]
+        if any(d.dtype != np.dtype(k) for d, k in ((dx, np.uint16), (dy, np.uint16), (dt, np.int64))):
+            # not the contract's dtypes (a DSEC-style file): the event file reader checks every value
+            for s in range(0, ef.n_events, chunk_size):
+                ev = ef.read(s, min(s + chunk_size, ef.n_events))
+                yield Events(ev.x, ev.y, ev.t, np.zeros(0, np.uint8))
+            return
         for s in range(0, ef.n_events, chunk_size):
             e = min(s + chunk_size, ef.n_events)
-            t = np.asarray(dt[s:e], dtype=np.int64)
+            try:
+                t = np.asarray(dt[s:e], dtype=np.int64)
+                x = np.asarray(dx[s:e], dtype=np.uint16)
+                y = np.asarray(dy[s:e], dtype=np.uint16)
+            except (OSError, ValueError) as err:
+                raise EsuavError(f"cannot read events {s}..{e} ({err.__class__.__name__}: "
+                                 f"{str(err).splitlines()[0] if str(err) else ''}): a corrupt HDF5 chunk?",
+                                 path=ef.path) from None
             if ef.t_offset:
                 t = t + ef.t_offset
-            x = np.asarray(dx[s:e], dtype=np.uint16)
-            yield Events(x, np.asarray(dy[s:e], dtype=np.uint16), t, np.zeros(0, np.uint8))
+            yield Events(x, y, t, np.zeros(0, np.uint8))
 
 
 def _jsonable(v):

@@ -35,8 +35,16 @@ def register(sub) -> None:
 
 
 def cmd_eval(args) -> int:
+    from dataset import options
     from eval.api import evaluate, pair_directories
 
+    options.number(args.threshold, "--threshold")
+    options.number(args.bin_ms, "--bin-ms", positive=True)
+    options.number(args.min_fraction, "--min-fraction", lo=0.0, hi=1.0)
+    options.number(args.gate_px, "--gate-px", positive=True)
+    options.number(args.frame_hz, "--frame-hz", positive=True)
+    options.number(args.box_t0_us, "--box-t0-us", lo=-2.0 ** 53, hi=2.0 ** 53)
+    options.count(args.chunk, "--chunk")
     if os.path.isdir(args.gt) != os.path.isdir(args.pred):
         raise EsuavError("give two files or two folders")
     pairs = pair_directories(args.gt, args.pred) if os.path.isdir(args.gt) else [(args.gt, args.pred)]

@@ -19,25 +19,34 @@ Accepted inputs (``load_prediction`` sniffs them):
   its frame, i.e. frame ``round(t_s * frame_hz)`` (FRED's first line, 0.033333 s, is frame 1). An event
   ``(x, y)`` is inside a box ``[x1, x2) x [y1, y2)`` when its pixel centre ``(x + 0.5, y + 0.5)`` is (so an
   integer box of width w covers w pixel columns); it gets label 1 and the id of the first box that holds it.
+
+Every value is checked where it is read (:mod:`dataset.validate`): scores finite, labels 0 / 1, ids whole
+numbers 0..2^31-1, box corners finite, frame numbers whole and with a start time within 2^53 us; the
+boxes are indexed by the frames that hold them, so memory follows the boxes, not the largest frame number.
+Archive members and HDF5 datasets are read a block at a time and must store the rows they claim.
 """
 
 from __future__ import annotations
 
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass
 
 import h5py
 import numpy as np
 from numba import njit
 
+from dataset import validate
 from dataset.errors import EsuavError
-from dataset.eventfile import EventFile
+from dataset.eventfile import EventFile, _check_stored, _short
 from dataset.events import Events
 from eval.detection import DEFAULT_THRESHOLD
 
 SCORE_KEYS = ("score", "scores", "pred", "preds", "prediction", "predictions")
 LABEL_KEYS = ("label", "labels")
 US = 1_000_000
+MAX_FRAME = 1 << 40  # box frame numbers above this are refused (a frame's start time must stay within 2^53 us)
 
 
 @dataclass
@@ -127,10 +136,10 @@ class EventFilePrediction(Prediction):
                                               | (ev.y != gt_events.y))[0])
                 raise EsuavError(f"prediction's event {bad} differs from the ground truth's (x, y, t); "
                                  "predictions must be row-aligned with the ground-truth events", path=self.source)
-        values = self.ef.read_labels(self.field, i0, i1)
-        if self.field == "label":
-            values = values.astype(np.uint8, copy=False)
-        target = self.ef.read_labels("target", i0, i1).astype(np.int32, copy=False) if self.has_target else None
+        values = _values(self.ef.read_labels(self.field, i0, i1), "scores" if self.field == "score" else "labels",
+                         f"labels/{self.field}", i0, self.source)
+        target = (validate.target_column(self.ef.read_labels("target", i0, i1), field="labels/target", row0=i0,
+                                         path=self.source) if self.has_target else None)
         return Block(values, self.threshold, target)
 
     def close(self):
@@ -142,7 +151,7 @@ class EventFilePrediction(Prediction):
 class ArrayPrediction(Prediction):
     def __init__(self, path: str, values, target, *, threshold: float | None, name: str) -> None:
         self.source = path
-        values = values if isinstance(values, (np.ndarray, h5py.Dataset)) else np.asarray(values)
+        values = values if isinstance(values, (np.ndarray, h5py.Dataset, _ZipColumn)) else np.asarray(values)
         if len(values.shape) != 1:
             raise EsuavError(f"prediction array {name!r} has shape {values.shape}; expected one value per event",
                              path=path)
@@ -155,6 +164,7 @@ class ArrayPrediction(Prediction):
             raise EsuavError(f"prediction array {name!r} has dtype {values.dtype}; expected scores or labels",
                              path=path)
         self.values = values
+        self.name = name
         self.target = target
         self.has_target = target is not None
         self.n_events = int(values.shape[0])
@@ -164,14 +174,84 @@ class ArrayPrediction(Prediction):
         self._h5 = None
 
     def block(self, i0, i1, gt_events):
-        v = np.asarray(self.values[i0:i1])
-        v = v.astype(np.float32, copy=False) if self.kind == "scores" else (v != 0).astype(np.uint8)
-        tg = None if self.target is None else np.asarray(self.target[i0:i1]).astype(np.int32, copy=False)
+        try:
+            v = np.asarray(self.values[i0:i1])
+            tg = None if self.target is None else np.asarray(self.target[i0:i1])
+        except (OSError, ValueError, TypeError, EOFError, zlib.error, zipfile.BadZipFile) as e:
+            raise EsuavError(f"cannot read prediction rows {i0}..{i1} ({_short(e)})", path=self.source) from None
+        v = _values(v, self.kind, self.name, i0, self.source)
+        if tg is not None:
+            tg = validate.target_column(tg, field="target", row0=i0, path=self.source)
         return Block(np.ascontiguousarray(v), self.threshold, tg)
 
     def close(self):
         if self._h5 is not None:
             self._h5.close()
+
+
+def _values(v: np.ndarray, kind: str, field: str, row0: int, path: str) -> np.ndarray:
+    """Scores checked finite (float32), or labels checked 0 / 1 (uint8)."""
+    if kind == "scores":
+        return validate.finite_column(v, field=field, row0=row0, path=path)
+    return validate.label_column(v, field=field, row0=row0, path=path)
+
+
+class _ZipColumn:
+    """A 1-D ``.npy`` member of an ``.npz``, read a block at a time in increasing row order (what the
+    evaluation does); memory is one block whatever the shape the member claims."""
+
+    def __init__(self, path: str, member: str) -> None:
+        self.path, self.member = path, member
+        with zipfile.ZipFile(path) as zf, zf.open(member) as fh:
+            self.shape, self.dtype, self._data_at = _npy_member_header(fh, path, member)
+            stored = zf.getinfo(member).file_size - self._data_at
+        claimed = int(np.prod(self.shape, dtype=np.float64)) * self.dtype.itemsize
+        if claimed > stored:
+            raise EsuavError(f"npz member {member!r} claims shape {self.shape} ({claimed} bytes) but holds "
+                             f"{stored} bytes", path=path)
+        self._zf = self._fh = None
+        self._pos = 0
+
+    def __getitem__(self, sl: slice) -> np.ndarray:
+        start, stop = max(0, sl.start or 0), min(self.shape[0], sl.stop if sl.stop is not None else self.shape[0])
+        if stop <= start:
+            return np.empty(0, self.dtype)
+        if self._fh is None or start < self._pos:
+            self.close()
+            self._zf = zipfile.ZipFile(self.path)
+            self._fh = self._zf.open(self.member)
+            self._fh.read(self._data_at)
+            self._pos = 0
+        skip = (start - self._pos) * self.dtype.itemsize
+        while skip > 0:
+            skip -= len(self._fh.read(min(skip, 1 << 22))) or skip
+        want = (stop - start) * self.dtype.itemsize
+        b = self._fh.read(want)
+        if len(b) != want:
+            raise EsuavError(f"npz member {self.member!r} is truncated", path=self.path)
+        self._pos = stop
+        return np.frombuffer(b, dtype=self.dtype)
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._zf.close()
+        self._fh = self._zf = None
+
+
+def _npy_member_header(fh, path: str, member: str):
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+        else:
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+    except (ValueError, SyntaxError, TypeError, EOFError, zlib.error, zipfile.BadZipFile, OverflowError) as e:
+        raise EsuavError(f"npz member {member!r} is not a valid .npy array ({_short(e)})", path=path) from None
+    if dtype.hasobject or len(shape) != 1:
+        raise EsuavError(f"npz member {member!r} has shape {shape} and dtype {dtype}; expected one number per "
+                         "event", path=path)
+    return shape, dtype, fh.tell()
 
 
 # -- boxes -----------------------------------------------------------------------------------------------
@@ -213,10 +293,14 @@ def read_mot(path: str) -> Boxes:
                                  path=path)
             rows.append(v[:6])
     a = np.array(rows, np.float64).reshape(-1, 6)
-    if a.size and (np.any(a[:, 0] < 1) or np.any(a[:, 0] != np.round(a[:, 0]))):
-        raise EsuavError("MOT frame numbers must be integers from 1", path=path)
-    return Boxes(a[:, 0].astype(np.int64) - 1, a[:, 1].astype(np.int64), a[:, 2], a[:, 3], a[:, 2] + a[:, 4],
-                 a[:, 3] + a[:, 5])
+    frame = validate.int_column(a[:, 0], field="MOT frame, data", lo=1, hi=MAX_FRAME, path=path) - 1
+    ids = validate.int_column(a[:, 1], field="MOT id, data", lo=0, hi=validate.INT32_MAX, path=path)
+    for j, name in ((2, "left"), (3, "top"), (4, "width"), (5, "height")):
+        validate.finite_column(a[:, j], field=f"MOT {name}, data", path=path)
+    if a.size and (np.any(a[:, 4] < 0) or np.any(a[:, 5] < 0)):
+        raise EsuavError(f"data row {int(np.argmax((a[:, 4] < 0) | (a[:, 5] < 0)))}: negative box width or height",
+                         path=path)
+    return Boxes(frame, ids, a[:, 2], a[:, 3], a[:, 2] + a[:, 4], a[:, 3] + a[:, 5])
 
 
 def read_fred(path: str, *, frame_hz: float) -> Boxes:
@@ -237,12 +321,20 @@ def read_fred(path: str, *, frame_hz: float) -> Boxes:
                 raise EsuavError(f"line {n} is not 't_s: x1, y1, x2, y2[, id]': {line[:60]!r}", path=path)
             rows.append([ts, *v[:4], v[4] if len(v) == 5 else 1.0])
     a = np.array(rows, np.float64).reshape(-1, 6)
+    for j, name in ((1, "x1"), (2, "y1"), (3, "x2"), (4, "y2")):
+        validate.finite_column(a[:, j], field=f"FRED {name}, data", path=path)
+    ts = validate.finite_column(a[:, 0], field="FRED t_s, data", path=path).astype(np.float64)
+    if ts.size and (ts.min() <= 0 or ts.max() * 1e6 > validate.T_LIMIT_US):
+        i = int(np.argmax((ts <= 0) | (ts * 1e6 > validate.T_LIMIT_US)))
+        raise EsuavError(f"FRED t_s, data row {i}: {a[i, 0]!r} is not a time in (0, 2^53 us] (a line's time is "
+                         "the end of its frame)", path=path)
     frame = np.round(a[:, 0] * frame_hz).astype(np.int64) - 1  # the line's time is the end of its frame
     if frame.size and frame.min() < 0:
         raise EsuavError("FRED times must be positive (a line's time is the end of its frame)", path=path)
+    ids = validate.int_column(a[:, 5], field="FRED id, data", lo=0, hi=validate.INT32_MAX, path=path)
     x0, x1 = np.minimum(a[:, 1], a[:, 3]), np.maximum(a[:, 1], a[:, 3])
     y0, y1 = np.minimum(a[:, 2], a[:, 4]), np.maximum(a[:, 2], a[:, 4])
-    return Boxes(frame, a[:, 5].astype(np.int64), x0, y0, x1, y1)
+    return Boxes(frame, ids, x0, y0, x1, y1)
 
 
 def sniff_boxes(path: str) -> str:
@@ -263,13 +355,13 @@ def frame_of(t: np.ndarray, t0: int, frame_hz: float) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def project_boxes(x, y, t, t0, hz_int, hz_f, first, bx0, by0, bx1, by1, bid, out_label, out_target):
+def project_boxes(x, y, t, t0, hz_int, hz_f, frames, first, bx0, by0, bx1, by1, bid, out_label, out_target):
     """Marks each event inside a box of its frame: label 1 and that box's id (the first box that holds it).
 
-    ``first[k] .. first[k+1]`` are the boxes of frame ``k`` (sorted by frame); events in frames outside
-    ``[0, len(first) - 1)`` get label 0.
+    ``frames`` are the frames that hold boxes (increasing); ``first[j] .. first[j+1]`` are the boxes of frame
+    ``frames[j]`` (sorted by frame). Events in other frames get label 0.
     """
-    n_frames = first.shape[0] - 1
+    n_frames = frames.shape[0]
     for i in range(t.shape[0]):
         d = t[i] - t0
         if hz_int > 0:
@@ -278,11 +370,12 @@ def project_boxes(x, y, t, t0, hz_int, hz_f, first, bx0, by0, bx1, by1, bid, out
             k = np.int64(np.floor(d * hz_f / 1e6))
         out_label[i] = 0
         out_target[i] = 0
-        if k < 0 or k >= n_frames:
+        j = np.searchsorted(frames, k)
+        if j >= n_frames or frames[j] != k:
             continue
         cx = x[i] + 0.5
         cy = y[i] + 0.5
-        for b in range(first[k], first[k + 1]):
+        for b in range(first[j], first[j + 1]):
             if bx0[b] <= cx < bx1[b] and by0[b] <= cy < by1[b]:
                 out_label[i] = 1
                 out_target[i] = bid[b]
@@ -300,8 +393,12 @@ class BoxPrediction(Prediction):
         self.box_t0_us = box_t0_us
         self.format = fmt
         b = self.boxes
-        n_frames = int(b.frame.max()) + 1 if b.frame.size else 0
-        self.first = np.searchsorted(b.frame, np.arange(n_frames + 1)).astype(np.int64)
+        if b.frame.size and int(b.frame.max()) * (US / self.frame_hz) > validate.T_LIMIT_US:
+            raise EsuavError(f"box frame {int(b.frame.max()) + 1} starts more than 2^53 us after frame 1 at "
+                             f"{self.frame_hz:g} Hz", path=path)
+        self.frames, starts = np.unique(b.frame, return_index=True)  # frames that hold boxes, sorted
+        self.frames = np.ascontiguousarray(self.frames, np.int64)
+        self.first = np.append(starts, b.frame.size).astype(np.int64)
         self.tracks_source = f"prediction boxes ({fmt})"
         self.t0: int | None = None
 
@@ -323,7 +420,7 @@ class BoxPrediction(Prediction):
         hz_int = int(self.frame_hz) if self.frame_hz.is_integer() else 0
         b = self.boxes
         project_boxes(gt_events.x, gt_events.y, gt_events.t, np.int64(self.t0), np.int64(hz_int), self.frame_hz,
-                      self.first, b.x0, b.y0, b.x1, b.y1, b.id.astype(np.int32), label, target)
+                      self.frames, self.first, b.x0, b.y0, b.x1, b.y1, b.id.astype(np.int32), label, target)
         return Block(label, 1.0, target)
 
 
@@ -355,27 +452,35 @@ def load_prediction(path: str | os.PathLike, *, threshold: float | None = None, 
         return ArrayPrediction(path, arr, None, threshold=threshold, name="npy")
     if ext == ".npz":
         try:
-            z = np.load(path)
-        except (ValueError, OSError) as e:
-            raise EsuavError(f"not a readable .npz archive ({e})", path=path) from None
-        with z:
-            keys = set(z.files)
-            name = _pick(keys, field)
-            if name is None:
-                raise EsuavError(f"no score or label array in the archive (arrays: {', '.join(sorted(keys))})",
-                                 path=path)
-            return ArrayPrediction(path, z[name], z["target"] if "target" in keys else None,
-                                   threshold=threshold, name=name)
+            with zipfile.ZipFile(path) as zf:
+                members = {os.path.splitext(n)[0]: n for n in zf.namelist() if n.endswith(".npy")}
+        except (zipfile.BadZipFile, OSError, ValueError) as e:
+            raise EsuavError(f"not a readable .npz archive ({_short(e)})", path=path) from None
+        keys = set(members)
+        name = _pick(keys, field)
+        if name is None:
+            raise EsuavError(f"no score or label array in the archive (arrays: {', '.join(sorted(keys))})",
+                             path=path)
+        try:
+            values = _ZipColumn(path, members[name])
+            target = _ZipColumn(path, members["target"]) if "target" in keys else None
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError, zlib.error) as e:
+            raise EsuavError(f"not a readable .npz archive ({_short(e)})", path=path) from None
+        return ArrayPrediction(path, values, target, threshold=threshold, name=name)
     if ext in (".txt", ".csv"):
-        fmt = sniff_boxes(path) if box_format == "auto" else box_format
-        if fmt == "mot":
-            boxes = read_mot(path)
-        elif fmt == "fred":
-            boxes = read_fred(path, frame_hz=frame_hz)
-        else:
-            raise EsuavError(f"unknown box format {box_format!r} (auto, mot, fred)")
-        if frame_hz <= 0:
-            raise EsuavError(f"frame rate must be positive, got {frame_hz} Hz")
+        validate_rate = float(frame_hz)
+        if not (np.isfinite(validate_rate) and validate_rate > 0):
+            raise EsuavError(f"frame rate must be a positive number, got {frame_hz} Hz")
+        try:
+            fmt = sniff_boxes(path) if box_format == "auto" else box_format
+            if fmt == "mot":
+                boxes = read_mot(path)
+            elif fmt == "fred":
+                boxes = read_fred(path, frame_hz=frame_hz)
+            else:
+                raise EsuavError(f"unknown box format {box_format!r} (auto, mot, fred)")
+        except UnicodeDecodeError:
+            raise EsuavError("box file is not text (MOT or FRED .txt expected)", path=path) from None
         return BoxPrediction(path, boxes, frame_hz=frame_hz, box_t0_us=box_t0_us, fmt=fmt)
     try:
         h = h5py.File(path, "r")
@@ -384,11 +489,23 @@ def load_prediction(path: str | os.PathLike, *, threshold: float | None = None, 
     if "events" in h:
         h.close()
         return EventFilePrediction(path, threshold=threshold, field=field, check=check)
-    keys = {k for k in h if isinstance(h[k], h5py.Dataset)}
-    name = _pick(keys, field)
-    if name is None:
+    try:
+        keys = {k for k in h if isinstance(h.get(k), h5py.Dataset)}
+        name = _pick(keys, field)
+        if name is None:
+            raise EsuavError("HDF5 prediction has neither events/ nor a root score/label dataset", path=path)
+        for k in (name, "target"):
+            if k in keys:
+                if h[k].ndim != 1:
+                    raise EsuavError(f"prediction dataset {k!r} has shape {h[k].shape}; expected one value per "
+                                     "event", path=path)
+                _check_stored(h[k], k, path)
+    except EsuavError:
         h.close()
-        raise EsuavError("HDF5 prediction has neither events/ nor a root score/label dataset", path=path)
+        raise
+    except (OSError, KeyError, TypeError, ValueError) as e:
+        h.close()
+        raise EsuavError(f"unreadable HDF5 prediction ({_short(e)})", path=path) from None
     p = ArrayPrediction(path, h[name], h["target"] if "target" in keys else None, threshold=threshold, name=name)
     p._h5 = h
     return p

@@ -68,12 +68,14 @@ def tracks_from_table(table: dict, *, t0: int, frame_hz: float, source: str) -> 
     missing = [c for c in ("t_us", "target", "cx", "cy") if c not in table]
     if missing:
         raise EsuavError(f"track table {source} lacks column(s) {', '.join(missing)} (needs t_us, target, cx, cy)")
-    t = np.asarray(table["t_us"], np.int64)
-    tid = np.asarray(table["target"], np.int64)
-    cx = np.asarray(table["cx"], np.float64)
-    cy = np.asarray(table["cy"], np.float64)
-    if not (t.shape == tid.shape == cx.shape == cy.shape):
+    from dataset import validate
+
+    if not (np.shape(table["t_us"]) == np.shape(table["target"]) == np.shape(table["cx"]) == np.shape(table["cy"])):
         raise EsuavError(f"track table {source} has columns of different lengths")
+    t = validate.time_column(table["t_us"], field=f"{source} t_us")
+    tid = validate.int_column(table["target"], field=f"{source} target", lo=-(1 << 31), hi=(1 << 31) - 1)
+    cx = validate.finite_column(table["cx"], field=f"{source} cx").astype(np.float64)
+    cy = validate.finite_column(table["cy"], field=f"{source} cy").astype(np.float64)
     k = _frame_index(t, t0, frame_hz)
     mid = t0 + (k + 0.5) * (US / frame_hz)
     dist = np.abs(t - mid)
@@ -186,14 +188,15 @@ def mot_accumulator(gt: Tracks, pred: Tracks, *, n_frames: int, gate_px: float =
     import motmetrics as mm
 
     acc = mm.MOTAccumulator(auto_id=False)
-    gi = _frame_ranges(gt.frame, n_frames)
-    pi = _frame_ranges(pred.frame, n_frames)
+    _check_sorted(gt.frame)
+    _check_sorted(pred.frame)
+    # only the frames that hold a gt or pred point: the work and memory follow the points, not the span
+    frames = np.union1d(gt.frame, pred.frame)
+    frames = frames[(frames >= 0) & (frames < n_frames)]
+    g_lo, g_hi = np.searchsorted(gt.frame, frames, "left"), np.searchsorted(gt.frame, frames, "right")
+    p_lo, p_hi = np.searchsorted(pred.frame, frames, "left"), np.searchsorted(pred.frame, frames, "right")
     gate2 = float(gate_px) ** 2
-    for k in range(n_frames):
-        g0, g1 = gi[k], gi[k + 1]
-        p0, p1 = pi[k], pi[k + 1]
-        if g0 == g1 and p0 == p1:
-            continue
+    for k, g0, g1, p0, p1 in zip(frames.tolist(), g_lo.tolist(), g_hi.tolist(), p_lo.tolist(), p_hi.tolist()):
         o = np.stack([gt.cx[g0:g1], gt.cy[g0:g1]], 1)
         h = np.stack([pred.cx[p0:p1], pred.cy[p0:p1]], 1)
         d2 = mm.distances.norm2squared_matrix(o, h, max_d2=gate2)
@@ -201,10 +204,9 @@ def mot_accumulator(gt: Tracks, pred: Tracks, *, n_frames: int, gate_px: float =
     return acc
 
 
-def _frame_ranges(frame: np.ndarray, n_frames: int) -> np.ndarray:
-    if frame.size and np.any(np.diff(frame) < 0):
+def _check_sorted(frame: np.ndarray) -> None:
+    if frame.size and np.any(frame[1:] < frame[:-1]):
         raise AssertionError("tracks must be sorted by frame")
-    return np.searchsorted(frame, np.arange(n_frames + 1)).astype(np.int64)
 
 
 MOT_METRICS = ("mota", "idf1", "recall", "precision", "motp", "num_switches", "num_false_positives",

@@ -15,7 +15,9 @@ from typing import Iterator
 import h5py
 import numpy as np
 
+from dataset import validate
 from dataset.errors import EsuavError
+from dataset.eventfile import _check_stored, _short
 from dataset.events import Events
 from dataset.readers import register
 from dataset.recording import DEFAULT_CHUNK, RecordingInfo
@@ -41,7 +43,19 @@ class MetavisionH5Recording:
             self._h5 = h5py.File(self.path, "r")
         except OSError as e:
             raise EsuavError(f"not a readable HDF5 file ({e.__class__.__name__})", path=self.path) from None
-        d = self._h5["CD/events"]
+        try:
+            self._open(width, height)
+        except EsuavError:
+            self._h5.close()
+            raise
+        except (OSError, KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as e:
+            self._h5.close()
+            raise EsuavError(f"unreadable Metavision HDF5 file ({_short(e)})", path=self.path) from None
+
+    def _open(self, width, height) -> None:
+        d = self._h5.get("CD/events")
+        if not isinstance(d, h5py.Dataset) or d.ndim != 1:
+            raise EsuavError("/CD/events is not a 1-D dataset", path=self.path)
         names = d.dtype.names or ()
         if not all(k in names for k in "xytp"):
             raise EsuavError(f"/CD/events has fields {names}, expected x, y, p, t", path=self.path)
@@ -49,6 +63,7 @@ class MetavisionH5Recording:
             self._h5.close()
             raise EsuavError(f"events are compressed with Prophesee ECF (HDF5 filter {ECF_FILTER_ID}), which "
                              f"is not available: {ECF_HINT}", path=self.path)
+        _check_stored(d, "/CD/events", self.path)
         self._d = d
         n = int(d.shape[0])
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in self._h5.attrs.items()}
@@ -58,7 +73,11 @@ class MetavisionH5Recording:
         if m:
             geo = (int(m.group(1)), int(m.group(2)), "geometry attribute")
         elif "width" in attrs and "height" in attrs:
-            geo = (int(attrs["width"]), int(attrs["height"]), "attributes")
+            try:
+                geo = (int(attrs["width"]), int(attrs["height"]), "attributes")
+            except (TypeError, ValueError):
+                raise EsuavError(f"bad width / height attributes {attrs['width']!r}, {attrs['height']!r}",
+                                 path=self.path) from None
         elif width is not None and height is not None:
             geo = (int(width), int(height), "user")
         else:
@@ -67,21 +86,32 @@ class MetavisionH5Recording:
                 if c.size:
                     mx, my = max(mx, int(c.x.max())), max(my, int(c.y.max()))
             geo = (max(mx + 1, 1), max(my + 1, 1), "data")
-        t0 = int(d[0]["t"]) if n else None
-        t1 = int(d[n - 1]["t"]) if n else None
+        if not (0 < geo[0] <= 65536 and 0 < geo[1] <= 65536):
+            raise EsuavError(f"impossible sensor geometry {geo[0]}x{geo[1]} ({geo[2]})", path=self.path)
+        t0 = int(validate.time_column(d[0:1]["t"], field="/CD/events t", path=self.path)[0]) if n else None
+        t1 = int(validate.time_column(d[n - 1:n]["t"], field="/CD/events t", row0=n - 1, path=self.path)[0]) if n else None
         self.info = RecordingInfo(geo[0], geo[1], "metavision-hdf5", self.path, n_events=n, t_start_us=t0,
                                   t_end_us=t1, extra={"geometry_from": geo[2], **{k: str(v) for k, v in attrs.items()}})
 
     def chunks(self, chunk_size: int = DEFAULT_CHUNK, *, _check: bool = True) -> Iterator[Events]:
         d = self._d
         n = int(d.shape[0])
+        path = self.path
+        t_prev = None
         for s in range(0, n, max(1, int(chunk_size))):
             try:
                 a = d[s:s + chunk_size]
-            except OSError as e:
-                raise EsuavError(f"cannot read /CD/events ({str(e).splitlines()[0]}); if it is ECF-compressed, "
-                                 f"{ECF_HINT}", path=self.path) from None
-            ev = Events.from_arrays(a["x"], a["y"], a["t"], a["p"] > 0)
+            except (OSError, ValueError, TypeError) as e:
+                raise EsuavError(f"cannot read /CD/events ({_short(e)}); if it is ECF-compressed, "
+                                 f"{ECF_HINT}", path=path) from None
+            x = validate.int_column(a["x"], field="/CD/events x", lo=0, hi=65535, row0=s, path=path)
+            y = validate.int_column(a["y"], field="/CD/events y", lo=0, hi=65535, row0=s, path=path)
+            t = validate.time_column(a["t"], field="/CD/events t", row0=s, path=path)
+            validate.non_decreasing(t, prev=t_prev, field="/CD/events t", row0=s, path=path)
+            if t.size:
+                t_prev = int(t[-1])
+            ev = Events.from_arrays(x, y, t, validate.polarity_column(a["p"], field="/CD/events p", row0=s,
+                                                                       path=path))
             if _check and ev.size and (int(ev.x.max()) >= self.info.width or int(ev.y.max()) >= self.info.height):
                 raise EsuavError(f"event coordinates outside the {self.info.width}x{self.info.height} sensor",
                                  path=self.path)
@@ -93,8 +123,9 @@ def _is_metavision(head: bytes, path: str) -> bool:
         return False
     try:
         with h5py.File(path, "r") as h:
-            return "CD" in h and "events" in h["CD"]
-    except OSError:
+            g = h.get("CD")
+            return isinstance(g, h5py.Group) and "events" in g
+    except Exception:  # a sniffer only answers yes or no; the reader reports what is wrong
         return False
 
 

@@ -7,7 +7,12 @@ Two layouts are accepted:
 * named 1-D arrays ``x``, ``y``, ``t`` (or ``ts`` / ``timestamp``), ``p`` (or ``polarity``), optional
   ``label`` and ``id``.
 
-Members are streamed straight out of the zip archive (no full load, except Fortran-ordered 2-D arrays).
+Members are streamed straight out of the zip archive, a chunk at a time (a Fortran-ordered matrix column by
+column), so memory does not depend on the rows a member claims; a member that claims more rows than its
+stored size holds is refused before anything is read. Every value is checked (:mod:`dataset.validate`):
+coordinates whole numbers in 0..65535, t finite within +-2^53 us (rounded to the microsecond) and
+non-decreasing, p one of -1/0/1, label 0/1, id a whole number 0..2^31-1; the error names the member, the
+column and the row.
 Geometry: ``width`` / ``height`` given, else ``width`` / ``height`` members, else 346x260 (EV-UAV's DAVIS346) when
 the coordinates fit, else the largest coordinates plus one. ``id`` becomes the event file's ``target``.
 """
@@ -16,10 +21,12 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from typing import Iterator
 
 import numpy as np
 
+from dataset import validate
 from dataset.errors import EsuavError
 from dataset.events import Events
 from dataset.readers import register
@@ -32,6 +39,7 @@ NAMES = {
 }
 MATRIX_KEYS = ("events", "evs", "data", "arr_0")
 EVUAV_GEOMETRY = (346, 260)
+READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError)
 
 
 def _npy_header(fh, path: str, member: str):
@@ -41,8 +49,9 @@ def _npy_header(fh, path: str, member: str):
             shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
         else:
             shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
-    except ValueError as e:
-        raise EsuavError(f"npz member {member!r} is not a valid .npy array ({e})", path=path) from None
+    except (ValueError, SyntaxError, TypeError, EOFError, zlib.error, zipfile.BadZipFile, OverflowError) as e:
+        msg = str(e).splitlines()[0][:120] if str(e) else e.__class__.__name__
+        raise EsuavError(f"npz member {member!r} is not a valid .npy array ({msg})", path=path) from None
     if dtype.hasobject:
         raise EsuavError(f"npz member {member!r} holds Python objects; not supported", path=path)
     return shape, fortran, dtype
@@ -65,12 +74,21 @@ class NpzRecording:
                 for key, member in members.items():
                     with zf.open(member) as fh:
                         headers[key] = _npy_header(fh, self.path, member)
+                        claimed = int(np.prod(headers[key][0], dtype=np.float64)) * headers[key][2].itemsize
+                        stored = zf.getinfo(member).file_size - fh.tell()
+                        if claimed > stored:
+                            raise EsuavError(f"npz member {member!r} claims shape {headers[key][0]} "
+                                             f"({claimed} bytes) but holds {stored} bytes", path=self.path)
                 scalars = {}
                 for key in ("width", "height"):
                     if key in members and headers[key][0] in ((), (1,)):
-                        scalars[key] = int(np.load(zf.open(members[key])).reshape(-1)[0])
+                        v = np.load(zf.open(members[key]), allow_pickle=False).reshape(-1)
+                        scalars[key] = int(validate.int_column(v[:1], field=f"npz member {key!r}", lo=1,
+                                                               hi=65536, path=self.path)[0])
         except zipfile.BadZipFile:
             raise EsuavError("not a readable .npz (zip) archive", path=self.path) from None
+        except READ_ERRORS as e:
+            raise EsuavError(f"unreadable .npz archive ({_short(e)})", path=self.path) from None
         self._members, self._headers = members, headers
         self._layout = self._find_layout()
         n = self._n
@@ -78,6 +96,8 @@ class NpzRecording:
         geo = None
         if width is not None and height is not None:
             geo = (int(width), int(height), "user")
+            if not (0 < geo[0] <= 65536 and 0 < geo[1] <= 65536):
+                raise EsuavError(f"impossible sensor geometry {geo[0]}x{geo[1]}")
         elif "width" in scalars and "height" in scalars:
             geo = (scalars["width"], scalars["height"], "npz")
         self._check_geo = geo is not None
@@ -134,27 +154,46 @@ class NpzRecording:
         return ("label", "target")[: max(0, min(2, k - 4))]
 
     def _iter(self, chunk_size: int) -> Iterator[tuple[Events, dict]]:
-        chunk_size = max(1, int(chunk_size))
+        try:
+            yield from self._iter_checked(max(1, int(chunk_size)))
+        except READ_ERRORS as e:  # a corrupt deflate stream, a CRC mismatch, a cut archive
+            raise EsuavError(f"unreadable .npz member ({_short(e)})", path=self.path) from None
+
+    def _iter_checked(self, chunk_size: int) -> Iterator[tuple[Events, dict]]:
+        self._t_prev = None
         with zipfile.ZipFile(self.path) as zf:
             if self._layout[0] == "matrix":
                 key = self._layout[1]
                 shape, fortran, dtype = self._headers[key]
-                if fortran:
-                    mat = np.load(zf.open(self._members[key]))
-                    for s in range(0, shape[0], chunk_size):
-                        yield self._make(mat[s:s + chunk_size])
+                roles = ("x", "y", "t", "p", "label", "id")[:min(6, shape[1])]
+                if fortran:  # column-major: one stream per column, each skipped to its column's start
+                    handles = {}
+                    try:
+                        for j, role in enumerate(roles):
+                            fh = zf.open(self._members[key])
+                            _npy_header(fh, self.path, key)
+                            _skip(fh, j * shape[0] * dtype.itemsize)
+                            handles[role] = (fh, dtype, f"{key}[:, {j}] ({role})")
+                        yield from self._stream(handles, shape[0], chunk_size)
+                    finally:
+                        for fh, _, _ in handles.values():
+                            fh.close()
                     return
                 row = shape[1] * dtype.itemsize
                 with zf.open(self._members[key]) as fh:
                     _npy_header(fh, self.path, key)
                     left = shape[0]
+                    row0 = 0
                     while left > 0:
                         m = min(left, chunk_size)
                         b = fh.read(m * row)
                         if len(b) != m * row:
                             raise EsuavError(f"npz member {key!r} is truncated", path=self.path)
-                        yield self._make(np.frombuffer(b, dtype=dtype).reshape(m, shape[1]))
+                        mat = np.frombuffer(b, dtype=dtype).reshape(m, shape[1])
+                        arrs = {role: (mat[:, j], f"{key}[:, {j}] ({role})") for j, role in enumerate(roles)}
+                        yield self._events(arrs, row0)
                         left -= m
+                        row0 += m
                 return
             cols = self._layout[1]
             handles = {}
@@ -162,45 +201,46 @@ class NpzRecording:
                 for role, key in cols.items():
                     fh = zf.open(self._members[key])
                     _npy_header(fh, self.path, key)
-                    handles[role] = (fh, self._headers[key][2])
-                left = self._n
-                while left > 0:
-                    m = min(left, chunk_size)
-                    arrs = {}
-                    for role, (fh, dtype) in handles.items():
-                        b = fh.read(m * dtype.itemsize)
-                        if len(b) != m * dtype.itemsize:
-                            raise EsuavError(f"npz member {cols[role]!r} is truncated", path=self.path)
-                        arrs[role] = np.frombuffer(b, dtype=dtype)
-                    yield self._events(arrs)
-                    left -= m
+                    handles[role] = (fh, self._headers[key][2], key)
+                yield from self._stream(handles, self._n, chunk_size)
             finally:
-                for fh, _ in handles.values():
+                for fh, _, _ in handles.values():
                     fh.close()
 
-    def _make(self, mat: np.ndarray):
-        arrs = {"x": mat[:, 0], "y": mat[:, 1], "t": mat[:, 2], "p": mat[:, 3]}
-        if mat.shape[1] > 4:
-            arrs["label"] = mat[:, 4]
-        if mat.shape[1] > 5:
-            arrs["id"] = mat[:, 5]
-        return self._events(arrs)
+    def _stream(self, handles: dict, n: int, chunk_size: int):
+        left, row0 = n, 0
+        while left > 0:
+            m = min(left, chunk_size)
+            arrs = {}
+            for role, (fh, dtype, name) in handles.items():
+                b = fh.read(m * dtype.itemsize)
+                if len(b) != m * dtype.itemsize:
+                    raise EsuavError(f"npz member {name!r} is truncated", path=self.path)
+                arrs[role] = (np.frombuffer(b, dtype=dtype), name)
+            yield self._events(arrs, row0)
+            left -= m
+            row0 += m
 
-    def _events(self, a: dict):
-        x, y, t = a["x"], a["y"], a["t"]
-        if x.size and (np.min(x) < 0 or np.min(y) < 0 or np.max(x) > 65535 or np.max(y) > 65535):
-            raise EsuavError("npz has negative or oversized pixel coordinates", path=self.path)
-        if t.dtype.kind == "f":
-            t = np.rint(t)
-        ev = Events.from_arrays(x, y, t, np.asarray(a["p"]) > 0)
+    def _events(self, a: dict, row0: int):
+        """Checked contract arrays from ``{role: (values, field name)}`` of rows ``row0 ..``."""
+        path = self.path
+        x = validate.int_column(a["x"][0], field=a["x"][1], lo=0, hi=65535, row0=row0, path=path)
+        y = validate.int_column(a["y"][0], field=a["y"][1], lo=0, hi=65535, row0=row0, path=path)
+        t = validate.time_column(a["t"][0], field=a["t"][1], row0=row0, path=path)
+        validate.non_decreasing(t, prev=self._t_prev, field=a["t"][1], row0=row0, path=path)
+        if t.size:
+            self._t_prev = int(t[-1])
+        p = validate.polarity_column(a["p"][0], field=a["p"][1], row0=row0, path=path)
+        ev = Events.from_arrays(x, y, t, p)
         if self._check_geo and ev.size and (int(ev.x.max()) >= self.info.width or int(ev.y.max()) >= self.info.height):
-            raise EsuavError(f"event coordinates outside the {self.info.width}x{self.info.height} sensor",
-                             path=self.path)
+            bad = int(np.argmax((ev.x >= self.info.width) | (ev.y >= self.info.height)))
+            raise EsuavError(f"row {row0 + bad}: event at x={int(ev.x[bad])}, y={int(ev.y[bad])} lies outside the "
+                             f"{self.info.width}x{self.info.height} sensor", path=path)
         labels = {}
         if "label" in a:
-            labels["label"] = (np.asarray(a["label"]) > 0).astype(np.uint8)
+            labels["label"] = validate.label_column(a["label"][0], field=a["label"][1], row0=row0, path=path)
         if "id" in a:
-            labels["target"] = np.asarray(a["id"]).astype(np.int32)
+            labels["target"] = validate.target_column(a["id"][0], field=a["id"][1], row0=row0, path=path)
         return ev, labels
 
     def chunks(self, chunk_size: int = DEFAULT_CHUNK) -> Iterator[Events]:
@@ -210,6 +250,19 @@ class NpzRecording:
     def chunks_with_labels(self, chunk_size: int = DEFAULT_CHUNK) -> Iterator[tuple[Events, dict]]:
         """Yields ``(events, {"label": uint8[N], "target": int32[N]})`` (the label arrays present)."""
         return self._iter(chunk_size)
+
+
+def _skip(fh, nbytes: int) -> None:
+    while nbytes > 0:
+        b = fh.read(min(nbytes, 1 << 22))
+        if not b:
+            raise EOFError("member ends early")
+        nbytes -= len(b)
+
+
+def _short(e: BaseException) -> str:
+    text = str(e).splitlines()[0][:120] if str(e) else ""
+    return f"{e.__class__.__name__}: {text}" if text else e.__class__.__name__
 
 
 def _is_npz(head: bytes, path: str) -> bool:

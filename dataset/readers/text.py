@@ -8,7 +8,10 @@ The column order comes from (first that applies):
    back in the first 1,000 lines (otherwise an error asks for ``--format``).
 
 Lines starting with ``#`` are comments. Times in us when integer-valued; a time column with a decimal point is in
-seconds (``time_unit="s"``, converted to us) unless ``time_unit`` says otherwise. Polarity > 0 is ON.
+seconds (``time_unit="s"``, converted to us) unless ``time_unit`` says otherwise. Polarity -1 / 0 / 1, > 0 is ON.
+Every value is checked (:mod:`dataset.validate`): coordinates whole numbers 0..65535, times finite within
++-2^53 us and non-decreasing; an error names the column and the data row (0-based, header and comments not
+counted).
 Geometry: ``width``/``height`` given, else the largest coordinates plus one (one extra pass).
 """
 
@@ -20,6 +23,7 @@ from typing import Iterator
 
 import numpy as np
 
+from dataset import validate
 from dataset.errors import EsuavError
 from dataset.events import Events
 from dataset.readers import register
@@ -157,20 +161,30 @@ class TextRecording:
         if self.has_header:
             opts["skiprows"] = self._header_rows()
         scale = TIME_UNITS[self.time_unit]
+        path = self.path
+        row0, t_prev = 0, None
         try:
             reader = pd.read_csv(self.path, **opts)
             for df in reader:
                 a = {role: df[idx].to_numpy() for role, idx in self.cols.items()}
                 if np.isnan(df.to_numpy()).any():
-                    raise EsuavError("a line has missing or non-numeric values", path=self.path)
-                x, y = a["x"], a["y"]
-                if x.size and (x.min() < 0 or y.min() < 0 or x.max() > 65535 or y.max() > 65535):
-                    raise EsuavError("negative or oversized pixel coordinates", path=self.path)
-                ev = Events.from_arrays(x, y, np.rint(a["t"] * scale), a["p"] > 0)
+                    bad = int(np.argmax(np.isnan(df.to_numpy()).any(axis=1)))
+                    raise EsuavError(f"data row {row0 + bad}: missing or non-numeric value", path=path)
+                x = validate.int_column(a["x"], field="column x, data", lo=0, hi=65535, row0=row0, path=path)
+                y = validate.int_column(a["y"], field="column y, data", lo=0, hi=65535, row0=row0, path=path)
+                t = validate.time_column(a["t"], field="column t, data", scale=scale, row0=row0, path=path)
+                validate.non_decreasing(t, prev=t_prev, field="column t, data", row0=row0, path=path)
+                p = validate.polarity_column(a["p"], field="column p, data", row0=row0, path=path)
+                ev = Events.from_arrays(x, y, t, p)
                 if geo is not None and ev.size and (int(ev.x.max()) >= geo[0] or int(ev.y.max()) >= geo[1]):
-                    raise EsuavError(f"event coordinates outside the {geo[0]}x{geo[1]} sensor", path=self.path)
+                    bad = int(np.argmax((ev.x >= geo[0]) | (ev.y >= geo[1])))
+                    raise EsuavError(f"data row {row0 + bad}: event at x={int(ev.x[bad])}, y={int(ev.y[bad])} "
+                                     f"lies outside the {geo[0]}x{geo[1]} sensor", path=path)
+                if t.size:
+                    t_prev = int(t[-1])
+                row0 += ev.size
                 yield ev
-        except (ValueError, pd.errors.ParserError) as e:
+        except (ValueError, pd.errors.ParserError, OverflowError, UnicodeDecodeError) as e:
             msg = str(e).splitlines()[0] if str(e) else e.__class__.__name__
             raise EsuavError(f"unreadable CSV ({msg})", path=self.path) from None
 

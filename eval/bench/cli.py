@@ -33,6 +33,11 @@ def register(sub) -> None:
 def cmd_bench(args) -> int:
     from eval.bench.runner import _print, run_bench
 
+    from dataset import options
+
+    options.number(args.threshold, "--threshold")
+    options.number(args.bin_ms, "--bin-ms", positive=True)
+    options.count(args.workers, "--workers")
     ev = {}
     if args.threshold is not None:
         ev["threshold"] = args.threshold

@@ -4,7 +4,8 @@ The job function (:func:`eval.bench.job.run_job`) is a top-level function of pla
 result file, so every engine runs it unchanged and the tables are the same whichever engine ran it:
 
 * ``local``: ``workers <= 1`` runs the jobs one after the other in this process; ``workers > 1`` uses a
-  :class:`concurrent.futures.ProcessPoolExecutor` (spawned workers, one numeric thread each).
+  :class:`concurrent.futures.ProcessPoolExecutor` (spawned workers, one numeric thread each, each exiting
+  within a second when the process that started it dies).
 * ``ray``: ``ray.remote(run_job)`` tasks; connects to ``RAY_ADDRESS`` when set, else starts a local Ray.
 * ``dask``: ``Client.map(run_job, jobs)``; connects to ``DASK_SCHEDULER_ADDRESS`` when set, else starts a
   local cluster of ``workers`` processes.
@@ -23,9 +24,32 @@ from dataset.errors import EsuavError
 ENGINES = ("local", "ray", "dask")
 
 
-def _init_worker(threads: int) -> None:
+PARENT_POLL_S = 0.5  # how often a local worker checks that the process that started it still runs
+
+
+def _init_worker(threads: int, parent_pid: int | None = None) -> None:
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ[var] = str(threads)
+    if parent_pid is not None:
+        _exit_with_parent(parent_pid)
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Ends this worker when ``parent_pid`` is gone (killed, even with SIGKILL, which runs no clean-up there).
+
+    A daemon thread polls the parent's id; when this process has been re-parented (``os.getppid()`` changed)
+    the pool that would have sent work or a stop is gone, so the worker exits at once instead of waiting on
+    its queue forever. A job file half-written is a temporary the next run removes (:mod:`dataset.atomic`).
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="esuav-parent-watch", daemon=True).start()
 
 
 def map_jobs(fn: Callable[[dict], dict], jobs: list[dict], *, engine: str = "local", workers: int = 1,
@@ -56,7 +80,7 @@ def map_jobs(fn: Callable[[dict], dict], jobs: list[dict], *, engine: str = "loc
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
-                                 initializer=_init_worker, initargs=(1,)) as pool:
+                                 initializer=_init_worker, initargs=(1, os.getpid())) as pool:
             futs = {pool.submit(fn, j): i for i, j in enumerate(jobs)}
             for f in as_completed(futs):
                 done(futs[f], f.result())

@@ -84,6 +84,9 @@ def boxes_table(tracks: dict, frame_us: float) -> dict:
 def cmd_detect(args) -> int:
     import torch
 
+    from dataset import options
+
+    options.count(args.threads, "--threads")
     if args.chunk <= 0:
         raise EsuavError("--chunk must be a positive number of events")
     if os.path.abspath(args.out) == os.path.abspath(args.input):
@@ -105,6 +108,10 @@ def cmd_train(args) -> int:
 
     from tracker.detector.train import train_from_files
 
+    from dataset import options
+
+    options.number(args.lr, "--lr", positive=True)
+    options.count(args.threads, "--threads")
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
     torch.set_num_threads(max(1, args.threads))
