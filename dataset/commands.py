@@ -57,7 +57,7 @@ def register(sub) -> None:
     from dataset.synth_cli import register as _rs; _rs(sub)  # noqa: E702  esuav synth
 
 
-def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool = False,
+def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool | None = False,
          max_gap_us: int | None = None) -> dict:
     """Counts events and the time span by streaming the whole recording.
 
@@ -113,7 +113,7 @@ def cmd_info(args) -> int:
             if limit is not None and gap is not None and gap[0] > limit:
                 _refuse_gap(gap, t0, limit, info.source)
     else:
-        s = scan(rec, show_progress=True, max_gap_us=limit)
+        s = scan(rec, show_progress=None, max_gap_us=limit)  # a bar only on a terminal
         n, t0, t1, gap = s["n_events"], s["t_start_us"], s["t_end_us"], s["largest_gap"]
     duration = (t1 - t0) / 1e6 if n else 0.0
     out = {
