@@ -304,7 +304,7 @@ def test_malformed_structures_give_one_line(tmp_path):
         for k in "xytp":
             h[f"events/{k}"] = np.zeros(2, np.uint16)
         h.attrs["width"], h.attrs["height"] = "abc", 480
-    one_line_error(["info", tmp_path / "w.h5"], "attribute width row 0")
+    one_line_error(["info", tmp_path / "w.h5"], "attribute width has dtype")
     with h5py.File(tmp_path / "l.h5", "w") as h:  # label rows that do not match (message from an open file)
         for k in "xytp":
             h[f"events/{k}"] = np.zeros(2, np.uint16)
