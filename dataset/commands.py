@@ -12,7 +12,7 @@ import numpy as np
 from dataset import options
 from dataset.atomic import remove_stale_temporaries, report_removed
 from dataset.errors import EsuavError
-from dataset.eventfile import DEFAULT_MAX_GAP_US, EventFileWriter, describe_gap
+from dataset.eventfile import DEFAULT_MAX_GAP_US, EventFileWriter, TimeGapError, describe_gap
 from dataset.progress import progress
 from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
@@ -181,6 +181,8 @@ def cmd_convert(args) -> int:
             else:
                 for chunk in progress(rec.chunks(args.chunk), rec, desc="convert"):
                     w.append(chunk)
+        except TimeGapError as e:
+            raise EsuavError(f"{e}; pass --allow-gaps to accept it, or raise --max-gap-s", path=args.input) from None
         except EsuavError as e:
             if e.path is None:  # the writer's checks: name the input they concern
                 raise EsuavError(str(e), path=args.input) from None

@@ -46,6 +46,10 @@ MAX_H5_CHUNK_BYTES = 64 << 20  # an HDF5 chunk is decompressed whole: refuse chu
 DEFAULT_MAX_GAP_US = 10_000_000  # esuav convert / info refuse a longer time gap unless --allow-gaps
 
 
+class TimeGapError(EsuavError):
+    """A time gap between consecutive events longer than the writer's ``max_gap_us``."""
+
+
 def describe_gap(gap_us: int, index: int, t_prev: int, t_start: int) -> str:
     """One line naming a time gap between events ``index - 1`` and ``index``."""
     return (f"time gap of {gap_us / 1e6:.6g} s between events {index - 1} and {index} "
@@ -224,7 +228,7 @@ class EventFileWriter:
             if gap > best:
                 self.largest_gap, best = (gap, index, t_prev), gap
             if self.max_gap_us is not None and gap > self.max_gap_us:
-                raise EsuavError(describe_gap(gap, index, t_prev, self.t_first)
+                raise TimeGapError(describe_gap(gap, index, t_prev, self.t_first)
                                  + f", longer than the {self.max_gap_us / 1e6:g} s limit (a corrupt clock?)")
 
     def _put(self, name: str, arr: np.ndarray, start: int) -> None:
