@@ -43,6 +43,8 @@ LABEL_DTYPES = {"label": np.uint8, "target": np.int32, "score": np.float32}
 INDEX_GROUP = "time_index"
 INDEX_IN_MEMORY = 1 << 22  # index entries held in memory (64 MiB); a larger index is bisected on disk
 MAX_H5_CHUNK_BYTES = 64 << 20  # an HDF5 chunk is decompressed whole: refuse chunks larger than this
+# what h5py raises on a corrupt or unexpected structure (a B-tree signature, a wrong object kind, a bad attribute)
+H5_ERRORS = (OSError, KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError, RuntimeError)
 DEFAULT_MAX_GAP_US = 10_000_000  # esuav convert / info refuse a longer time gap unless --allow-gaps
 
 
@@ -363,7 +365,7 @@ class EventFile:
         except EsuavError:
             self._h5.close()
             raise
-        except (OSError, KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as e:
+        except H5_ERRORS as e:
             self._h5.close()
             raise EsuavError(f"unreadable event file ({_short(e)})", path=self.path) from None
 
@@ -482,7 +484,7 @@ class EventFile:
         start = max(0, min(start, stop))
         try:
             x, y, t, p = (d[start:stop] for d in (self._x, self._y, self._t, self._p))
-        except (OSError, ValueError, TypeError) as e:
+        except H5_ERRORS as e:
             raise EsuavError(f"cannot read events {start}..{stop} ({_short(e)}): a corrupt HDF5 chunk?",
                              path=self.path) from None
         if self._check_values:
@@ -501,7 +503,7 @@ class EventFile:
         stop = self.n_events if stop is None else min(stop, self.n_events)
         try:
             return np.asarray(self._h5["labels"][name][start:stop])
-        except (OSError, ValueError, TypeError) as e:
+        except H5_ERRORS as e:
             raise EsuavError(f"cannot read labels/{name} rows {start}..{stop} ({_short(e)}): a corrupt HDF5 "
                              "chunk?", path=self.path) from None
 
@@ -611,7 +613,7 @@ class EventFile:
                         _check_stored(d, f"tracks/{name}/{c}", self.path)
                         cols[c] = np.asarray(d)
                 out[name] = cols
-        except (OSError, ValueError, TypeError, KeyError) as e:
+        except H5_ERRORS as e:
             raise EsuavError(f"cannot read the track tables ({_short(e)})", path=self.path) from None
         return out
 

@@ -234,8 +234,11 @@ def _one(gt_path, pred_in, *, threshold, field, bin_us, min_fraction, bins, trac
 def _xyt_chunks(ef: EventFile, chunk_size: int):
     """Chunks of x, y, t only (the metrics never read the polarity), t with the file's offset, us."""
     with h5py.File(ef.path, "r") as h:
-        ev = h["events"]
-        dx, dy, dt = ev["x"], ev["y"], ev["t"]
+        try:
+            ev = h["events"]
+            dx, dy, dt = ev["x"], ev["y"], ev["t"]
+        except (KeyError, OSError, RuntimeError) as err:
+            raise EsuavError(f"cannot read events/ ({err.__class__.__name__})", path=ef.path) from None
         if any(d.dtype != np.dtype(k) for d, k in ((dx, np.uint16), (dy, np.uint16), (dt, np.int64))):
             # not the contract's dtypes (a DSEC-style file): the event file reader checks every value
             for s in range(0, ef.n_events, chunk_size):
@@ -248,7 +251,7 @@ def _xyt_chunks(ef: EventFile, chunk_size: int):
                 t = np.asarray(dt[s:e], dtype=np.int64)
                 x = np.asarray(dx[s:e], dtype=np.uint16)
                 y = np.asarray(dy[s:e], dtype=np.uint16)
-            except (OSError, ValueError) as err:
+            except (OSError, ValueError, RuntimeError) as err:
                 raise EsuavError(f"cannot read events {s}..{e} ({err.__class__.__name__}: "
                                  f"{str(err).splitlines()[0] if str(err) else ''}): a corrupt HDF5 chunk?",
                                  path=ef.path) from None

@@ -39,7 +39,7 @@ from numba import njit
 
 from dataset import validate
 from dataset.errors import EsuavError
-from dataset.eventfile import EventFile, _check_stored, _short
+from dataset.eventfile import H5_ERRORS, EventFile, _check_stored, _short
 from dataset.events import Events
 from eval.detection import DEFAULT_THRESHOLD
 
@@ -121,8 +121,11 @@ class EventFilePrediction(Prediction):
             if i0 % c:
                 return False
             for off in range(i0, i1, c):
-                fg, bg = g.id.read_direct_chunk((off,))
-                fp, bp = p.id.read_direct_chunk((off,))
+                try:
+                    fg, bg = g.id.read_direct_chunk((off,))
+                    fp, bp = p.id.read_direct_chunk((off,))
+                except H5_ERRORS:  # a damaged chunk index: the value comparison reports it
+                    return False
                 if fg != fp or bg != bp:
                     return False
         return True
@@ -177,7 +180,7 @@ class ArrayPrediction(Prediction):
         try:
             v = np.asarray(self.values[i0:i1])
             tg = None if self.target is None else np.asarray(self.target[i0:i1])
-        except (OSError, ValueError, TypeError, EOFError, zlib.error, zipfile.BadZipFile) as e:
+        except H5_ERRORS + (EOFError, zlib.error, zipfile.BadZipFile) as e:
             raise EsuavError(f"cannot read prediction rows {i0}..{i1} ({_short(e)})", path=self.source) from None
         v = _values(v, self.kind, self.name, i0, self.source)
         if tg is not None:
@@ -486,7 +489,12 @@ def load_prediction(path: str | os.PathLike, *, threshold: float | None = None, 
         h = h5py.File(path, "r")
     except OSError:
         raise EsuavError("not a prediction file (.h5, .npy, .npz, MOT or FRED .txt)", path=path) from None
-    if "events" in h:
+    try:
+        has_events = "events" in h
+    except H5_ERRORS as e:
+        h.close()
+        raise EsuavError(f"unreadable HDF5 prediction ({_short(e)})", path=path) from None
+    if has_events:
         h.close()
         return EventFilePrediction(path, threshold=threshold, field=field, check=check)
     try:
@@ -503,7 +511,7 @@ def load_prediction(path: str | os.PathLike, *, threshold: float | None = None, 
     except EsuavError:
         h.close()
         raise
-    except (OSError, KeyError, TypeError, ValueError) as e:
+    except H5_ERRORS as e:
         h.close()
         raise EsuavError(f"unreadable HDF5 prediction ({_short(e)})", path=path) from None
     p = ArrayPrediction(path, h[name], h["target"] if "target" in keys else None, threshold=threshold, name=name)

@@ -188,3 +188,39 @@ def test_mutants_through_the_real_command_line(real_data, tmp_path):
         p = subprocess.run([sys.executable, "-m", "dataset.cli", "convert", str(inp), str(target)], env=env,
                            capture_output=True, text=True, timeout=120)
         check_outcome(f"subprocess {kind}", p.returncode, p.stdout, p.stderr, folder, target)
+
+
+def _event_file_inputs(real_data, folder) -> list:
+    """The real DAT recording as an lzf and a gzip event file and as an EV-UAV npz (compressed members)."""
+    out = []
+    for comp in ("lzf", "gzip"):
+        path = folder / f"ncars_{comp}.h5"
+        rc, _, err = run_main(["convert", "--compression", comp, str(real_data / RECORDINGS[2]), str(path)])
+        assert rc == 0, err
+        out.append(path)
+    with EventFile(out[0]) as ef:
+        ev = ef.read()
+    mat = np.stack([ev.x, ev.y, ev.t, ev.p, (ev.x < 100), ev.x // 100], 1).astype(np.int64)
+    np.savez_compressed(folder / "ncars.npz", events=mat)
+    out.append(folder / "ncars.npz")
+    return out
+
+
+def test_mutated_event_files_and_archives_convert_or_refuse_in_one_line(real_data, tmp_path):
+    """HDF5 and zip structures mutated: corrupt B-trees, chunks, deflate streams and CRCs are one line each."""
+    rng = np.random.default_rng([SEED, 99])
+    for base in _event_file_inputs(real_data, tmp_path):
+        data = base.read_bytes()
+        for case in range(40):
+            kind = ("flip1", "flip32", "truncate", "zero", "append")[case % 5]
+            mutant = mutate(data, 0, rng, kind if kind != "truncate" else "truncate")
+            folder = tmp_path / f"{base.stem}_{case}"
+            folder.mkdir()
+            inp = tmp_path / f"m{base.suffix}"
+            inp.write_bytes(mutant)
+            target = folder / "out.h5"
+            name = f"{base.name} case {case} ({kind})"
+            rc, out, err = run_main(["convert", str(inp), str(target)])
+            check_outcome(name, rc, out, err, folder, target)
+            rc, out, err = run_main(["info", "--json", str(inp)])
+            check_outcome(name + " info", rc, out, err, folder, None)

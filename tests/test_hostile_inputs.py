@@ -505,3 +505,40 @@ def test_bench_workers_exit_when_their_parent_dies(tmp_path):
     while not all(gone(p) for p in pids):
         assert time.monotonic() < end, f"workers {pids} still running"
         time.sleep(0.05)
+
+
+def test_mutated_eval_inputs_give_one_line(tmp_path):
+    """Byte flips and truncations of a ground truth (gzip and lzf), an npz prediction and a MOT file: `eval`
+    reports metrics or one error line, never a traceback."""
+    n = 20000
+    rng = np.random.default_rng(2)
+    ev = Events.from_arrays(rng.integers(0, 64, n), rng.integers(0, 64, n), np.sort(rng.integers(0, 2_000_000, n)),
+                            rng.integers(0, 2, n))
+    lab = (ev.x < 20).astype(np.uint8)
+    for comp in ("gzip", "lzf"):
+        write_event_file(tmp_path / f"gt_{comp}.h5", ev, width=64, height=64, label=lab,
+                         target=lab.astype(np.int32), score=lab.astype(np.float32), compression=comp)
+    np.savez_compressed(tmp_path / "pred.npz", score=lab.astype(np.float32), target=lab.astype(np.int32))
+    (tmp_path / "pred.txt").write_text("".join(f"{f},1,0,0,20,64\n" for f in range(1, 61)))
+    ref = tmp_path / "gt_lzf.h5"
+    outcomes = {0: 0, 2: 0}
+    for base in ("gt_gzip.h5", "gt_lzf.h5", "pred.npz", "pred.txt"):
+        data = (tmp_path / base).read_bytes()
+        for case in range(20):
+            b = bytearray(data)
+            r = np.random.default_rng([case, len(base)])
+            for _ in range((1, 8, 64)[case % 3]):
+                i = int(r.integers(0, len(b)))
+                b[i] ^= 1 << int(r.integers(0, 8))
+            if case % 4 == 3:
+                b = b[:int(r.integers(0, len(b)))]
+            mut = tmp_path / f"mut_{base}"
+            mut.write_bytes(bytes(b))
+            cmds = [["eval", "--json", ref, mut]] + ([["eval", "--json", mut, ref]] if base.endswith(".h5") else [])
+            for cmd in cmds:
+                rc, out, err = run(cmd)
+                lines = [ln for ln in err.splitlines() if ln.strip()]
+                assert rc in (0, 2) and "Traceback" not in err, (base, case, rc, err)
+                assert rc == 0 or (len(lines) == 1 and lines[0].startswith("esuav eval: error:")), (base, case, err)
+                outcomes[rc] += 1
+    assert outcomes[0] > 0 and outcomes[2] > 0, outcomes

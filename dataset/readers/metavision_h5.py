@@ -17,7 +17,7 @@ import numpy as np
 
 from dataset import validate
 from dataset.errors import EsuavError
-from dataset.eventfile import _check_stored, _short
+from dataset.eventfile import H5_ERRORS, _check_stored, _short
 from dataset.events import Events
 from dataset.readers import register
 from dataset.recording import DEFAULT_CHUNK, RecordingInfo
@@ -48,7 +48,7 @@ class MetavisionH5Recording:
         except EsuavError:
             self._h5.close()
             raise
-        except (OSError, KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as e:
+        except H5_ERRORS as e:
             self._h5.close()
             raise EsuavError(f"unreadable Metavision HDF5 file ({_short(e)})", path=self.path) from None
 
@@ -101,7 +101,7 @@ class MetavisionH5Recording:
         for s in range(0, n, max(1, int(chunk_size))):
             try:
                 a = d[s:s + chunk_size]
-            except (OSError, ValueError, TypeError) as e:
+            except H5_ERRORS as e:
                 raise EsuavError(f"cannot read /CD/events ({_short(e)}); if it is ECF-compressed, "
                                  f"{ECF_HINT}", path=path) from None
             x = validate.int_column(a["x"], field="/CD/events x", lo=0, hi=65535, row0=s, path=path)
