@@ -19,7 +19,8 @@ import importlib
 import sys
 from typing import Callable
 
-from dataset.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EsuavError
+from dataset.errors import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, EsuavError, Terminated,
+                            terminate_like_interrupt)
 
 PARSER_MODULES = (
     "dataset.cli_parser",  # info, convert, dataset build | check, synth
@@ -72,14 +73,21 @@ def main(argv: list[str] | None = None) -> int:
     if not ref:
         parser.print_help()
         return EXIT_BAD_INPUT
+    previous = terminate_like_interrupt()  # SIGTERM unwinds like Ctrl-C: no temporaries left
     try:
         return int(resolve_handler(ref)(args) or EXIT_OK)
     except EsuavError as e:
         print(f"esuav {args.command}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"esuav {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:
+        print(f"esuav {args.command}: {'terminated' if isinstance(e, Terminated) else 'interrupted'}",
+              file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

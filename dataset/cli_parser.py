@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from dataset.defaults import DEFAULT_CHUNK
+from dataset import options
+from dataset.defaults import DEFAULT_CHUNK, DEFAULT_MAX_GAP_US
 from dataset.errors import EXIT_BAD_INPUT
 from dataset.synth.defaults import DEFAULT_SEED
 
@@ -23,6 +24,7 @@ def register(sub) -> None:
     p.add_argument("file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _add_reader_options(p)
+    options.add_gap_options(p, DEFAULT_MAX_GAP_US / 1e6)
     p.set_defaults(handler="dataset.commands:cmd_info")
 
     p = sub.add_parser("convert", help="any supported format -> the event file (.h5)")
@@ -31,6 +33,7 @@ def register(sub) -> None:
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
     _add_reader_options(p)
+    options.add_gap_options(p, DEFAULT_MAX_GAP_US / 1e6)
     p.set_defaults(handler="dataset.commands:cmd_convert")
 
     _register_dataset(sub)

@@ -9,6 +9,7 @@ EXIT_OK = 0
 EXIT_PROBLEMS = 1  # the command ran and found problems: failed bench jobs, a dataset check's findings
 EXIT_BAD_INPUT = 2  # an EsuavError (bad file, option or project) or a usage error (argparse exits 2 too)
 EXIT_INTERRUPTED = 130  # Ctrl-C: 128 + SIGINT, the shell's convention
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, unwound like Ctrl-C (no temporaries left)
 
 
 class EsuavError(Exception):
@@ -21,3 +22,22 @@ class EsuavError(Exception):
         self.path = None if path is None else os.fspath(path)
         text = " ".join(str(message).split())  # one line, always
         super().__init__(f"{self.path}: {text}" if self.path else text)
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on SIGTERM, so a terminated command unwinds like Ctrl-C (temporaries removed)."""
+
+
+def terminate_like_interrupt():
+    """Makes SIGTERM raise :class:`Terminated` in the main thread; returns the previous handler (None when
+    not in the main thread, where Python cannot install one)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, handler)

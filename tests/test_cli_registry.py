@@ -145,5 +145,7 @@ def test_scan_counts_what_the_arrays_hold(tmp_path):
     path = tmp_path / "ev.h5"
     write_event_file(path, ev, width=64, height=48)
     rec = open_recording(path)
+    d = np.diff(t)
+    i = int(np.argmax(d))
     assert scan(rec, 777) == {"n_events": n, "t_start_us": int(t[0]), "t_end_us": int(t[-1]),
-                              "n_on": int(p.sum())}
+                              "n_on": int(p.sum()), "largest_gap": (int(d[i]), i + 1, int(t[i]))}

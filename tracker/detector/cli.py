@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
+from dataset import options
 from dataset.errors import EsuavError
 from tracker.detector.api import detect_file
 
@@ -17,10 +18,9 @@ def detector_config(args):
 
 
 def cmd_detect(args) -> int:
+    options.count(args.threads, "--threads")
     if args.chunk <= 0:
         raise EsuavError("--chunk must be a positive number of events")
-    if args.threads < 1:
-        raise EsuavError("--threads must be at least 1")
     if os.path.abspath(args.out) == os.path.abspath(args.input):
         raise EsuavError("--out would overwrite the input", path=args.out)
     cfg = detector_config(args)
@@ -39,6 +39,8 @@ def cmd_train(args) -> int:
 
     from tracker.detector.train import train_from_files
 
+    options.number(args.lr, "--lr", positive=True)
+    options.count(args.threads, "--threads")
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
     torch.set_num_threads(max(1, args.threads))
