@@ -47,14 +47,103 @@ def emission_time(tcur, tmax, clamp):
     return tcur, 0
 
 
+KNOWN_TYPES = 0x17D  # bit k set: word type k is decoded (ADDR_Y, ADDR_X, VECT_BASE_X, VECT_12, VECT_8, TIME_LOW, TIME_HIGH)
+HOT_TYPES = 0x45  # ADDR_Y, ADDR_X, TIME_LOW: the words the straight-line loop takes without a branch
+SUB_WORDS = 2048  # words per sub-block: the unit that is decoded again exactly when its time goes back
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def count_skipped(words, i0, i1):
+    """Number of words in ``words[i0:i1]`` of a type the decoder skips (EXT_TRIGGER, IMU, OTHERS, CONTINUED)."""
+    c = 0
+    for i in range(i0, i1):
+        c += 1 - ((KNOWN_TYPES >> (np.int64(words[i]) >> 12)) & 1)
+    return c
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _has_time_low(words, j0, j1):
+    """True when ``words[j0:j1]`` hold a TIME_LOW (searched from the end, where it usually is)."""
+    j = j1 - 1
+    while j >= j0:
+        if (np.int64(words[j]) >> 12) == 0x6:
+            return True
+        j -= 1
+    return False
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw, xb, pol):
+    """The straight-line loop of :func:`decode_evt3`: decodes ``words[j:iend]`` up to the first TIME_HIGH or
+    skipped word, with ``hw = (wrap << 24) | (time_high << 12)`` fixed.
+
+    Every word stores one event slot (x, y, t, p) and the cursor advances by 1 for an ADDR_X, 0 otherwise;
+    ADDR_Y and TIME_LOW replace y and the low time bits by a select, so the common words take no branch whose
+    direction depends on the word mix. Vector words (3, 4, 5) take a branch that is rare in sparse streams.
+    ``neg`` (returned) is negative when some TIME_LOW went below the one before.
+
+    Returns ``(j, n, cy, low, neg, xb, pol)``.
+    """
+    neg = np.int64(0)
+    while j < iend:
+        w = np.int64(words[np.uint64(j)])
+        typ = w >> 12
+        v = w & 0xFFF
+        a = v & 0x7FF
+        if ((HOT_TYPES >> typ) & 1) == 0:
+            if typ == 0x3:
+                xb = a
+                pol = v >> 11
+            elif typ == 0x4 or typ == 0x5:
+                mask = v if typ == 0x4 else v & 0xFF
+                step = 12 if typ == 0x4 else 8
+                tv = hw | low
+                # branch-free compaction: all ``step`` slots are written, the cursor advances by the mask bit
+                for k in range(step):
+                    un = np.uint64(n)
+                    x[un] = xb + k
+                    y[un] = cy
+                    t[un] = tv
+                    p[un] = pol
+                    n += (mask >> k) & 1
+                xb += step
+            else:
+                break
+            j += 1
+            continue
+        un = np.uint64(n)
+        lown = v if typ == 0x6 else low
+        neg |= lown - low
+        low = lown
+        x[un] = a
+        y[un] = cy
+        t[un] = hw | low
+        p[un] = v >> 11
+        n += typ == 0x2
+        cy = a if typ == 0x0 else cy
+        j += 1
+    return j, n, cy, low, neg, xb, pol
+
+
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def decode_evt3(words, i0, x, y, t, p, n0, state):
     """Decodes ``words[i0:]`` into ``x, y, t, p[n0:]`` until the words end or fewer than 12 slots are left.
+
+    Sub-blocks of :data:`SUB_WORDS` words are decoded twice at most. First on the assumption that the time
+    never goes back in them (no TIME_LOW below the previous one, no TIME_HIGH jitter backwards, the first time
+    not below the running maximum): then there is no back-step and no clamp, every event's t is the decoded
+    time, and the loop needs no time bookkeeping per word (:func:`_monotone_run`; TIME_HIGH and skipped words
+    are handled between its runs). If the assumption fails, the sub-block is decoded again from its start
+    state, word by word with the clamp and back-step accounting. Both give the same events and state.
 
     Returns ``(i, n)``: the next word to decode and the number of events now in the output arrays.
     """
     cap = t.shape[0]
     nw = words.shape[0]
+    i = i0
+    n = n0
+    if i >= nw:
+        return i, n
     cy = state[S_Y]
     xb = state[S_XBASE]
     pol = state[S_POL]
@@ -62,23 +151,13 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     low = state[S_LOW]
     wrap = state[S_WRAP]
     have = state[S_HAVE_HIGH]
-    tcur = state[S_T]  # decoded time of the current words, us
     tmax = state[S_TMAX]
+    tprev = state[S_TPREV]
     n_back = state[S_N_BACKSTEP]
     n_clamped = state[S_N_CLAMPED]
     max_back = state[S_MAX_BACK]
-    last_type = state[S_LAST_TYPE]
-    n_other = state[S_N_OTHER]
     n_notime = state[S_N_NO_TIME]
     clamp = state[S_CLAMP]
-    tprev = state[S_TPREV]
-    # te: the time an event emitted now gets (max(tcur, tmax) with clamping), cl: 1 when that is a clamp. Both
-    # change only at TIME_LOW / TIME_HIGH words, and so does what the events between two such words do to tmax
-    # (it becomes te if any was emitted) and to the clamp count (cl per event): that is settled at those words
-    # (and at the end) from ``n - n_mark``, so the event paths below are straight-line stores.
-    te, cl = emission_time(tcur, tmax, clamp)
-    i = i0
-    n = n0
     # before the first TIME_HIGH no event has a time: such words only update the state (and are counted)
     while have == 0 and i < nw:
         w = np.int64(words[i])
@@ -101,79 +180,100 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
             pol = (w >> 11) & 1
         elif typ == 0x8:
             high = w & 0xFFF
-            tcur = (wrap << 24) | (high << 12) | low
             have = 1
-            te, cl = emission_time(tcur, tmax, clamp)
-        else:
-            n_other += 1
-        last_type = typ
-    n_mark = n
-    while i < nw and n + 12 <= cap:
-        w = np.int64(words[i])
-        i += 1
-        typ = w >> 12
-        if typ == 0x2 or typ == 0x0:
-            # ADDR_X (one event) and ADDR_Y, 90 % of the words of a real stream, without a data-dependent
-            # branch: the event slot is always written and the cursor advances only for an ADDR_X; an ADDR_Y
-            # replaces cy by a select (a mispredicted X/Y branch costs more than the stores)
-            isx = typ >> 1
-            v = w & 0x7FF
-            x[n] = v
-            y[n] = cy
-            t[n] = te
-            p[n] = (w >> 11) & 1
-            n += isx
-            cy += (1 - isx) * (v - cy)
-        elif typ == 0x4 or typ == 0x5:  # VECT_12 / VECT_8
-            if typ == 0x4:
-                mask = w & 0xFFF
-                step = 12
-            else:
-                mask = w & 0xFF
-                step = 8
-            # branch-free compaction: all ``step`` slots are written and the cursor advances by the mask bit
-            # (there are always >= 12 free slots), so no mispredicted branch per bit
-            for k in range(step):
-                x[n] = xb + k
+    while i < nw and n + MAX_EVENTS_PER_WORD <= cap:
+        iend = min(nw, i + min(SUB_WORDS, (cap - n) // MAX_EVENTS_PER_WORD))
+        cy0, xb0, pol0, high0, low0, wrap0, n1, tprev0 = cy, xb, pol, high, low, wrap, n, tprev
+        hw = (wrap << 24) | (high << 12)
+        floor = max(tprev, tmax) if clamp != 0 else tprev
+        neg = np.int64(-1) if (hw | low) < floor else np.int64(0)
+        if neg == 0:
+            j = i
+            jth = i  # words[jth:j] hold no TIME_HIGH
+            while j < iend:
+                j, n, cy, low, ng, xb, pol = _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw, xb, pol)
+                neg |= ng
+                if j >= iend:
+                    break
+                w = np.int64(words[j])
+                if (w >> 12) == 0x8:
+                    v = w & 0xFFF
+                    if _has_time_low(words, jth, j):
+                        tprev = hw | low  # the time of the last TIME_LOW
+                    if high - v >= WRAP_BACK_MIN:
+                        wrap += 1
+                    elif v < high:
+                        neg = np.int64(-1)
+                    high = v
+                    hw = (wrap << 24) | (high << 12)
+                    jth = j + 1
+                j += 1
+            if neg >= 0:
+                if _has_time_low(words, jth, iend):
+                    tprev = hw | low
+                if n > n1:
+                    tmax = t[n - 1]
+                i = iend
+                continue
+            cy, xb, pol, high, low, wrap, n, tprev = cy0, xb0, pol0, high0, low0, wrap0, n1, tprev0
+        # exact pass: te is the time an event emitted now gets (max(tcur, tmax) with clamping), cl 1 when that
+        # is a clamp; both change only at TIME_LOW / TIME_HIGH words
+        tcur = (wrap << 24) | (high << 12) | low
+        te, cl = emission_time(tcur, tmax, clamp)
+        for j in range(i, iend):
+            w = np.int64(words[j])
+            typ = w >> 12
+            if typ == 0x2 or typ == 0x0:
+                isx = typ >> 1
+                v = w & 0x7FF
+                x[n] = v
                 y[n] = cy
                 t[n] = te
-                p[n] = pol
-                n += (mask >> k) & 1
-            xb += step
-        elif typ == 0x6:  # TIME_LOW
-            if n > n_mark:
-                tmax = te
-                n_clamped += cl * (n - n_mark)
-                n_mark = n
-            low = w & 0xFFF
-            traw = (wrap << 24) | (high << 12) | low
-            if traw < tprev:
-                n_back += 1
-                if tprev - traw > max_back:
-                    max_back = tprev - traw
-            tcur = traw
-            tprev = traw
-            te, cl = emission_time(tcur, tmax, clamp)
-        elif typ == 0x3:  # VECT_BASE_X
-            xb = w & 0x7FF
-            pol = (w >> 11) & 1
-        elif typ == 0x8:  # TIME_HIGH
-            if n > n_mark:
-                tmax = te
-                n_clamped += cl * (n - n_mark)
-                n_mark = n
-            newhigh = w & 0xFFF
-            if high - newhigh >= WRAP_BACK_MIN:
-                wrap += 1
-            high = newhigh
-            tcur = (wrap << 24) | (high << 12) | low
-            te, cl = emission_time(tcur, tmax, clamp)
-        else:  # EXT_TRIGGER, IMU, OTHERS, CONTINUED_4 / _12, unknown: skipped
-            n_other += 1
-        last_type = typ
-    if n > n_mark:
-        tmax = te
-        n_clamped += cl * (n - n_mark)
+                p[n] = (w >> 11) & 1
+                n += isx
+                if isx:
+                    tmax = te
+                    n_clamped += cl
+                else:
+                    cy = v
+            elif typ == 0x4 or typ == 0x5:
+                if typ == 0x4:
+                    mask = w & 0xFFF
+                    step = 12
+                else:
+                    mask = w & 0xFF
+                    step = 8
+                m0 = n
+                for k in range(step):
+                    x[n] = xb + k
+                    y[n] = cy
+                    t[n] = te
+                    p[n] = pol
+                    n += (mask >> k) & 1
+                if n > m0:
+                    tmax = te
+                    n_clamped += cl * (n - m0)
+                xb += step
+            elif typ == 0x6 or typ == 0x8:
+                if typ == 0x6:
+                    low = w & 0xFFF
+                    traw = (wrap << 24) | (high << 12) | low
+                    if traw < tprev:
+                        n_back += 1
+                        if tprev - traw > max_back:
+                            max_back = tprev - traw
+                    tprev = traw
+                else:
+                    newhigh = w & 0xFFF
+                    if high - newhigh >= WRAP_BACK_MIN:
+                        wrap += 1
+                    high = newhigh
+                tcur = (wrap << 24) | (high << 12) | low
+                te, cl = emission_time(tcur, tmax, clamp)
+            elif typ == 0x3:
+                xb = w & 0x7FF
+                pol = (w >> 11) & 1
+        i = iend
     state[S_Y] = cy
     state[S_XBASE] = xb
     state[S_POL] = pol
@@ -181,13 +281,13 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     state[S_LOW] = low
     state[S_WRAP] = wrap
     state[S_HAVE_HIGH] = have
-    state[S_T] = tcur
+    state[S_T] = (wrap << 24) | (high << 12) | low
     state[S_TMAX] = tmax
     state[S_N_BACKSTEP] = n_back
     state[S_N_CLAMPED] = n_clamped
     state[S_MAX_BACK] = max_back
-    state[S_LAST_TYPE] = last_type
-    state[S_N_OTHER] = n_other
+    state[S_LAST_TYPE] = np.int64(words[i - 1]) >> 12
+    state[S_N_OTHER] += count_skipped(words, i0, i)
     state[S_N_NO_TIME] = n_notime
     state[S_TPREV] = tprev
     return i, n
