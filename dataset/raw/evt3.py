@@ -73,7 +73,7 @@ def _has_time_low(words, j0, j1):
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
-def _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw, xb, pol):
+def _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw):
     """The straight-line loop of :func:`decode_evt3`: decodes ``words[j:iend]`` up to the first TIME_HIGH or
     skipped word, with ``hw = (wrap << 24) | (time_high << 12)`` fixed.
 
@@ -91,26 +91,7 @@ def _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw, xb, pol):
         v = w & 0xFFF
         a = v & 0x7FF
         if ((HOT_TYPES >> typ) & 1) == 0:
-            if typ == 0x3:
-                xb = a
-                pol = v >> 11
-            elif typ == 0x4 or typ == 0x5:
-                mask = v if typ == 0x4 else v & 0xFF
-                step = 12 if typ == 0x4 else 8
-                tv = hw | low
-                # branch-free compaction: all ``step`` slots are written, the cursor advances by the mask bit
-                for k in range(step):
-                    un = np.uint64(n)
-                    x[un] = xb + k
-                    y[un] = cy
-                    t[un] = tv
-                    p[un] = pol
-                    n += (mask >> k) & 1
-                xb += step
-            else:
-                break
-            j += 1
-            continue
+            break
         un = np.uint64(n)
         lown = v if typ == 0x6 else low
         neg |= lown - low
@@ -122,7 +103,89 @@ def _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw, xb, pol):
         n += typ == 0x2
         cy = a if typ == 0x0 else cy
         j += 1
-    return j, n, cy, low, neg, xb, pol
+    return j, n, cy, low, neg
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _fast_pass(words, i, iend, x, y, t, p, n, cy, xb, pol, high, low, wrap, tprev, tl_mask):
+    """Decodes ``words[i:iend]`` on the assumption that the time never goes back in them (see
+    :func:`decode_evt3`). Returns ``(ok, n, cy, xb, pol, high, low, wrap, tprev, skipped)``; when ``ok`` is
+    False (a TIME_LOW or TIME_HIGH went back) the outputs from slot ``n`` on are garbage and the state returned
+    is meaningless.
+
+    The inner loop takes ADDR_Y, ADDR_X and TIME_LOW words with no branch on the word type: every word stores
+    one event slot (x, y, t, p) and the cursor advances by 1 for an ADDR_X, 0 otherwise, while y and the low
+    time bits are replaced by selects; it leaves for any other word (vectors, TIME_HIGH, skipped words, handled
+    here) and for a TIME_LOW back-step.
+    """
+    hw = (wrap << 24) | (high << 12)
+    neg = np.int64(0)
+    skipped = 0
+    j = i
+    jth = i  # words[jth:j] hold no TIME_HIGH
+    while j < iend:
+        # the straight-line loop: ADDR_Y, ADDR_X and TIME_LOW until another word type
+        while j < iend:
+            w = np.int64(words[np.uint64(j)])
+            typ = w >> 12
+            if ((HOT_TYPES >> typ) & 1) == 0:
+                break
+            v = w & 0xFFF
+            m = tl_mask[typ]
+            lown = (v & m) | (low & ~m)
+            if lown < low:
+                break  # a TIME_LOW back-step
+            low = lown
+            a = v & 0x7FF
+            un = np.uint64(n)
+            x[un] = a
+            y[un] = cy
+            t[un] = hw | low
+            p[un] = v >> 11
+            n += typ == 0x2
+            cy = a if typ == 0x0 else cy
+            j += 1
+        if j >= iend:
+            break
+        w = np.int64(words[j])
+        typ = w >> 12
+        v = w & 0xFFF
+        if typ == 0x6:  # only a back-step leaves the loop at a TIME_LOW
+            neg = np.int64(-1)
+            break
+        if typ == 0x4 or typ == 0x5:
+            mask = v if typ == 0x4 else v & 0xFF
+            step = 12 if typ == 0x4 else 8
+            tv = hw | low
+            # branch-free compaction: all ``step`` slots are written, the cursor advances by the mask bit
+            for k in range(step):
+                un = np.uint64(n)
+                x[un] = xb + k
+                y[un] = cy
+                t[un] = tv
+                p[un] = pol
+                n += (mask >> k) & 1
+            xb += step
+        elif typ == 0x3:
+            xb = v & 0x7FF
+            pol = v >> 11
+        elif typ == 0x8:
+            if _has_time_low(words, jth, j):
+                tprev = hw | low  # the time of the last TIME_LOW
+            if high - v >= WRAP_BACK_MIN:
+                wrap += 1
+            elif v < high:
+                neg = np.int64(-1)
+                break
+            high = v
+            hw = (wrap << 24) | (high << 12)
+            jth = j + 1
+        else:
+            skipped += 1
+        j += 1
+    if neg >= 0 and _has_time_low(words, jth, iend):
+        tprev = hw | low
+    return neg >= 0, n, cy, xb, pol, high, low, wrap, tprev, skipped
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
@@ -157,6 +220,7 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     n_clamped = state[S_N_CLAMPED]
     max_back = state[S_MAX_BACK]
     n_notime = state[S_N_NO_TIME]
+    n_other = state[S_N_OTHER]
     clamp = state[S_CLAMP]
     # before the first TIME_HIGH no event has a time: such words only update the state (and are counted)
     while have == 0 and i < nw:
@@ -181,41 +245,25 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
         elif typ == 0x8:
             high = w & 0xFFF
             have = 1
+        else:
+            n_other += 1
+    # -1 for TIME_LOW, else 0, read from memory in the loop: a select on ``typ == 6`` whose result feeds the
+    # back-step test would be compiled to a branch on the word type, the mispredicted branch this loop avoids
+    tl_mask = np.zeros(16, np.int64)
+    tl_mask[0x6] = -1
     while i < nw and n + MAX_EVENTS_PER_WORD <= cap:
         iend = min(nw, i + min(SUB_WORDS, (cap - n) // MAX_EVENTS_PER_WORD))
-        cy0, xb0, pol0, high0, low0, wrap0, n1, tprev0 = cy, xb, pol, high, low, wrap, n, tprev
-        hw = (wrap << 24) | (high << 12)
         floor = max(tprev, tmax) if clamp != 0 else tprev
-        neg = np.int64(-1) if (hw | low) < floor else np.int64(0)
-        if neg == 0:
-            j = i
-            jth = i  # words[jth:j] hold no TIME_HIGH
-            while j < iend:
-                j, n, cy, low, ng, xb, pol = _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw, xb, pol)
-                neg |= ng
-                if j >= iend:
-                    break
-                w = np.int64(words[j])
-                if (w >> 12) == 0x8:
-                    v = w & 0xFFF
-                    if _has_time_low(words, jth, j):
-                        tprev = hw | low  # the time of the last TIME_LOW
-                    if high - v >= WRAP_BACK_MIN:
-                        wrap += 1
-                    elif v < high:
-                        neg = np.int64(-1)
-                    high = v
-                    hw = (wrap << 24) | (high << 12)
-                    jth = j + 1
-                j += 1
-            if neg >= 0:
-                if _has_time_low(words, jth, iend):
-                    tprev = hw | low
-                if n > n1:
-                    tmax = t[n - 1]
+        if ((wrap << 24) | (high << 12) | low) >= floor:
+            ok, n2, cy2, xb2, pol2, high2, low2, wrap2, tprev2, skipped = _fast_pass(
+                words, i, iend, x, y, t, p, n, cy, xb, pol, high, low, wrap, tprev, tl_mask)
+            if ok:
+                if n2 > n:
+                    tmax = t[n2 - 1]
+                n, cy, xb, pol, high, low, wrap, tprev = n2, cy2, xb2, pol2, high2, low2, wrap2, tprev2
+                n_other += skipped
                 i = iend
                 continue
-            cy, xb, pol, high, low, wrap, n, tprev = cy0, xb0, pol0, high0, low0, wrap0, n1, tprev0
         # exact pass: te is the time an event emitted now gets (max(tcur, tmax) with clamping), cl 1 when that
         # is a clamp; both change only at TIME_LOW / TIME_HIGH words
         tcur = (wrap << 24) | (high << 12) | low
@@ -273,6 +321,8 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
             elif typ == 0x3:
                 xb = w & 0x7FF
                 pol = (w >> 11) & 1
+            else:
+                n_other += 1
         i = iend
     state[S_Y] = cy
     state[S_XBASE] = xb
@@ -287,7 +337,7 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     state[S_N_CLAMPED] = n_clamped
     state[S_MAX_BACK] = max_back
     state[S_LAST_TYPE] = np.int64(words[i - 1]) >> 12
-    state[S_N_OTHER] += count_skipped(words, i0, i)
+    state[S_N_OTHER] = n_other
     state[S_N_NO_TIME] = n_notime
     state[S_TPREV] = tprev
     return i, n
