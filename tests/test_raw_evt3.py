@@ -43,6 +43,53 @@ def reference_decode(words: np.ndarray) -> Events:
     return Events.from_arrays(xs, ys, ts, ps)
 
 
+def reference_time_stats(words: np.ndarray) -> tuple[int, int]:
+    """(TIME_LOW back-steps, largest back-step in us) of a word stream, word by word in plain Python."""
+    high = low = wrap = 0
+    have = False
+    prev = 0
+    n_back = max_back = 0
+    for w in words.tolist():
+        typ = w >> 12
+        if typ == 0x8:
+            h = w & 0xFFF
+            if have and high - h >= 2048:
+                wrap += 1
+            high, have = h, True
+        elif typ == 0x6:
+            low = w & 0xFFF
+            if have:
+                cur = (wrap << 24) | (high << 12) | low
+                if cur < prev:
+                    n_back += 1
+                    max_back = max(max_back, prev - cur)
+                prev = cur
+    return n_back, max_back
+
+
+def sparse_words(seed: int, n: int = 60_000) -> np.ndarray:
+    """The word mix of a drone against the sky (about 40 % ADDR_Y, 41 % ADDR_X, 19 % TIME_LOW, 0.2 % vector
+    words): TIME_LOW mostly increasing in small steps (its 12 bits roll over, and 2 % of them step back by up to
+    30 us), TIME_HIGH increasing with 24-bit wraps and occasional jitter back, a few unknown words."""
+    rng = np.random.default_rng(seed)
+    kinds = [0x0, 0x2, 0x6, 0x8, 0x3, 0x4, 0x5, 0xA]
+    typ = rng.choice(kinds, n, p=[0.40, 0.41, 0.1855, 0.002, 0.0008, 0.0007, 0.0007, 0.0003])
+    val = rng.integers(0, 1 << 12, n)
+    tl = typ == 0x6
+    steps = rng.integers(0, 4, tl.sum())
+    back = rng.random(tl.sum()) < 0.02
+    steps[back] = -rng.integers(1, 31, back.sum())
+    val[tl] = np.cumsum(steps) % 4096
+    th = typ == 0x8
+    hs = rng.integers(0, 300, th.sum())
+    hs[rng.random(th.sum()) < 0.05] = -3  # jitter back, not a wrap
+    val[th] = np.cumsum(hs) % 4096
+    words = ((typ << 12) | val).astype(np.uint16)
+    words[(words >> 12) == 0x3] &= 0xFBFF  # VECT_BASE_X below 1024: x stays within 11 bits
+    words[:20] &= 0x2FFF  # a head of ADDR_X / ADDR_Y words with no time base yet
+    return words
+
+
 def scene(n: int = 30_000, seed: int = 1) -> Events:
     """Sorted events with dense rows (vector runs), gaps, repeats and two 24-bit wraps (t up to ~40 s)."""
     rng = np.random.default_rng(seed)
@@ -152,33 +199,56 @@ def test_real_driving_clip(real_data):
     assert rec.stats["time_backsteps"] == 9 and rec.stats["events_clamped"] == 0
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_kernel_equals_the_reference_on_random_word_streams(seed):
-    """Arbitrary word sequences (not only what our encoder writes): events before the first TIME_HIGH, ADDR_X and
-    ADDR_Y in any order, vectors without a base, TIME_HIGH jumping back, unknown word types; decoded in pieces
-    of random size, without clamping, the kernel gives exactly the plain-Python decoder's events."""
-    from dataset.raw import evt3
-
+def any_words(seed: int, n: int = 20_000) -> np.ndarray:
+    """Arbitrary word sequences (not only what our encoder writes): events before the first TIME_HIGH, ADDR_X
+    and ADDR_Y in any order, vectors without a base, TIME_HIGH jumping back, unknown word types."""
     rng = np.random.default_rng(seed)
-    n = 20_000
     typ = rng.choice([0x0, 0x2, 0x3, 0x4, 0x5, 0x6, 0x8, 0xA, 0xE, 0xF], n,
                      p=[0.2, 0.45, 0.05, 0.05, 0.05, 0.08, 0.04, 0.02, 0.03, 0.03])
     words = ((typ << 12) | rng.integers(0, 1 << 12, n)).astype(np.uint16)
     words[:50] &= 0x2FFF  # a head of ADDR_X / ADDR_Y words with no time base yet
     words[(words >> 12) == 0x3] &= 0xFBFF  # VECT_BASE_X below 1024: x stays within 11 bits
-    ref = reference_decode(words)
-    cap = 4096
+    return words
+
+
+def decode_in_pieces(words: np.ndarray, rng, *, clamp: bool, cap: int = 4096):
+    """Kernel calls on pieces of random size (block boundaries) into arrays of ``cap`` slots; (events, state)."""
+    from dataset.raw import evt3
+
     x, y, t, p = (np.empty(cap, d) for d in (np.uint16, np.uint16, np.int64, np.uint8))
-    st = evt3.new_state(clamp=False)
+    st = evt3.new_state(clamp=clamp)
     parts, i = [], 0
     while i < words.size:
         j = min(words.size, i + int(rng.integers(1, 3000)))
-        k, m = 0, 0
+        k = 0
         while k < j - i:
             k, m = evt3.decode_evt3(words[i:j], k, x, y, t, p, 0, st)
             parts.append(Events(x[:m].copy(), y[:m].copy(), t[:m].copy(), p[:m].copy()))
         i = j
-    got = Events.concat(parts)
-    assert_same(got, Events(ref.x.astype(np.uint16), ref.y.astype(np.uint16), ref.t.astype(np.int64),
-                            ref.p.astype(np.uint8)))
-    assert got.size > 5000
+    return Events.concat(parts), st
+
+
+@pytest.mark.parametrize("mix,seed", [("any", 0), ("any", 1), ("any", 2), ("sparse", 3), ("sparse", 4),
+                                      ("sparse", 5)])
+def test_kernel_equals_the_reference_on_random_word_streams(mix, seed):
+    """Decoded in pieces of random size, the kernel gives exactly the plain-Python decoder's events; with
+    clamping, their times raised to the running maximum, and the reference's back-step and clamp counts."""
+    from dataset.raw import evt3
+
+    words = any_words(seed) if mix == "any" else sparse_words(seed)
+    ref = reference_decode(words)
+    ref = Events(ref.x.astype(np.uint16), ref.y.astype(np.uint16), ref.t.astype(np.int64), ref.p.astype(np.uint8))
+    rng = np.random.default_rng(seed)
+    got, st = decode_in_pieces(words, rng, clamp=False)
+    assert_same(got, ref)
+    clamped = np.maximum.accumulate(ref.t)
+    got, st = decode_in_pieces(words, rng, clamp=True)
+    assert_same(got, Events(ref.x, ref.y, clamped, ref.p))
+    n_back, max_back = reference_time_stats(words)
+    assert (st[evt3.S_N_BACKSTEP], st[evt3.S_MAX_BACK]) == (n_back, max_back)
+    assert st[evt3.S_N_CLAMPED] == int(np.count_nonzero(clamped != ref.t))
+    assert got.size > 5000 and n_back > 10 and st[evt3.S_N_CLAMPED] > 10
+    if mix == "sparse":
+        types = words >> 12
+        assert 0.39 < np.mean(types == 0x0) < 0.41 and 0.40 < np.mean(types == 0x2) < 0.42
+        assert 0.18 < np.mean(types == 0x6) < 0.20 and st[evt3.S_WRAP] >= 1

@@ -16,7 +16,7 @@ from dataset.raw.evt3_encode import encode_evt3, evt3_header, write_evt3
 from dataset.raw.stream import ChunkBuffers
 from dataset.readers.prophesee_raw import RawRecording, default_threads
 
-from test_raw_evt3 import assert_same, scene
+from test_raw_evt3 import assert_same, scene, sparse_words
 
 
 def random_words(seed: int, n: int = 60_000) -> np.ndarray:
@@ -54,10 +54,12 @@ def small_pieces(monkeypatch):
     monkeypatch.setattr(evt3_parallel, "MIN_WORDS_PER_PIECE", 16)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("mix,seed", [("any", 0), ("any", 1), ("any", 2), ("any", 3), ("sparse", 4), ("sparse", 5)])
 @pytest.mark.parametrize("clamp", [True, False])
-def test_pieces_equal_sequential_on_random_words(small_pieces, seed, clamp):
-    words = random_words(seed)
+def test_pieces_equal_sequential_on_random_words(small_pieces, mix, seed, clamp):
+    """Any word order, and the sparse sky mix (mostly increasing time, so most sub-blocks take the kernel's
+    fast pass and the cuts land between ADDR_Y / ADDR_X pairs)."""
+    words = random_words(seed) if mix == "any" else sparse_words(seed, 150_000)
     ref, st_ref, _, _ = decode_blocks(words, pieces=1, block=words.size, cap=4096, clamp=clamp)
     rng = np.random.default_rng(seed)
     redone = 0

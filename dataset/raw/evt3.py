@@ -47,18 +47,8 @@ def emission_time(tcur, tmax, clamp):
     return tcur, 0
 
 
-KNOWN_TYPES = 0x17D  # bit k set: word type k is decoded (ADDR_Y, ADDR_X, VECT_BASE_X, VECT_12, VECT_8, TIME_LOW, TIME_HIGH)
-HOT_TYPES = 0x45  # ADDR_Y, ADDR_X, TIME_LOW: the words the straight-line loop takes without a branch
+HOT_TYPES = 0x45  # bits 0, 2, 6: ADDR_Y, ADDR_X, TIME_LOW, the words the fast pass takes without a branch
 SUB_WORDS = 2048  # words per sub-block: the unit that is decoded again exactly when its time goes back
-
-
-@nb.njit(cache=True, nogil=True, boundscheck=False)
-def count_skipped(words, i0, i1):
-    """Number of words in ``words[i0:i1]`` of a type the decoder skips (EXT_TRIGGER, IMU, OTHERS, CONTINUED)."""
-    c = 0
-    for i in range(i0, i1):
-        c += 1 - ((KNOWN_TYPES >> (np.int64(words[i]) >> 12)) & 1)
-    return c
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -70,40 +60,6 @@ def _has_time_low(words, j0, j1):
             return True
         j -= 1
     return False
-
-
-@nb.njit(cache=True, nogil=True, boundscheck=False)
-def _monotone_run(words, j, iend, x, y, t, p, n, cy, low, hw):
-    """The straight-line loop of :func:`decode_evt3`: decodes ``words[j:iend]`` up to the first TIME_HIGH or
-    skipped word, with ``hw = (wrap << 24) | (time_high << 12)`` fixed.
-
-    Every word stores one event slot (x, y, t, p) and the cursor advances by 1 for an ADDR_X, 0 otherwise;
-    ADDR_Y and TIME_LOW replace y and the low time bits by a select, so the common words take no branch whose
-    direction depends on the word mix. Vector words (3, 4, 5) take a branch that is rare in sparse streams.
-    ``neg`` (returned) is negative when some TIME_LOW went below the one before.
-
-    Returns ``(j, n, cy, low, neg, xb, pol)``.
-    """
-    neg = np.int64(0)
-    while j < iend:
-        w = np.int64(words[np.uint64(j)])
-        typ = w >> 12
-        v = w & 0xFFF
-        a = v & 0x7FF
-        if ((HOT_TYPES >> typ) & 1) == 0:
-            break
-        un = np.uint64(n)
-        lown = v if typ == 0x6 else low
-        neg |= lown - low
-        low = lown
-        x[un] = a
-        y[un] = cy
-        t[un] = hw | low
-        p[un] = v >> 11
-        n += typ == 0x2
-        cy = a if typ == 0x0 else cy
-        j += 1
-    return j, n, cy, low, neg
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
@@ -192,12 +148,13 @@ def _fast_pass(words, i, iend, x, y, t, p, n, cy, xb, pol, high, low, wrap, tpre
 def decode_evt3(words, i0, x, y, t, p, n0, state):
     """Decodes ``words[i0:]`` into ``x, y, t, p[n0:]`` until the words end or fewer than 12 slots are left.
 
-    Sub-blocks of :data:`SUB_WORDS` words are decoded twice at most. First on the assumption that the time
-    never goes back in them (no TIME_LOW below the previous one, no TIME_HIGH jitter backwards, the first time
-    not below the running maximum): then there is no back-step and no clamp, every event's t is the decoded
-    time, and the loop needs no time bookkeeping per word (:func:`_monotone_run`; TIME_HIGH and skipped words
-    are handled between its runs). If the assumption fails, the sub-block is decoded again from its start
-    state, word by word with the clamp and back-step accounting. Both give the same events and state.
+    The words go in sub-blocks of :data:`SUB_WORDS`. Each is first decoded by :func:`_fast_pass`, on the
+    assumption that the time never goes back in it (no TIME_LOW below the one before, no TIME_HIGH jitter
+    backwards, the time at its start not below the last TIME_LOW's nor, when clamping, the running maximum):
+    then no back-step and no clamp can happen, every event's t is the decoded time, and the loop keeps no time
+    bookkeeping. Where the assumption fails, the sub-block is decoded again from its start state, word by word,
+    with the clamp and back-step accounting. Both give the same events and state, so how a stream is cut into
+    blocks or chunks changes nothing (tests/test_raw_evt3.py compares both with an independent decoder).
 
     Returns ``(i, n)``: the next word to decode and the number of events now in the output arrays.
     """
