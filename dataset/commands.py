@@ -6,7 +6,6 @@ import argparse
 import json
 import os
 
-import numpy as np
 
 from dataset.errors import EsuavError
 from dataset.eventfile import EventFileWriter
@@ -53,17 +52,10 @@ def register(sub) -> None:
 
 
 def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool = False) -> dict:
-    """Counts events and the time span by streaming the whole recording."""
-    n, t0, t1, n_on = 0, None, None, 0
-    for c in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="scan"):
-        if c.size == 0:
-            continue
-        n += c.size
-        n_on += int(np.count_nonzero(c.p))
-        lo, hi = int(c.t.min()), int(c.t.max())
-        t0 = lo if t0 is None else min(t0, lo)
-        t1 = hi if t1 is None else max(t1, hi)
-    return {"n_events": n, "t_start_us": t0, "t_end_us": t1, "n_on": n_on}
+    """Counts events and the time span by streaming the whole recording (one pass: dataset/summary.py)."""
+    from dataset.summary import summarize
+
+    return summarize(rec, chunk_size, show_progress=show_progress)
 
 
 def cmd_info(args) -> int:
