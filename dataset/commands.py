@@ -116,8 +116,9 @@ def cmd_convert(args) -> int:
     compression = None if args.compression == "none" else args.compression
     attrs = {"source": os.path.basename(info.source), "source_format": info.format}
     labels = tuple(getattr(rec, "label_names", ()))
+    # compression on a writer thread, overlapped with decoding (the second core, when there is one)
     with EventFileWriter(args.output, width=info.width, height=info.height, compression=compression,
-                         labels=labels, attrs=attrs) as w:
+                         labels=labels, attrs=attrs, writer_thread=True) as w:
         if labels:  # EV-UAV npz: per-event label / target travel with the events
             for chunk, lab in rec.chunks_with_labels(args.chunk):
                 w.append(chunk, **lab)

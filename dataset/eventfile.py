@@ -22,6 +22,8 @@ leaves a partial file or a temporary.
 from __future__ import annotations
 
 import os
+import queue
+import threading
 from typing import Iterator, Mapping
 
 import h5py
@@ -53,6 +55,9 @@ class EventFileWriter:
         compression: ``"lzf"`` (fast, default), ``"gzip"`` or ``None``.
         labels: label arrays that ``append`` will receive (subset of ``label``, ``target``, ``score``).
         attrs: extra root attributes (provenance).
+        writer_thread: write (and compress) on a background thread: ``append`` checks and indexes a chunk and
+            hands it over, so the caller decodes the next chunk meanwhile (h5py releases the GIL while HDF5
+            compresses). At most two chunks wait; a write error is raised by the next ``append`` or at the end.
     """
 
     def __init__(
@@ -64,6 +69,7 @@ class EventFileWriter:
         compression: str | None = "lzf",
         labels: tuple[str, ...] = (),
         attrs: Mapping[str, object] | None = None,
+        writer_thread: bool = False,
     ) -> None:
         if compression not in ("lzf", "gzip", None):
             raise EsuavError(f"unknown compression {compression!r} (use lzf, gzip or none)")
@@ -86,6 +92,10 @@ class EventFileWriter:
         self._table_attrs: dict[str, dict] = {}
         self._pending: PendingFile | None = None
         self._h5: h5py.File | None = None
+        self._writer_thread = bool(writer_thread)
+        self._queue: queue.Queue | None = None
+        self._thread: threading.Thread | None = None
+        self._write_error: BaseException | None = None
 
     # -- context management -------------------------------------------------------------------------
     def __enter__(self) -> "EventFileWriter":
@@ -115,6 +125,10 @@ class EventFileWriter:
             lab = self._h5.create_group("labels")
             for name in self.label_names:
                 self._dsets[name] = lab.create_dataset(name, (0,), dtype=LABEL_DTYPES[name], **opts)
+        if self._writer_thread:
+            self._queue = queue.Queue(maxsize=2)
+            self._thread = threading.Thread(target=self._write_loop, name="eventfile-writer", daemon=True)
+            self._thread.start()
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if self._pending is None:
@@ -123,6 +137,7 @@ class EventFileWriter:
             self._abort()
             return
         try:  # an error while finishing (or an interrupt) must not publish the file either
+            self._stop_writer()
             self._finish()
             self._h5.close()
             self._h5 = None
@@ -134,6 +149,10 @@ class EventFileWriter:
 
     def _abort(self) -> None:
         """Closes and deletes the temporary; the target is left as it was."""
+        try:
+            self._stop_writer()
+        except BaseException:
+            pass  # the file is being thrown away; the original exception is what matters
         h, self._h5 = self._h5, None
         pending, self._pending = self._pending, None
         try:
@@ -166,13 +185,18 @@ class EventFileWriter:
         if (self._t_last is not None and int(t[0]) < self._t_last) or (n > 1 and bool(np.any(np.diff(t) < 0))):
             raise EsuavError("timestamps decrease; the event file needs non-decreasing t")
         start = self.n
-        for name, arr in (("x", x), ("y", y), ("t", t), ("p", p)):
-            self._put(name, arr, start)
+        items = [("x", x), ("y", y), ("t", t), ("p", p)]
         for name, arr in labels.items():
             arr = np.asarray(arr)
             if arr.shape != (n,):
                 raise EsuavError(f"label array {name!r} has shape {arr.shape}, expected ({n},)")
-            self._put(name, arr.astype(LABEL_DTYPES[name], copy=False), start)
+            items.append((name, arr.astype(LABEL_DTYPES[name], copy=False)))
+        if self._queue is not None:
+            self._raise_write_error()
+            self._queue.put((start, items))
+        else:
+            for name, arr in items:
+                self._put(name, arr, start)
         self._index(t, start)
         self.n += n
         self._t_last = int(t[-1])
@@ -181,6 +205,34 @@ class EventFileWriter:
         d = self._dsets[name]
         d.resize((start + arr.shape[0],))
         d[start:] = arr
+
+    def _write_loop(self) -> None:
+        """The writer thread: writes queued chunks until the ``None`` sentinel; after an error it only drains."""
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if self._write_error is None:
+                try:
+                    start, items = job
+                    for name, arr in items:
+                        self._put(name, arr, start)
+                except BaseException as e:  # handed to the caller thread
+                    self._write_error = e
+            del job
+
+    def _raise_write_error(self) -> None:
+        if self._write_error is not None:
+            raise self._write_error
+
+    def _stop_writer(self) -> None:
+        """Waits for the queued chunks to be written and ends the writer thread (no-op without one)."""
+        th, self._thread = self._thread, None
+        if th is not None:
+            self._queue.put(None)
+            th.join()
+            self._queue = None
+            self._raise_write_error()
 
     def _index(self, t: np.ndarray, start: int) -> None:
         if self._ms_t0 is None:
