@@ -64,7 +64,9 @@ def cmd_info(args) -> int:
     if info.n_events is not None and info.t_start_us is not None:
         n, t0, t1 = info.n_events, info.t_start_us, info.t_end_us
     else:
-        s = scan(rec, show_progress=True)
+        from dataset.summary import SCAN_CHUNK
+
+        s = scan(rec, SCAN_CHUNK, show_progress=True)
         n, t0, t1 = s["n_events"], s["t_start_us"], s["t_end_us"]
     duration = (t1 - t0) / 1e6 if n else 0.0
     out = {

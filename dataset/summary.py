@@ -12,6 +12,9 @@ import numpy as np
 from dataset.progress import progress
 from dataset.recording import DEFAULT_CHUNK
 
+SCAN_CHUNK = 1 << 18  # events per chunk for a summary: a chunk's arrays (3.4 MB) stay in cache between the
+# decoder writing them and this pass reading them (1 Mi-event chunks measured ~20 % slower on the sky stream)
+
 # accumulator slots (int64[4])
 A_N, A_TMIN, A_TMAX, A_ON = range(4)
 
