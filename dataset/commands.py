@@ -47,7 +47,9 @@ def cmd_info(args) -> int:
             if limit is not None and gap is not None and gap[0] > limit:
                 refuse_gap(gap, t0, limit, info.source)
     else:
-        s = scan(rec, show_progress=None, max_gap_us=limit)  # a bar only on a terminal
+        from dataset.summary import SCAN_CHUNK
+
+        s = scan(rec, SCAN_CHUNK, show_progress=None, max_gap_us=limit)  # a bar only on a terminal
         n, t0, t1, gap = s["n_events"], s["t_start_us"], s["t_end_us"], s["largest_gap"]
     duration = (t1 - t0) / 1e6 if n else 0.0
     out = {

@@ -1,4 +1,5 @@
-"""Scan a recording: its event count, time span and ON count, by streaming every chunk once."""
+"""Scan a recording: its event count, time span, ON count and largest time gap, streaming every chunk once
+(one Numba pass per chunk: dataset/summary.py)."""
 
 from __future__ import annotations
 
@@ -27,29 +28,17 @@ def scan(rec, chunk_size: int = DEFAULT_CHUNK, *, show_progress: bool | None = F
     Raises:
         EsuavError: a gap longer than ``max_gap_us``.
     """
-    n, t0, t1, n_on = 0, None, None, 0
-    gap = None
-    t_last = None
+    from dataset.summary import A_GAP, A_HAS_GAP, A_TMIN, accumulate, new_accumulator, summary_of
+
+    acc = new_accumulator()
     for c in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="scan"):
         if c.size == 0:
             continue
-        cand = [] if t_last is None else [(int(c.t[0]) - t_last, n, t_last)]
-        if c.size > 1:
-            d = c.t[1:] - c.t[:-1]
-            i = int(np.argmax(d))
-            cand.append((int(d[i]), n + i + 1, int(c.t[i])))
-        for g in cand:
-            if gap is None or g[0] > gap[0]:
-                gap = g
-        n += c.size
-        n_on += int(np.count_nonzero(c.p))
-        lo, hi = int(c.t.min()), int(c.t.max())
-        t0 = lo if t0 is None else min(t0, lo)
-        t1 = hi if t1 is None else max(t1, hi)
-        t_last = int(c.t[-1])
-        if max_gap_us is not None and gap is not None and gap[0] > max_gap_us:
-            refuse_gap(gap, t0, max_gap_us, getattr(rec.info, "source", None))
-    return {"n_events": n, "t_start_us": t0, "t_end_us": t1, "n_on": n_on, "largest_gap": gap}
+        accumulate(np.ascontiguousarray(c.t), np.ascontiguousarray(c.p), acc)
+        if max_gap_us is not None and acc[A_HAS_GAP] and acc[A_GAP] > max_gap_us:
+            s = summary_of(acc)
+            refuse_gap(s["largest_gap"], int(acc[A_TMIN]), max_gap_us, getattr(rec.info, "source", None))
+    return summary_of(acc)
 
 
 def refuse_gap(gap, t_start, max_gap_us, path) -> None:

@@ -47,14 +47,123 @@ def emission_time(tcur, tmax, clamp):
     return tcur, 0
 
 
+HOT_TYPES = 0x45  # bits 0, 2, 6: ADDR_Y, ADDR_X, TIME_LOW, the words the fast pass takes without a branch
+SUB_WORDS = 2048  # words per sub-block: the unit that is decoded again exactly when its time goes back
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _has_time_low(words, j0, j1):
+    """True when ``words[j0:j1]`` hold a TIME_LOW (searched from the end, where it usually is)."""
+    j = j1 - 1
+    while j >= j0:
+        if (np.int64(words[j]) >> 12) == 0x6:
+            return True
+        j -= 1
+    return False
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _fast_pass(words, i, iend, x, y, t, p, n, cy, xb, pol, high, low, wrap, tprev, tl_mask):
+    """Decodes ``words[i:iend]`` on the assumption that the time never goes back in them (see
+    :func:`decode_evt3`). Returns ``(ok, n, cy, xb, pol, high, low, wrap, tprev, skipped)``; when ``ok`` is
+    False (a TIME_LOW or TIME_HIGH went back) the outputs from slot ``n`` on are garbage and the state returned
+    is meaningless.
+
+    The inner loop takes ADDR_Y, ADDR_X and TIME_LOW words with no branch on the word type: every word stores
+    one event slot (x, y, t, p) and the cursor advances by 1 for an ADDR_X, 0 otherwise, while y and the low
+    time bits are replaced by selects; it leaves for any other word (vectors, TIME_HIGH, skipped words, handled
+    here) and for a TIME_LOW back-step.
+    """
+    hw = (wrap << 24) | (high << 12)
+    neg = np.int64(0)
+    skipped = 0
+    j = i
+    jth = i  # words[jth:j] hold no TIME_HIGH
+    while j < iend:
+        # the straight-line loop: ADDR_Y, ADDR_X and TIME_LOW until another word type
+        while j < iend:
+            w = np.int64(words[np.uint64(j)])
+            typ = w >> 12
+            if ((HOT_TYPES >> typ) & 1) == 0:
+                break
+            v = w & 0xFFF
+            m = tl_mask[typ]
+            lown = (v & m) | (low & ~m)
+            if lown < low:
+                break  # a TIME_LOW back-step
+            low = lown
+            a = v & 0x7FF
+            un = np.uint64(n)
+            x[un] = a
+            y[un] = cy
+            t[un] = hw | low
+            p[un] = v >> 11
+            n += typ == 0x2
+            cy = a if typ == 0x0 else cy
+            j += 1
+        if j >= iend:
+            break
+        w = np.int64(words[j])
+        typ = w >> 12
+        v = w & 0xFFF
+        if typ == 0x6:  # only a back-step leaves the loop at a TIME_LOW
+            neg = np.int64(-1)
+            break
+        if typ == 0x4 or typ == 0x5:
+            mask = v if typ == 0x4 else v & 0xFF
+            step = 12 if typ == 0x4 else 8
+            tv = hw | low
+            # branch-free compaction: all ``step`` slots are written, the cursor advances by the mask bit
+            for k in range(step):
+                un = np.uint64(n)
+                x[un] = xb + k
+                y[un] = cy
+                t[un] = tv
+                p[un] = pol
+                n += (mask >> k) & 1
+            xb += step
+        elif typ == 0x3:
+            xb = v & 0x7FF
+            pol = v >> 11
+        elif typ == 0x8:
+            if _has_time_low(words, jth, j):
+                tprev = hw | low  # the time of the last TIME_LOW
+            if high - v >= WRAP_BACK_MIN:
+                wrap += 1
+            elif v < high:
+                neg = np.int64(-1)
+                break
+            high = v
+            hw = (wrap << 24) | (high << 12)
+            jth = j + 1
+        else:
+            skipped += 1
+        j += 1
+    if neg >= 0 and _has_time_low(words, jth, iend):
+        tprev = hw | low
+    return neg >= 0, n, cy, xb, pol, high, low, wrap, tprev, skipped
+
+
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def decode_evt3(words, i0, x, y, t, p, n0, state):
     """Decodes ``words[i0:]`` into ``x, y, t, p[n0:]`` until the words end or fewer than 12 slots are left.
+
+    The words go in sub-blocks of :data:`SUB_WORDS`. Each is first decoded by :func:`_fast_pass`, on the
+    assumption that the time never goes back in it (no TIME_LOW below the one before, no TIME_HIGH jitter
+    backwards, the time at its start not below the last TIME_LOW's nor, when clamping, the running maximum):
+    then no back-step and no clamp can happen, every event's t is the decoded time, and the loop keeps no time
+    bookkeeping. Where the assumption fails, the sub-block is decoded again from its start state, word by word,
+    with the clamp and back-step accounting. Both give the same events and state, so how a stream is cut into
+    blocks or chunks changes nothing (tests/test_raw_evt3.py compares both with an independent decoder).
 
     Returns ``(i, n)``: the next word to decode and the number of events now in the output arrays.
     """
     cap = t.shape[0]
     nw = words.shape[0]
+    i = i0
+    n = n0
+    if i >= nw:
+        return i, n
     cy = state[S_Y]
     xb = state[S_XBASE]
     pol = state[S_POL]
@@ -62,23 +171,14 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     low = state[S_LOW]
     wrap = state[S_WRAP]
     have = state[S_HAVE_HIGH]
-    tcur = state[S_T]  # decoded time of the current words, us
     tmax = state[S_TMAX]
+    tprev = state[S_TPREV]
     n_back = state[S_N_BACKSTEP]
     n_clamped = state[S_N_CLAMPED]
     max_back = state[S_MAX_BACK]
-    last_type = state[S_LAST_TYPE]
-    n_other = state[S_N_OTHER]
     n_notime = state[S_N_NO_TIME]
+    n_other = state[S_N_OTHER]
     clamp = state[S_CLAMP]
-    tprev = state[S_TPREV]
-    # te: the time an event emitted now gets (max(tcur, tmax) with clamping), cl: 1 when that is a clamp. Both
-    # change only at TIME_LOW / TIME_HIGH words, and so does what the events between two such words do to tmax
-    # (it becomes te if any was emitted) and to the clamp count (cl per event): that is settled at those words
-    # (and at the end) from ``n - n_mark``, so the event paths below are straight-line stores.
-    te, cl = emission_time(tcur, tmax, clamp)
-    i = i0
-    n = n0
     # before the first TIME_HIGH no event has a time: such words only update the state (and are counted)
     while have == 0 and i < nw:
         w = np.int64(words[i])
@@ -101,79 +201,86 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
             pol = (w >> 11) & 1
         elif typ == 0x8:
             high = w & 0xFFF
-            tcur = (wrap << 24) | (high << 12) | low
             have = 1
-            te, cl = emission_time(tcur, tmax, clamp)
         else:
             n_other += 1
-        last_type = typ
-    n_mark = n
-    while i < nw and n + 12 <= cap:
-        w = np.int64(words[i])
-        i += 1
-        typ = w >> 12
-        if typ == 0x2 or typ == 0x0:
-            # ADDR_X (one event) and ADDR_Y, 90 % of the words of a real stream, without a data-dependent
-            # branch: the event slot is always written and the cursor advances only for an ADDR_X; an ADDR_Y
-            # replaces cy by a select (a mispredicted X/Y branch costs more than the stores)
-            isx = typ >> 1
-            v = w & 0x7FF
-            x[n] = v
-            y[n] = cy
-            t[n] = te
-            p[n] = (w >> 11) & 1
-            n += isx
-            cy += (1 - isx) * (v - cy)
-        elif typ == 0x4 or typ == 0x5:  # VECT_12 / VECT_8
-            if typ == 0x4:
-                mask = w & 0xFFF
-                step = 12
-            else:
-                mask = w & 0xFF
-                step = 8
-            # branch-free compaction: all ``step`` slots are written and the cursor advances by the mask bit
-            # (there are always >= 12 free slots), so no mispredicted branch per bit
-            for k in range(step):
-                x[n] = xb + k
+    # -1 for TIME_LOW, else 0, read from memory in the loop: a select on ``typ == 6`` whose result feeds the
+    # back-step test would be compiled to a branch on the word type, the mispredicted branch this loop avoids
+    tl_mask = np.zeros(16, np.int64)
+    tl_mask[0x6] = -1
+    while i < nw and n + MAX_EVENTS_PER_WORD <= cap:
+        iend = min(nw, i + min(SUB_WORDS, (cap - n) // MAX_EVENTS_PER_WORD))
+        floor = max(tprev, tmax) if clamp != 0 else tprev
+        if ((wrap << 24) | (high << 12) | low) >= floor:
+            ok, n2, cy2, xb2, pol2, high2, low2, wrap2, tprev2, skipped = _fast_pass(
+                words, i, iend, x, y, t, p, n, cy, xb, pol, high, low, wrap, tprev, tl_mask)
+            if ok:
+                if n2 > n:
+                    tmax = t[n2 - 1]
+                n, cy, xb, pol, high, low, wrap, tprev = n2, cy2, xb2, pol2, high2, low2, wrap2, tprev2
+                n_other += skipped
+                i = iend
+                continue
+        # exact pass: te is the time an event emitted now gets (max(tcur, tmax) with clamping), cl 1 when that
+        # is a clamp; both change only at TIME_LOW / TIME_HIGH words
+        tcur = (wrap << 24) | (high << 12) | low
+        te, cl = emission_time(tcur, tmax, clamp)
+        for j in range(i, iend):
+            w = np.int64(words[j])
+            typ = w >> 12
+            if typ == 0x2 or typ == 0x0:
+                isx = typ >> 1
+                v = w & 0x7FF
+                x[n] = v
                 y[n] = cy
                 t[n] = te
-                p[n] = pol
-                n += (mask >> k) & 1
-            xb += step
-        elif typ == 0x6:  # TIME_LOW
-            if n > n_mark:
-                tmax = te
-                n_clamped += cl * (n - n_mark)
-                n_mark = n
-            low = w & 0xFFF
-            traw = (wrap << 24) | (high << 12) | low
-            if traw < tprev:
-                n_back += 1
-                if tprev - traw > max_back:
-                    max_back = tprev - traw
-            tcur = traw
-            tprev = traw
-            te, cl = emission_time(tcur, tmax, clamp)
-        elif typ == 0x3:  # VECT_BASE_X
-            xb = w & 0x7FF
-            pol = (w >> 11) & 1
-        elif typ == 0x8:  # TIME_HIGH
-            if n > n_mark:
-                tmax = te
-                n_clamped += cl * (n - n_mark)
-                n_mark = n
-            newhigh = w & 0xFFF
-            if high - newhigh >= WRAP_BACK_MIN:
-                wrap += 1
-            high = newhigh
-            tcur = (wrap << 24) | (high << 12) | low
-            te, cl = emission_time(tcur, tmax, clamp)
-        else:  # EXT_TRIGGER, IMU, OTHERS, CONTINUED_4 / _12, unknown: skipped
-            n_other += 1
-        last_type = typ
-    if n > n_mark:
-        tmax = te
-        n_clamped += cl * (n - n_mark)
+                p[n] = (w >> 11) & 1
+                n += isx
+                if isx:
+                    tmax = te
+                    n_clamped += cl
+                else:
+                    cy = v
+            elif typ == 0x4 or typ == 0x5:
+                if typ == 0x4:
+                    mask = w & 0xFFF
+                    step = 12
+                else:
+                    mask = w & 0xFF
+                    step = 8
+                m0 = n
+                for k in range(step):
+                    x[n] = xb + k
+                    y[n] = cy
+                    t[n] = te
+                    p[n] = pol
+                    n += (mask >> k) & 1
+                if n > m0:
+                    tmax = te
+                    n_clamped += cl * (n - m0)
+                xb += step
+            elif typ == 0x6 or typ == 0x8:
+                if typ == 0x6:
+                    low = w & 0xFFF
+                    traw = (wrap << 24) | (high << 12) | low
+                    if traw < tprev:
+                        n_back += 1
+                        if tprev - traw > max_back:
+                            max_back = tprev - traw
+                    tprev = traw
+                else:
+                    newhigh = w & 0xFFF
+                    if high - newhigh >= WRAP_BACK_MIN:
+                        wrap += 1
+                    high = newhigh
+                tcur = (wrap << 24) | (high << 12) | low
+                te, cl = emission_time(tcur, tmax, clamp)
+            elif typ == 0x3:
+                xb = w & 0x7FF
+                pol = (w >> 11) & 1
+            else:
+                n_other += 1
+        i = iend
     state[S_Y] = cy
     state[S_XBASE] = xb
     state[S_POL] = pol
@@ -181,12 +288,12 @@ def decode_evt3(words, i0, x, y, t, p, n0, state):
     state[S_LOW] = low
     state[S_WRAP] = wrap
     state[S_HAVE_HIGH] = have
-    state[S_T] = tcur
+    state[S_T] = (wrap << 24) | (high << 12) | low
     state[S_TMAX] = tmax
     state[S_N_BACKSTEP] = n_back
     state[S_N_CLAMPED] = n_clamped
     state[S_MAX_BACK] = max_back
-    state[S_LAST_TYPE] = last_type
+    state[S_LAST_TYPE] = np.int64(words[i - 1]) >> 12
     state[S_N_OTHER] = n_other
     state[S_N_NO_TIME] = n_notime
     state[S_TPREV] = tprev
