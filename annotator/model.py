@@ -228,6 +228,11 @@ class Annotation:
         return self._edit(f"seed at ({x:.0f}, {y:.0f})",
                           lambda s: S.add_seed(s, self.sensor, t_us=t_us, x=x, y=y, target=target, back=back))
 
+    def edit(self, what: str, fn) -> object:
+        """Applies ``fn(spec) -> (spec, t_affected[, result])`` as one undoable edit (several seeds at once, e.g.
+        accepted proposals: ``annotator.proposals.add_seeds``); returns ``result``."""
+        return self._edit(what, fn)
+
     def delete_tracker(self, tracker_id: int) -> None:
         self._edit(f"delete tracker {tracker_id}", lambda s: S.delete_tracker(s, tracker_id))
 
