@@ -21,6 +21,7 @@ from annotator.render import uav_colour
 LANE_PX = 12
 LABEL_PX = 64
 BG = (30, 30, 36)
+PROPOSAL_RGB = (200, 200, 200)
 
 
 @dataclass
@@ -71,11 +72,14 @@ def _union(ss: list[tuple[int, int]], gap_us: int = 2_000) -> list[tuple[int, in
 
 
 def draw(ls: list[Lane], *, t0_us: int, t1_us: int, width: int = 560, cursor_us: int | None = None,
-         problems=(), selected: int | None = None) -> np.ndarray:
-    """The timeline image (RGB uint8, ``width`` px wide, one ``LANE_PX`` row per lane plus an axis)."""
+         problems=(), selected: int | None = None, proposals=()) -> np.ndarray:
+    """The timeline image (RGB uint8, ``width`` px wide, one ``LANE_PX`` row per lane plus an axis).
+
+    ``proposals`` (:class:`annotator.proposals.Proposal`, the ones not rejected) get a lane each below the UAVs:
+    their spans in grey while open, in the colour of the UAV they seeded once accepted."""
     import cv2
 
-    n = max(1, len(ls))
+    n = max(1, len(ls) + len(proposals))
     h = n * LANE_PX + 14
     img = np.empty((h, width, 3), np.uint8)
     img[...] = BG
@@ -105,6 +109,12 @@ def draw(ls: list[Lane], *, t0_us: int, t1_us: int, width: int = 560, cursor_us:
             img[y0:y0 + LANE_PX, u(t)] = (255, 255, 255)
         for t, why in ln.ends:
             img[y0:y0 + LANE_PX, u(t)] = (150, 150, 150) if why == "ended" else (255, 40, 40)
+    for k, pr in enumerate(proposals):
+        y0 = (len(ls) + k) * LANE_PX
+        col = PROPOSAL_RGB if pr.uav is None else uav_colour(pr.uav)
+        cv2.putText(img, f"prop {pr.id}", (2, y0 + LANE_PX - 3), cv2.FONT_HERSHEY_PLAIN, 0.8, col, 1, cv2.LINE_AA)
+        for a, b in pr.spans():
+            img[y0 + 4:y0 + LANE_PX - 4, u(a):max(u(a) + 1, u(b))] = col
     for p in problems:
         i = row_of_uav.get(p.target)
         if i is not None:

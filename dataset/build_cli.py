@@ -25,6 +25,7 @@ def register(sub) -> None:
     c.add_argument("dir")
     c.add_argument("--no-manifest", action="store_true", help="do not compare file hashes with manifest.json")
     c.set_defaults(handler=cmd_check)
+    register_label(dsub)
 
 
 def _progress(r) -> None:
@@ -65,3 +66,45 @@ def cmd_check(args) -> int:
         return 1
     print("ok: no problem found")
     return 0
+
+
+# -- esuav dataset label ------------------------------------------------------------------------------------
+def register_label(dsub) -> None:
+    """``esuav dataset label DIR [--engine local|ray|dask] [--workers N] [--force] [--sequences ...]``."""
+    from eval.bench.engines import ENGINES
+
+    lb = dsub.add_parser("label", help="replay every <sequence>/project.json into <sequence>/labels.h5",
+                         description="Replays the annotation project of every sequence (one job per sequence, "
+                                     "resumable: sequences whose labels.h5 is up to date are skipped).")
+    lb.add_argument("dir", help="dataset folder: DIR/<sequence>/project.json")
+    lb.add_argument("--engine", choices=ENGINES, default="local",
+                    help="local process pool, or a Ray / Dask cluster when installed (as esuav bench)")
+    lb.add_argument("--workers", type=int, default=1, help="parallel jobs (default 1)")
+    lb.add_argument("--force", action="store_true", help="replay even the sequences that are up to date")
+    lb.add_argument("--sequences", nargs="+", default=None, metavar="SEQ", help="only these sequences")
+    lb.set_defaults(handler=cmd_label)
+
+
+def cmd_label(args) -> int:
+    from eval.bench.engines import map_jobs
+    from tracker.label_dataset import label_job, plan
+
+    if args.workers < 1:
+        raise EsuavError(f"--workers must be at least 1, got {args.workers}")
+    jobs, skipped = plan(args.dir, force=args.force, sequences=args.sequences)
+
+    def show(r: dict) -> None:
+        if r.get("status") == "ok":
+            print(f"{r['sequence']}: {r['n_events']} events, {r['n_labelled']} labelled, {r['n_uavs']} UAV(s) "
+                  f"-> {r['out']} ({r['seconds']:.1f} s)", flush=True)
+        else:
+            print(f"{r['sequence']}: {r['status']}", flush=True)
+
+    for r in skipped:
+        show(r)
+    done = map_jobs(label_job, jobs, engine=args.engine, workers=args.workers, on_result=show)
+    bad = [r for r in done + skipped if r["status"].startswith("error")]
+    n_ok = sum(1 for r in done if r["status"] == "ok")
+    n_up = sum(1 for r in skipped if r["status"] == "up to date")
+    print(f"{n_ok} replayed, {n_up} up to date, {len(bad)} failed", file=sys.stderr)
+    return 1 if bad else 0

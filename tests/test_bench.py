@@ -225,8 +225,8 @@ class _FakeRay:
     def is_initialized(self):
         return False
 
-    def init(self, address=None, ignore_reinit_error=False):
-        self.address = address
+    def init(self, address=None, ignore_reinit_error=False, **options):
+        self.address, self.options = address, options
 
     def remote(self, fn):
         fake = self

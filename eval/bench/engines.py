@@ -5,7 +5,8 @@ result file, so every engine runs it unchanged and the tables are the same which
 
 * ``local``: ``workers <= 1`` runs the jobs one after the other in this process; ``workers > 1`` uses a
   :class:`concurrent.futures.ProcessPoolExecutor` (spawned workers, one numeric thread each).
-* ``ray``: ``ray.remote(run_job)`` tasks; connects to ``RAY_ADDRESS`` when set, else starts a local Ray.
+* ``ray``: ``ray.remote(run_job)`` tasks; connects to ``RAY_ADDRESS`` when set, else starts a local Ray (no
+  dashboard; ``workers`` CPUs when more than 1). A Ray already initialised by the caller is used as it is.
 * ``dask``: ``Client.map(run_job, jobs)``; connects to ``DASK_SCHEDULER_ADDRESS`` when set, else starts a
   local cluster of ``workers`` processes.
 
@@ -66,7 +67,10 @@ def map_jobs(fn: Callable[[dict], dict], jobs: list[dict], *, engine: str = "loc
         except ImportError:
             raise EsuavError("engine 'ray' needs Ray (pip install 'ray[default]')") from None
         if not ray.is_initialized():
-            ray.init(address=os.environ.get("RAY_ADDRESS"), ignore_reinit_error=True)
+            addr = os.environ.get("RAY_ADDRESS")
+            # a local Ray: as many CPUs as workers asked for (all of them for the default 1), no dashboard
+            local = {} if addr else {"num_cpus": workers if workers > 1 else None, "include_dashboard": False}
+            ray.init(address=addr, ignore_reinit_error=True, **local)
         remote = ray.remote(fn)
         refs = {remote.remote(j): i for i, j in enumerate(jobs)}
         pending = list(refs)
