@@ -102,6 +102,7 @@ class Annotation:
         self.last_error: str | None = None
         self._fingerprint: dict | None = None
         self.extra_other: dict = {}  # the project's other ``extra`` entries (review decisions, ...), kept as is
+        self.uav_attributes: list[dict] = []  # the project's ``uavs`` entries (annotator.attributes)
         self._gate = 9.21
         try:
             from tracker.params import BlobParams
@@ -166,6 +167,12 @@ class Annotation:
                              + "); it was left untouched", path=self.project_path)
         self.spec = d["spec"]
         self.extra_other = dict(d.get("extra_other") or {})
+        from annotator.attributes import check_entries
+
+        try:
+            self.uav_attributes = check_entries(d["project"].uavs)
+        except EsuavError as e:
+            raise EsuavError(f"{e}; the project was left untouched", path=self.project_path) from None
         hist = d.get("history") or {}
         self.log.done = list(hist.get("done", []))
         self.log.undone = list(hist.get("undone", []))
@@ -188,7 +195,23 @@ class Annotation:
                 session={"t_us": self.view_t_us, "window_us": self.window_us,
                          "forward_until_us": self.forward_until_us},
                 history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]},
-                extra_other=self.extra_other)
+                extra_other=self.extra_other, uavs=self.uav_entries())
+
+    def uav_entries(self) -> list[dict]:
+        """The project's ``uavs`` entries of the UAVs that still have a tracker."""
+        used = set(self.spec.target_ids())
+        return [e for e in self.uav_attributes if e.get("target") in used]
+
+    def set_uav_attributes(self, target: int, *, cls: str | None = None, tags: list[str] | None = None) -> None:
+        """Sets a UAV's class (drone / bird / other) and / or motion tags (``annotator.attributes``); saved."""
+        from annotator.attributes import with_attributes
+
+        with self.lock:
+            if int(target) not in self.spec.target_ids():
+                raise EsuavError(f"there is no UAV {target}")
+            self.uav_attributes = with_attributes(self.uav_attributes, int(target), cls=cls, tags=tags)
+            self.save()
+        self._notify("edit")
 
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:

@@ -88,9 +88,10 @@ def _strip(e: EsuavError, path: Path) -> str:
 
 def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_info: dict, spec: Spec,
          params: dict | None = None, session: dict | None = None, history: dict | None = None,
-         fingerprint: dict | None = None, extra_other: dict | None = None) -> None:
+         fingerprint: dict | None = None, extra_other: dict | None = None, uavs: list | None = None) -> None:
     """Writes the project atomically; ``recording`` is stored relative to the project's folder when possible.
-    ``extra_other``: the project's other ``extra`` entries (``review``, ...), written back as they are."""
+    ``extra_other``: the project's other ``extra`` entries (``review``, ...), written back as they are;
+    ``uavs``: the project's per-UAV entries (``annotator.attributes``)."""
     path = Path(path)
     rec = Path(recording).resolve()
     try:
@@ -105,7 +106,8 @@ def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_inf
         "history": {k: [[w, spec_to_json(a), spec_to_json(b)] for w, a, b in v] for k, v in (history or {}).items()},
     }
     trackers = [ProjTracker(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us) for t in spec.trackers]
-    save_project(path, Project(rec_s, trackers, fingerprint, dict(params) if params else None, extra))
+    save_project(path, Project(rec_s, trackers, fingerprint, dict(params) if params else None, extra,
+                               uavs=list(uavs) if uavs else None))
 
 
 def fingerprint(recording: str | os.PathLike, n_events: int | None) -> dict:

@@ -13,6 +13,8 @@ Schema (JSON object; only ``recording`` and ``trackers`` are required, every oth
                              "start_us": int | null    (also propagate backwards from the seed to start_us)
                              "l1", "l2": px | null     (initial blob scales)
                              "extra": {}}]
+    uavs                   [{"target": int >= 1, ...}]: per-UAV attributes and settings (the annotator's
+                           "class", "tags": annotator.attributes), kept as they are
     extra                  free dict (annotator state: edits, history, review, ...), kept as is
 
 :func:`load_project` validates everything that needs no recording; :func:`tracker.label.validate_project` adds
@@ -72,6 +74,7 @@ class Project:
     params: dict | None = None
     extra: dict = field(default_factory=dict)
     path: str | None = None
+    uavs: list | None = None
 
     def recording_path(self) -> str:
         if os.path.isabs(self.recording) or self.path is None:
@@ -91,6 +94,8 @@ class Project:
         if self.params:
             d["params"] = self.params
         d["trackers"] = [t.to_json() for t in self.trackers]
+        if self.uavs is not None:
+            d["uavs"] = self.uavs
         d["extra"] = self.extra
         return d
 
@@ -171,7 +176,10 @@ def project_from_json(d, *, path: str | None = None) -> Project:
     extra = d.get("extra") or {}
     if not isinstance(extra, dict):
         raise EsuavError("extra must be an object", path=path)
-    proj = Project(d["recording"], out, fp, params, extra, path)
+    uavs = d.get("uavs")
+    if uavs is not None and (not isinstance(uavs, list) or not all(isinstance(e, dict) for e in uavs)):
+        raise EsuavError("uavs must be a list of objects", path=path)
+    proj = Project(d["recording"], out, fp, params, extra, path, uavs)
     proj.blob_params()  # validates params
     return proj
 

@@ -11,7 +11,8 @@
       manifest.json  statistics.json  dataset_card.md  plots/     written by ``esuav dataset build``
 
 A sub-folder is a sequence when it holds ``labels.h5`` or a ``recording.*`` file (the second without the first
-is a problem ``dataset check`` reports). Folders whose name starts with ``.`` or ``_``, and ``plots/``, are
+is a problem ``dataset check`` reports; the annotator's indexed copy ``recording.<ext>.events.h5`` of a recording
+is not another one). Folders whose name starts with ``.`` or ``_``, and ``plots/``, are
 never sequences. Sequences are taken in name order.
 """
 
@@ -74,7 +75,7 @@ def find_sequences(root: str | os.PathLike) -> list[Sequence]:
         labels = sub / LABELS_NAME
         recs = tuple(sorted(p for p in sub.iterdir()
                             if p.is_file() and p.name.split(".", 1)[0] == RECORDING_STEM and "." in p.name
-                            and not is_temporary(p.name)))
+                            and not is_temporary(p.name) and not _index_copy(sub, p.name)))
         if not labels.is_file() and not recs:
             continue
         meta, err = {}, None
@@ -88,6 +89,11 @@ def find_sequences(root: str | os.PathLike) -> list[Sequence]:
                 err = f"meta.json is not valid JSON ({e.__class__.__name__})"
         out.append(Sequence(sub.name, sub, labels if labels.is_file() else None, recs, meta, err))
     return out
+
+
+def _index_copy(folder: Path, name: str) -> bool:
+    """``recording.raw.events.h5``: the annotator's indexed copy of ``recording.raw`` (not a recording)."""
+    return name.endswith(".events.h5") and (folder / name[:-len(".events.h5")]).is_file()
 
 
 def motion_types(meta: dict, attrs: dict | None = None) -> list[str]:
