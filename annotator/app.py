@@ -57,15 +57,23 @@ class AnnotatorApp:
         ann: the annotation model.
         host: interface to bind (default loopback only).
         port: TCP port (0: any free one; see :attr:`port`).
+        server: serve on this running server instead of starting one (dataset mode: one server, one
+            recording after the other; :meth:`stop` then leaves it running).
+        dataset: the dataset-mode browser (``annotator.dataset_app``): adds the Dataset tab.
+        proposals: the proposals of this annotation (default: a fresh ``annotator.proposals.Proposals``).
     """
 
-    def __init__(self, ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(self, ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080,
+                 server: viser.ViserServer | None = None, dataset=None, proposals=None) -> None:
         self.ann = ann
+        self.dataset = dataset
+        self._proposals = proposals
         src = ann.source
         self.W, self.H = src.width, src.height
         self.t0 = src.t_start_us
         self.duration_ms = max(1, (src.t_end_us - src.t_start_us) // 1000)
-        self.server = viser.ViserServer(host=host, port=port, label="ES-UAV annotator", verbose=False)
+        self._own_server = server is None
+        self.server = server or viser.ViserServer(host=host, port=port, label="ES-UAV annotator", verbose=False)
         self.port = self.server.get_port()
         self.scale = int(min(8, max(1, 1280 // self.W)))  # sharp pixels for small sensors
         self.viewport = Viewport(scale=self.scale)
@@ -102,6 +110,10 @@ class AnnotatorApp:
 
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
+            if not self._stop.is_set():
+                self._place_camera(client)
+
+        for client in self.server.get_clients().values():  # a server already serving (dataset mode)
             self._place_camera(client)
 
     def _place_camera(self, client: viser.ClientHandle) -> None:
@@ -153,6 +165,9 @@ class AnnotatorApp:
             self.undo_redo = g.add_button_group("history", ("undo", "redo"))
             self.trackers_md = g.add_markdown("")
             self.uavs_md = g.add_markdown("")
+            from annotator.proposal_panels import AttributesPanel
+
+            self.attributes = AttributesPanel(self)
         with tabs.add_tab("Propagate", viser.Icon.PLAYER_PLAY):
             self.range = g.add_multi_slider("range (ms)", min=0, max=self.duration_ms, step=1,
                                             initial_value=(0, self.duration_ms))
@@ -162,6 +177,8 @@ class AnnotatorApp:
             self.progress = g.add_progress_bar(0.0, animated=False)
             self.prop_md = g.add_markdown(self._prop_text())
         self._review_tab = tabs.add_tab("Review", viser.Icon.FLAG)
+        self._proposals_tab = tabs.add_tab("Proposals", viser.Icon.WAND)
+        self._dataset_tab = tabs.add_tab("Dataset", viser.Icon.LIST) if self.dataset is not None else None
         with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
             stem = src.recording.name.split(".")[0] or "annotation"
             self.export_name = g.add_text("file stem", initial_value=stem)
@@ -219,6 +236,10 @@ class AnnotatorApp:
         from annotator.panels import ReviewPanel
 
         self.review = ReviewPanel(self, self._review_tab)
+        from annotator.proposal_panels import DatasetPanel, ProposalPanel
+
+        self.proposals = ProposalPanel(self, self._proposals_tab, self._proposals)
+        self.dataset_panel = DatasetPanel(self, self._dataset_tab, self.dataset) if self.dataset is not None else None
 
     # -- helpers ---------------------------------------------------------------------------------
     def _guard(self, fn):
@@ -285,6 +306,8 @@ class AnnotatorApp:
         t_us, w_us = self.t_us(), self.window_us()
         img = self.ann.render_indexed(t_us, w_us, viewport=self.viewport, overlay=bool(self.overlay.value),
                                       selected=self.selected, out=getattr(self, "_frame_buf", None))
+        if self.overlay.value and hasattr(self, "proposals"):
+            self.proposals.draw(img, t_us, w_us)
         self._frame_buf = img
         self.send_indexed(img)
         if self.xyt.value:
@@ -552,6 +575,9 @@ class AnnotatorApp:
             ul.append(f"| <span style='color:rgb({r},{g_},{b})'>■</span> {u.name} | {u.n_trackers} | "
                       f"{u.n_labelled:,} | {ms(u.first_us)}–{ms(u.last_us)} |")
         self.uavs_md.content = "\n".join(ul) if spec.targets else ""
+        self.attributes.refresh()
+        if hasattr(self, "proposals"):
+            self.proposals.show()
         self.status.content = self._status_text()
 
     # -- export ----------------------------------------------------------------------------------
@@ -579,8 +605,16 @@ class AnnotatorApp:
     def stop(self) -> None:
         self._stop.set()
         self.review.stop()
+        if hasattr(self, "proposals"):
+            self.proposals.props.close()
+        for th in (self._render_thread, self._play_thread, getattr(self.review, "_thread", None)):
+            if th is not None and th is not threading.current_thread():
+                th.join(timeout=5.0)  # none may read the recording once the caller closes it
         self.ann.save()
-        self.server.stop()
+        if self._own_server:
+            self.server.stop()
+        else:  # dataset mode: the server serves the next recording
+            self.server.scene.remove_click_callback("all")
 
 
 def serve(ann: Annotation, *, host: str = "127.0.0.1", port: int = 8080) -> AnnotatorApp:

@@ -1,4 +1,4 @@
-"""``esuav annotate [FILE | PROJECT.json] [--project PATH] [--host 127.0.0.1] [--port 8080]``."""
+"""``esuav annotate [FILE | PROJECT.json | DATASET_DIR] [--project PATH] [--host 127.0.0.1] [--port 8080]``."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ def register(sub) -> None:
     p = sub.add_parser("annotate", help="annotate a recording in the browser (no FILE: the demo scene)",
                        description="Opens a recording (any supported format; RAW is indexed once) or a project "
                                    "file in a web app: seed trackers on the drones, propagate, fix, export.")
-    p.add_argument("file", nargs="?", help="recording or PROJECT.json (default: the built-in demo scene)")
+    p.add_argument("file", nargs="?", help="recording, PROJECT.json or a dataset folder (dataset mode; "
+                                           "default: the built-in demo scene)")
     p.add_argument("--project", help="project file to autosave to (default: <recording>.esuav.json beside it)")
     p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
@@ -49,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
             path = demo_path()
     if not path.exists():
         raise EsuavError("no such file", path=path)
+    if path.is_dir():
+        return run_dataset(args, path)
     project = Path(args.project) if args.project else None
     if project is not None and not project.resolve().parent.is_dir():
         raise EsuavError("the project's folder does not exist", path=project)
@@ -108,4 +111,32 @@ def run_review(args: argparse.Namespace) -> int:
                   f"tracker {trk:>4s}  {p.reason:<16s} score {p.score:.3f}")
     finally:
         ann.close()
+    return 0
+
+
+# -- dataset mode ---------------------------------------------------------------------------------------------
+def run_dataset(args: argparse.Namespace, root: Path) -> int:
+    """``esuav annotate DATASET_DIR``: the sequences of a dataset folder, one after the other (dataset mode)."""
+    from annotator.dataset_app import DatasetBrowser
+    from annotator.startup import slow_step
+
+    if args.project:
+        raise EsuavError("--project does not apply to a dataset folder (each sequence has its project.json)")
+    with slow_step(f"opening the dataset {root.name}"):
+        try:
+            browser = DatasetBrowser(root, host=args.host, port=args.port)
+        except OSError as e:
+            raise EsuavError(f"cannot listen on {args.host}:{args.port} ({e.strerror or e})") from None
+    for e in browser.session.entries:
+        if e.problem:
+            print(f"esuav annotate: {e.name}: {e.problem}", flush=True)
+    print(f"esuav annotate: dataset {root} ({len(browser.session.entries)} sequences) -> "
+          f"http://{args.host}:{browser.port}", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        browser.stop()
     return 0

@@ -127,7 +127,8 @@ class ReviewPanel:
     def _draw(self):
         src = self.ann.source
         return TL.draw(self.lanes, t0_us=src.t_start_us, t1_us=src.t_end_us, cursor_us=self.app.t_us(),
-                       problems=self.queue.open() if hasattr(self, "queue") else (), selected=self.app.selected)
+                       problems=self.queue.open() if hasattr(self, "queue") else (), selected=self.app.selected,
+                       proposals=self.app.proposals.props.visible() if hasattr(self.app, "proposals") else ())
 
     def _redraw_timeline(self) -> None:
         try:
