@@ -27,6 +27,7 @@ class ProposalPanel:
         self.app = app
         self.props = proposals or Proposals(app.ann)
         self.version = 0
+        self.last_action = ""  # what the last decision did (tests wait on it)
         g = app.server.gui
         with tab:
             self.status_md = g.add_markdown(self._status())
@@ -70,13 +71,19 @@ class ProposalPanel:
         if v == "accept all":
             ids = self.props.accept_all()
             self.app._say(event, "Accepted", f"{len(ids)} proposals, one new UAV each")
+            self.last_action = f"accepted all -> trackers {ids}"
         elif v == "accept":
             into = None if self.into.value == NEW_UAV else int(self.into.value.split()[-1])
-            (tid,) = self.props.accept(self.selected(), target=into)
+            pid = self.selected()
+            (tid,) = self.props.accept(pid, target=into)
             self.app.selected = tid
-            self.app._say(event, "Accepted", f"proposal {self.pick.value.split()[1]} -> tracker {tid}")
+            self.app._say(event, "Accepted", f"proposal {pid} -> tracker {tid}")
+            self.goto(pid)
+            self.last_action = f"accepted {pid} -> tracker {tid}"
         elif v == "reject":
-            self.props.reject(self.selected())
+            pid = self.selected()
+            self.props.reject(pid)
+            self.last_action = f"rejected {pid}"
         else:
             self.goto(self.selected())
         self.app._refresh_lists()
