@@ -164,3 +164,13 @@ def test_project_uavs_survive_other_tools_and_bad_entries_are_refused(tmp_path):
 
         check_entries([{"target": 1}, {"target": 1}])
     assert with_attributes([], 2, cls="other") == [{"target": 2, "class": "other"}]
+
+
+def test_annotate_refuses_a_folder_without_sequences(dataset, capsys):
+    from dataset.cli import main
+
+    root, _ = dataset
+    assert main(["annotate", str(root / "notes")]) == 2
+    assert "no sequence in this folder" in capsys.readouterr().err
+    assert main(["annotate", str(root), "--project", str(root / "p.json")]) == 2
+    assert "--project does not apply" in capsys.readouterr().err
