@@ -103,7 +103,7 @@ def main() -> int:
             else:
                 t_det = 0.0
                 rng = np.random.default_rng(seed)
-                seeds = first_seeds(g, t0, w, h, min_events=args.min_events, rng=rng)
+                seeds = first_seeds(g, min(t0, int(g["t_us"].min())), w, h, min_events=args.min_events, rng=rng)
                 for _, ts, x, y in seeds:
                     ann.add_seed(t_us=min(ts, ann.source.t_end_us), x=x, y=y)
                 n_prop = 0
