@@ -1,5 +1,5 @@
-"""Handlers of ``esuav annotate [FILE | PROJECT.json] [--project PATH] [--host 127.0.0.1] [--port 8080]
-[--no-token] [--allow-host NAME]`` and ``esuav review PROJECT.json [--json] [--all]`` (arguments:
+"""Handlers of ``esuav annotate [FILE | PROJECT.json | DATASET_DIR] [--project PATH] [--host 127.0.0.1]
+[--port 8080] [--no-token] [--allow-host NAME]`` and ``esuav review PROJECT.json [--json] [--all]`` (arguments:
 annotator/cli_parser.py)."""
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
             path = demo_path()
     if not path.exists():
         raise EsuavError("no such file", path=path)
+    if path.is_dir():
+        return run_dataset(args, path)
     project = Path(args.project) if args.project else None
     if project is not None and not project.resolve().parent.is_dir():
         raise EsuavError("the project's folder does not exist", path=project)
@@ -98,4 +100,35 @@ def run_review(args: argparse.Namespace) -> int:
                   f"tracker {trk:>4s}  {p.reason:<16s} score {p.score:.3f}")
     finally:
         ann.close()
+    return 0
+
+
+# -- dataset mode ---------------------------------------------------------------------------------------------
+def run_dataset(args: argparse.Namespace, root: Path) -> int:
+    """``esuav annotate DATASET_DIR``: the sequences of a dataset folder, one after the other (dataset mode)."""
+    from annotator.dataset_app import DatasetBrowser
+    from annotator.startup import slow_step
+
+    from annotator.access import check_port
+
+    if args.project:
+        raise EsuavError("--project does not apply to a dataset folder (each sequence has its project.json)")
+    check_port(args.host, args.port)
+    with slow_step(f"opening the dataset {root.name}"):
+        try:
+            browser = DatasetBrowser(root, host=args.host, port=args.port, require_token=not args.no_token,
+                                     allow_hosts=args.allow_host)
+        except OSError as e:
+            raise EsuavError(f"cannot listen on {args.host}:{args.port} ({e.strerror or e})") from None
+    for e in browser.session.entries:
+        if e.problem:
+            print(f"esuav annotate: {e.name}: {e.problem}", flush=True)
+    print(f"esuav annotate: dataset {root} ({len(browser.session.entries)} sequences) -> {browser.url}", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        browser.stop()
     return 0

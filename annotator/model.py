@@ -106,6 +106,7 @@ class Annotation:
         self.project = None  # the loaded tracker.project.Project (its fields the annotator does not own)
         self._fingerprint: dict | None = None
         self.extra_other: dict = {}  # the project's other ``extra`` entries (review decisions, ...), kept as is
+        self.uav_attributes: list[dict] = []  # the project's ``uavs`` entries (annotator.attributes)
         self._gate = 9.21
         try:
             from tracker.params import BlobParams
@@ -176,6 +177,12 @@ class Annotation:
         self.project = d["project"]
         self.spec = d["spec"]
         self.extra_other = dict(d.get("extra_other") or {})
+        from annotator.attributes import check_entries
+
+        try:
+            self.uav_attributes = check_entries(d["project"].uavs)
+        except EsuavError as e:
+            raise EsuavError(f"{e}; the project was left untouched", path=self.project_path) from None
         hist = d.get("history") or {}
         self.log.done = list(hist.get("done", []))
         self.log.undone = list(hist.get("undone", []))
@@ -224,7 +231,23 @@ class Annotation:
                 session={"t_us": self.view_t_us, "window_us": self.window_us,
                          "forward_until_us": self.forward_until_us},
                 history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]},
-                extra_other=self.extra_other)
+                extra_other=self.extra_other, uavs=self.uav_entries())
+
+    def uav_entries(self) -> list[dict]:
+        """The project's ``uavs`` entries of the UAVs that still have a tracker."""
+        used = set(self.spec.target_ids())
+        return [e for e in self.uav_attributes if e.get("target") in used]
+
+    def set_uav_attributes(self, target: int, *, cls: str | None = None, tags: list[str] | None = None) -> None:
+        """Sets a UAV's class (drone / bird / other) and / or motion tags (``annotator.attributes``); saved."""
+        from annotator.attributes import with_attributes
+
+        with self.lock:
+            if int(target) not in self.spec.target_ids():
+                raise EsuavError(f"there is no UAV {target}")
+            self.uav_attributes = with_attributes(self.uav_attributes, int(target), cls=cls, tags=tags)
+            self.save()
+        self._notify("edit")
 
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -263,6 +286,11 @@ class Annotation:
         """A new tracker seeded at ``(t_us, x, y)`` (us, px) for UAV ``target`` (None: a new UAV). Returns its id."""
         return self._edit(f"seed at ({x:.0f}, {y:.0f})",
                           lambda s: S.add_seed(s, self.sensor, t_us=t_us, x=x, y=y, target=target, back=back))
+
+    def edit(self, what: str, fn) -> object:
+        """Applies ``fn(spec) -> (spec, t_affected[, result])`` as one undoable edit (several seeds at once, e.g.
+        accepted proposals: ``annotator.proposals.add_seeds``); returns ``result``."""
+        return self._edit(what, fn)
 
     def delete_tracker(self, tracker_id: int) -> None:
         self._edit(f"delete tracker {tracker_id}", lambda s: S.delete_tracker(s, tracker_id))

@@ -106,13 +106,14 @@ def _strip(e: EsuavError, path: Path) -> str:
 def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_info: dict, spec: Spec,
          params: dict | None = None, session: dict | None = None, history: dict | None = None,
          fingerprint: dict | None = None, base: Project | None = None,
-         extra_other: dict | None = None) -> Project:
+         extra_other: dict | None = None, uavs: list | None = None) -> Project:
     """Writes the project atomically and returns it.
 
     ``base`` (the project that was loaded, None: a new one) gives every field the annotator does not own; its
     ``recording`` string is kept when it names ``recording``, else ``recording`` is stored relative to the
     project's folder when possible. ``fingerprint`` is used when ``base`` has none. ``extra_other``: ``extra``
-    entries the annotator changed (``review``, ...), written over ``base``'s.
+    entries the annotator changed (``review``, ...), written over ``base``'s. ``uavs``: the per-UAV entries as the
+    annotator holds them (``annotator.attributes``; None: ``base``'s); entries of UAVs without a tracker are dropped.
 
     Raises:
         EsuavError: the result would not be a valid project on this recording (nothing is written).
@@ -135,10 +136,11 @@ def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_inf
     old_extra = base.extra if base is not None else {}
     extra = {**old_extra, **{k: v for k, v in (extra_other or {}).items() if k != "annotator"},
              "annotator": annotator}
-    uavs = None
-    if base is not None and base.uavs is not None:
+    if uavs is None and base is not None:
+        uavs = base.uavs
+    if uavs is not None:
         have = {t.target for t in spec.trackers}
-        uavs = [u for u in base.uavs if u.get("target") in have]
+        uavs = [dict(u) for u in uavs if u.get("target") in have] or None
     fp = base.recording_fingerprint if base is not None and base.recording_fingerprint else fingerprint
     other = dict(base.other) if base is not None else {}
     proj = Project(rec_s, list(spec.trackers), fp, dict(params) if params else None, extra, None, uavs, other)

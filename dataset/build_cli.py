@@ -1,4 +1,5 @@
-"""Handlers of ``esuav dataset build DIR`` and ``esuav dataset check DIR`` (arguments: dataset/cli_parser.py)."""
+"""Handlers of ``esuav dataset build DIR``, ``dataset check DIR`` and ``dataset label DIR`` (arguments:
+dataset/cli_parser.py)."""
 
 from __future__ import annotations
 
@@ -48,3 +49,29 @@ def cmd_check(args) -> int:
         return EXIT_PROBLEMS
     print("ok: no problem found")
     return EXIT_OK
+
+
+# -- esuav dataset label ------------------------------------------------------------------------------------
+def cmd_label(args) -> int:
+    from eval.bench.engines import map_jobs
+    from tracker.label_dataset import label_job, plan
+
+    if args.workers < 1:
+        raise EsuavError(f"--workers must be at least 1, got {args.workers}")
+    jobs, skipped = plan(args.dir, force=args.force, sequences=args.sequences)
+
+    def show(r: dict) -> None:
+        if r.get("status") == "ok":
+            print(f"{r['sequence']}: {r['n_events']} events, {r['n_labelled']} labelled, {r['n_uavs']} UAV(s) "
+                  f"-> {r['out']} ({r['seconds']:.1f} s)", flush=True)
+        else:
+            print(f"{r['sequence']}: {r['status']}", flush=True)
+
+    for r in skipped:
+        show(r)
+    done = map_jobs(label_job, jobs, engine=args.engine, workers=args.workers, on_result=show)
+    bad = [r for r in done + skipped if r["status"].startswith("error")]
+    n_ok = sum(1 for r in done if r["status"] == "ok")
+    n_up = sum(1 for r in skipped if r["status"] == "up to date")
+    print(f"{n_ok} replayed, {n_up} up to date, {len(bad)} failed", file=sys.stderr)
+    return EXIT_PROBLEMS if bad else EXIT_OK

@@ -1,4 +1,4 @@
-"""Arguments of ``esuav info``, ``convert``, ``dataset build|check`` and ``synth`` (handlers: dataset/commands.py,
+"""Arguments of ``esuav info``, ``convert``, ``dataset build|check|label`` and ``synth`` (handlers: dataset/commands.py,
 dataset/build_cli.py, dataset/synth_cli.py). A parser module: imports nothing heavy (see dataset/cli.py)."""
 
 from __future__ import annotations
@@ -58,6 +58,17 @@ def _register_dataset(sub) -> None:
     c.add_argument("dir")
     c.add_argument("--no-manifest", action="store_true", help="do not compare file hashes with manifest.json")
     c.set_defaults(handler="dataset.build_cli:cmd_check")
+
+    lb = dsub.add_parser("label", help="replay every <sequence>/project.json into <sequence>/labels.h5",
+                         description="Replays the annotation project of every sequence (one job per sequence, "
+                                     "resumable: sequences whose labels.h5 is up to date are skipped).")
+    lb.add_argument("dir", help="dataset folder: DIR/<sequence>/project.json")
+    lb.add_argument("--engine", choices=("local", "ray", "dask"), default="local",
+                    help="local process pool, or a Ray / Dask cluster when installed (as esuav bench)")
+    lb.add_argument("--workers", type=int, default=1, help="parallel jobs (default 1)")
+    lb.add_argument("--force", action="store_true", help="replay even the sequences that are up to date")
+    lb.add_argument("--sequences", nargs="+", default=None, metavar="SEQ", help="only these sequences")
+    lb.set_defaults(handler="dataset.build_cli:cmd_label")
 
 
 def _register_synth(sub) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("dataset", "tracker", "annotator", "eval")
 
-LABELS = ("tracker.project", "tracker.schema", "tracker.replay", "tracker.label", "tracker.review")
+LABELS = ("tracker.project", "tracker.schema", "tracker.replay", "tracker.label", "tracker.review", "tracker.label_dataset")
 # room -> the rooms it may import (docs/architecture.md, "Rooms")
 MAY_IMPORT = {
     "readers": set(),
@@ -19,7 +19,7 @@ MAY_IMPORT = {
     "eval": {"readers"},
     "dataset-build": {"labels", "core", "readers"},
     "detector": {"core", "readers"},
-    "annotator": {"labels", "core", "readers"},
+    "annotator": {"detector", "eval", "labels", "core", "readers"},
     "bench": {"eval", "detector", "dataset-build", "readers"},
     "cli": {"bench", "annotator", "detector", "dataset-build", "eval", "labels", "core", "synth", "readers"},
 }

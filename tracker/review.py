@@ -4,7 +4,7 @@ Input (:class:`ReviewInput`): the project's trackers, the blob trajectory sample
 tracker per millisecond, the ``blob_tracks`` table of ``esuav label``), the labelled events per UAV in bins of
 ``bin_us`` (50 ms), and a reader of the events of a time window with their UAV labels. Output: a list of
 :class:`Problem` (``t_us``, place ``x, y`` px, UAV ``target``, ``tracker`` or None, ``reason``, ``score``), the
-``esuav review --json`` contract of design §2.4, most suspect first.
+``esuav review --json`` contract (docs/annotator.md, "Review queue and timeline"), most suspect first.
 
 Each reason is one detector function ``detector(inp, prm) -> list[Problem]`` in :data:`DETECTORS`; a new reason
 (for instance one that reads UAV-level state) is one more function in that list. Scores are comparable across
