@@ -31,7 +31,8 @@ from eval.detection import (BIN_CONVENTIONS, DEFAULT_BIN_US, DEFAULT_MIN_FRACTIO
 from eval.fa import check_variant
 from eval.predictions import BoxPrediction, EventFilePrediction, Prediction, load_prediction
 from eval.tracking import (DEFAULT_FRAME_HZ, DEFAULT_GATE_PX, TRACK_TABLES, EventTrackAccumulator,
-                           mot_accumulator, mot_metrics, n_frames_of, tracks_from_table)
+                           mot_accumulator, mot_metrics, n_frames_of, tracks_from_table,
+                           identities_per_object, identity_summary)
 
 METRIC_KEYS = ("pd", "fa", "acc", "iou", "mota", "idf1", "recall", "precision")
 
@@ -108,6 +109,7 @@ def evaluate(
     total = DetectionCounts()
     seqs: list[SequenceResult] = []
     accs, names = [], []
+    per_obj: list[dict[int, int]] = []
     for gt_path, pred_in in pairs:
         counts, acc, src, gt_name, pred_name = _one(
             gt_path, pred_in, threshold=threshold, field=field, bin_us=bin_us, min_fraction=min_fraction,
@@ -116,6 +118,8 @@ def evaluate(
         m = counts.metrics(fa=fa)
         if acc is not None:
             m.update(_mot_public(mot_metrics([acc], [gt_name])))
+            per_obj.append(identities_per_object(acc))
+            m.update(identity_summary(per_obj[-1:]))
             accs.append(acc)
             names.append(f"{len(names)}:{gt_name}")
         seqs.append(SequenceResult(gt_name, pred_name, counts, m, src))
@@ -125,6 +129,7 @@ def evaluate(
     metrics = total.metrics(fa=fa)
     if tracking:
         metrics.update(_mot_public(mot_metrics(accs, names)))
+        metrics.update(identity_summary(per_obj))
     else:
         metrics.update({k: float("nan") for k in ("mota", "idf1", "recall", "precision")})
     metrics["fa_variant"] = fa

@@ -40,6 +40,8 @@ def cmd_eval(args) -> int:
     if not args.no_tracking:
         print(f"MOTA {f(d['mota'], 100, 2)} %  IDF1 {f(d['idf1'], 100, 2)} %  Rcll {f(d['recall'], 100, 2)} %  "
               f"Prcn {f(d['precision'], 100, 2)} %  (gate {args.gate_px:g} px, {args.frame_hz:g} Hz)")
+        print(f"identities per true target {f(d['ids_per_gt'], 1, 2)} (max {d['ids_per_gt_max']}; "
+              f"{d['gt_matched']} of {d['gt_objects']} targets matched)")
         src = res.sequences[0].tracks_source
         print(f"tracks: gt from {src['gt']}; prediction from {src['pred']}"
               + (" (first sequence)" if len(res.sequences) > 1 else ""))

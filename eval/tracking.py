@@ -227,5 +227,27 @@ def mot_metrics(accumulators: list, names: list[str]) -> dict[str, float]:
     return out
 
 
+def identities_per_object(acc) -> dict[int, int]:
+    """For each ground-truth id of a motmetrics accumulator, the number of distinct predicted ids matched to
+    it (motmetrics' MATCH and SWITCH events) over its life; an id never matched has 0. One identity per
+    drone gives 1 for every drone; each identity switch or re-acquisition under a new id adds one."""
+    ev = acc.mot_events
+    out = {int(o): 0 for o in ev["OId"].dropna().unique()}
+    m = ev[ev["Type"].isin(("MATCH", "SWITCH"))]
+    for o, n in m.groupby("OId")["HId"].nunique().items():
+        out[int(o)] = int(n)
+    return out
+
+
+def identity_summary(per_object: list[dict[int, int]]) -> dict[str, float]:
+    """Pooled identity counts of several sequences: ``ids_per_gt`` the mean number of predicted identities
+    per ground-truth object matched at least once (NaN when none is), ``ids_per_gt_max`` the largest,
+    ``gt_matched`` / ``gt_objects`` how many objects were matched at all / exist."""
+    n = [v for d in per_object for v in d.values()]
+    hit = [v for v in n if v > 0]
+    return {"ids_per_gt": float(np.mean(hit)) if hit else float("nan"),
+            "ids_per_gt_max": int(max(hit)) if hit else 0, "gt_matched": len(hit), "gt_objects": len(n)}
+
+
 def n_frames_of(t_first: int, t_last: int, frame_hz: float) -> int:
     return int(_frame_index(np.array([t_last]), t_first, frame_hz)[0]) + 1

@@ -6,7 +6,8 @@ import motmetrics as mm
 import numpy as np
 import pytest
 
-from eval.tracking import EventTrackAccumulator, Tracks, mot_accumulator, mot_metrics, tracks_from_table
+from eval.tracking import (EventTrackAccumulator, Tracks, identities_per_object, identity_summary, mot_accumulator,
+                           mot_metrics, tracks_from_table)
 
 
 def _tracks(rows, source="test"):
@@ -37,6 +38,20 @@ def test_hand_computed_mot():
     # and a 50 px gate turns the 99 px pair back into a miss and a false positive
     m3 = mot_metrics([mot_accumulator(_tracks(GT), _tracks(pred), n_frames=4, gate_px=50)], ["s"])
     assert (m3["num_misses"], m3["num_false_positives"]) == (1, 2)
+
+
+def test_identities_per_object_counts_distinct_matched_ids():
+    acc = mot_accumulator(_tracks(GT), _tracks(PRED), n_frames=4, gate_px=100)
+    # A is matched to 10 only; B to 20 then 30; C never (its only candidate is gated out)
+    assert identities_per_object(acc) == {1: 1, 2: 2, 3: 0}
+    # a drone lost for a frame and re-acquired under a new id counts both; re-acquired under its old id, one
+    gt = [(k, 1, 0, 0) for k in range(6)]
+    new_id = [(k, 10 if k < 2 else 11, 0, 1) for k in (0, 1, 3, 4, 5)]
+    same_id = [(k, 10, 0, 1) for k in (0, 1, 3, 4, 5)]
+    per = [identities_per_object(mot_accumulator(_tracks(gt), _tracks(p), n_frames=6)) for p in (new_id, same_id)]
+    assert per == [{1: 2}, {1: 1}]
+    s = identity_summary([identities_per_object(acc), per[0]])
+    assert (s["ids_per_gt"], s["ids_per_gt_max"], s["gt_matched"], s["gt_objects"]) == ((1 + 2 + 2) / 3, 2, 3, 4)
 
 
 def test_equals_motmetrics_directly():
