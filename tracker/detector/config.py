@@ -91,6 +91,13 @@ class DetectorConfig:
     tau_omega: float = 0.15        # 1, stability threshold on omega                                  [ours]
     uav_termination_us: int = 300_000  # us, a UAV track with no blob group for this long ends      [ours]
 
+    # -- re-identification of UAV tracks (tracker.detector.uav) ---------------------------------------------
+    reid_us: int = 1_000_000       # us, an identity last seen this recently may pass to a new UAV track (0: off) [ours]
+    reid_gate_px: float = 20.0     # px, gate radius around the old track's predicted position at zero gap [ours]
+    reid_gate_px_s: float = 100.0  # px/s, gate growth per second of gap                              [ours]
+    reid_gate_speed_frac: float = 0.5  # 1, extra gate growth per second of gap, times the old speed (px/s) [ours]
+    reid_vel_px_s: float = 400.0   # px/s, largest velocity difference between the old and the new track [ours]
+
     # -- weighted GM-PHD ------------------------------------------------------------------------------------
     p_survival: float = 0.99       # 1, per step                                                       [Vo&Ma]
     p_detection: float = 0.3       # 1, per 5 ms step (events are intermittent: a miss is common)     [ours]
