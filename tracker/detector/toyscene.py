@@ -27,15 +27,18 @@ class ToyScene(NamedTuple):
 
 def toy_scene(*, seed: int = 0, duration_s: float = 1.0, drones: int = 2, width: int = 640, height: int = 360,
               drone_rate: float = 40_000.0, noise_rate: float = 100_000.0, clutter: int = 2,
-              clutter_rate: float = 30_000.0, size: float = 14.0, spread: bool = False) -> ToyScene:
+              clutter_rate: float = 30_000.0, size: float = 14.0, spread: bool = False,
+              paths: tuple | None = None) -> ToyScene:
     """Generates the scene. Rates are events/s; ``size`` px is the drone's extent; ``spread=True`` puts 3
-    fragments evenly on a circle of diameter ``size`` (well separated blobs of one drone)."""
+    fragments evenly on a circle of diameter ``size`` (well separated blobs of one drone); ``paths``
+    ``((x0, y0, vx, vy), ...)`` (px at t = 0, px/s) sets the drones' straight lines (one per drone, ``drones``
+    ignored) instead of random ones (the other draws are unchanged)."""
     rng = np.random.default_rng(seed)
     dur = int(duration_s * 1e6)
     xs, ys, ts, ps, tg = [], [], [], [], []
     gt = {k: [] for k in ("t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1")}
     ms = np.arange(0, dur, 1000)
-    for k in range(1, drones + 1):
+    for k in range(1, (drones if paths is None else len(paths)) + 1):
         speed = rng.uniform(120, 450)
         ang = rng.uniform(0, 2 * np.pi)
         v = speed * np.array([np.cos(ang), np.sin(ang)])
@@ -43,6 +46,8 @@ def toy_scene(*, seed: int = 0, duration_s: float = 1.0, drones: int = 2, width:
         # start so that the drone stays inside for most of the run
         end_guess = np.array([width / 2, height / 2]) + rng.uniform(-0.25, 0.25, 2) * [width, height]
         p0 = end_guess - v * duration_s / 2
+        if paths is not None:
+            p0, v = np.asarray(paths[k - 1][:2], np.float64), np.asarray(paths[k - 1][2:], np.float64)
         wob_a, wob_f = rng.uniform(2, 8), rng.uniform(0.5, 2.0)
         nfrag = 3 if spread else int(rng.integers(2, 5))
         off = rng.uniform(-size / 2, size / 2, (nfrag, 2))
