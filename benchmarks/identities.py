@@ -49,7 +49,7 @@ def main() -> int:
     ap.add_argument("--drones", type=int, default=3)
     ap.add_argument("--dir", default="/tmp/esuav_ids")
     ap.add_argument("--configs", nargs="+", default=["off:reid_us=0", "on"])
-    ap.add_argument("--synth", nargs="*", default=[], help="extra write_scene keywords KEY=VALUE")
+    ap.add_argument("--synth", nargs="*", default=[], help="extra write_scene keywords KEY=VALUE or KEY=A,B")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     from dataset.eventfile import EventFile
@@ -58,8 +58,12 @@ def main() -> int:
     from tracker.detector.api import detect_file
     from tracker.detector.config import DetectorConfig
 
-    synth_kw = dict(parse_config(":" + ",".join(args.synth))[1])
-    tag = "_".join(f"{k}{v}" for k, v in sorted(synth_kw.items()))
+    synth_kw = {}
+    for item in args.synth:  # KEY=VALUE or KEY=A,B (a tuple)
+        k, _, v = item.partition("=")
+        vals = [parse_value(x) for x in v.split(",")]
+        synth_kw[k] = tuple(vals) if len(vals) > 1 else vals[0]
+    tag = "".join(f"_{k}{v}" for k, v in sorted(synth_kw.items())).replace(" ", "").replace(",", "-")
     configs = [parse_config(c) for c in args.configs]
     os.makedirs(args.dir, exist_ok=True)
     rows: dict[str, list[dict]] = {n: [] for n, _ in configs}
