@@ -91,6 +91,10 @@ def test_reidentification_bridges_a_silence_longer_than_the_uav_termination():
     assert len(ib) == 1 and len(ia) == 1 and ia[0] != ib[0] and n == 0
     ((jb, _), (ja, _)), n = res["on"]
     assert jb == ib and ja == ib and n == 1
+    # the re-identification runs on event time: the same identities whatever the chunking
+    _, tgt_a, _ = _run(events, cfg, chunk=7_777)
+    _, tgt_b, _ = _run(events, cfg, chunk=1 << 20)
+    assert np.array_equal(tgt_a, tgt_b)
 
 
 def _passing_pair(separation=30.0, speed=300.0):
