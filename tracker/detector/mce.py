@@ -1,6 +1,6 @@
 """Local motion-consistency estimation (MCE): the candidate trigger of ASUMOT (seed paper §Method, Eq. for C_k).
 
-For an unassociated event e_k at xi_k, ORB-oriented keypoints j in K_k are detected (OpenCV) on the SAE patch
+For an unassociated event e_k at xi_k, ORB-oriented keypoints j in K_k are detected on the SAE patch
 P_k (``sae_patch`` = 64 px square) centred on xi_k, rendered as the decayed surface 255 exp(-rho (t_k - T)).
 Each keypoint has an orientation theta_j (ORB's intensity centroid) and a temporal weight::
 
@@ -13,6 +13,11 @@ A candidate spawns when C_k > tau_c and |K_k| > n_min. The orientation describes
 structure, not the physical motion; the speed that initialises a candidate comes from a least-squares plane
 fit of the same SAE patch (``sae.sae_plane_fit``), which is also the whole trigger of the ``--no-mce`` ablation
 (the paper's "linear regression": fit quality R^2 > ``lr_r2_threshold`` with enough active pixels).
+
+Keypoints: ``cv2.ORB`` by default (``backend="opencv"``); ``backend="numba"`` uses
+:func:`tracker.detector.orb.orb_detect` (FAST + intensity centroid in Numba, the whole evaluation in one call,
+:func:`mce_numba`), which gives the same keypoints, angles within 0.01 degree and C_k within 1e-3 (tests). On one
+core the Numba path is slower than OpenCV's SIMD FAST (``benchmarks/mce_backends.py``), hence the default.
 """
 
 from __future__ import annotations
@@ -22,9 +27,10 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from tracker.detector.config import DetectorConfig
 from numba import njit
 
+from tracker.detector.config import DetectorConfig
+from tracker.detector.orb import OrbScratch, orb_detect, orb_umax
 from tracker.detector.sae import decay_lut, gaussian_kernel_q8, sae_image_blur, sae_image_lut, sae_plane_fit
 
 EPS = 1e-9
@@ -100,6 +106,27 @@ def keypoint_consistency(T, angle_deg, pts, x0, y0, t_us, rho_per_us, window_us,
     return consistency_kernel(theta, alpha, eps)[0]
 
 
+@njit(cache=True, nogil=True)
+def mce_numba(T, x, y, t_us, lut, size, kq, pad, hbuf, acc, img, fast_t, edge, max_kp, umax, half_k, score, cand,
+              kx, ky, kr, angle, hist, pts, rho_per_us, window_us, eps):
+    """(C_k, |K_k|, active pixels) at (x, y) px, ``t_us`` us in one call: the blurred SAE patch
+    (:func:`tracker.detector.sae.sae_image_blur` into ``img``), its ORB keypoints
+    (:func:`tracker.detector.orb.orb_detect`) and :func:`keypoint_consistency`; C_k = 0 below 3 active pixels or
+    without keypoints. ``pts`` float64[size * size, 2] is scratch."""
+    n_active = sae_image_blur(T, x, y, t_us, lut, size, kq, pad, hbuf, acc, img, 3)
+    if n_active < 3:
+        return 0.0, 0, n_active
+    n = orb_detect(img, fast_t, edge, max_kp, umax, half_k, score, cand, kx, ky, kr, angle, hist)
+    if n == 0:
+        return 0.0, 0, n_active
+    for q in range(n):
+        pts[q, 0] = kx[q]
+        pts[q, 1] = ky[q]
+    half = size // 2
+    c = keypoint_consistency(T, angle[:n], pts[:n], x - half, y - half, t_us, rho_per_us, window_us, eps)
+    return c, n, n_active
+
+
 class MceResult(NamedTuple):
     """One MCE evaluation at an unassociated event."""
 
@@ -113,9 +140,13 @@ class MceResult(NamedTuple):
 
 
 class MotionConsistencyEstimator:
-    """Evaluates C_k on the SAE at given events. Keyword-only options come from :class:`DetectorConfig`."""
+    """Evaluates C_k on the SAE at given events. Options come from :class:`DetectorConfig`; ``backend`` is
+    ``"opencv"`` (``cv2.ORB``) or ``"numba"`` (:mod:`tracker.detector.orb`, the same keypoints)."""
 
-    def __init__(self, config: DetectorConfig | None = None) -> None:
+    def __init__(self, config: DetectorConfig | None = None, *, backend: str = "opencv") -> None:
+        if backend not in ("numba", "opencv"):
+            raise ValueError(f"backend must be 'numba' or 'opencv', got {backend!r}")
+        self.backend = backend
         self.cfg = cfg = config or DetectorConfig()
         self._img = np.zeros((cfg.sae_patch, cfg.sae_patch), np.uint8)
         ps = int(cfg.orb_patch_size)
@@ -140,6 +171,25 @@ class MotionConsistencyEstimator:
         self._half = size // 2
         self._rho_us = cfg.rho * 1e-6
         self._window_us = int(cfg.sae_window_us)
+        # the Numba ORB: OpenCV's edgeThreshold = patch // 2 + 1, orientation radius patch // 2
+        self._orb_edge = ps // 2 + 1
+        self._umax = orb_umax(ps)
+        self._half_k = ps // 2
+        self._scr = OrbScratch(size)
+        self._pts = np.zeros((size * size, 2), np.float64)
+
+    def _orb_keypoints(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Keypoints of an SAE image: (angle degrees float64[K], pts px float64[K, 2]) from the backend."""
+        if self.backend == "opencv":
+            kps = self._orb.detect(img, None)
+            if not kps:
+                return np.zeros(0), np.zeros((0, 2))
+            ang = np.array([kp.angle for kp in kps], np.float64)
+            return ang, cv2.KeyPoint_convert(kps).astype(np.float64).reshape(-1, 2)
+        sc = self._scr
+        n = orb_detect(img, int(self.cfg.orb_fast_threshold), self._orb_edge, int(self.cfg.orb_max_keypoints),
+                       self._umax, self._half_k, sc.score, sc.cand, sc.kx, sc.ky, sc.kr, sc.angle, sc.hist)
+        return sc.angle[:n].copy(), np.stack([sc.kx[:n], sc.ky[:n]], axis=1).astype(np.float64)
 
     def keypoints(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[np.ndarray, np.ndarray, int]:
         """ORB keypoints of the SAE patch at (x, y): (theta rad[K], alpha[K], active pixels)."""
@@ -154,12 +204,11 @@ class MotionConsistencyEstimator:
             img = cv2.GaussianBlur(self._img, (0, 0), cfg.sae_blur) if cfg.sae_blur > 0 else self._img
         if n_active < 3:
             return np.zeros(0), np.zeros(0), n_active
-        kps = self._orb.detect(img, None)
-        if not kps:
+        ang, pts = self._orb_keypoints(img)
+        if ang.size == 0:
             return np.zeros(0), np.zeros(0), n_active
-        theta = np.deg2rad(np.fromiter((kp.angle for kp in kps), np.float64, len(kps)))
-        pts = cv2.KeyPoint_convert(kps).astype(np.float64).reshape(-1, 2)
-        alpha = np.empty(len(kps))
+        theta = np.deg2rad(ang)
+        alpha = np.empty(ang.size)
         keypoint_alpha(T, pts, int(x) - cfg.sae_patch // 2, int(y) - cfg.sae_patch // 2, int(t_us), rho_us,
                        int(cfg.sae_window_us), alpha)
         return theta, alpha, n_active
@@ -183,6 +232,14 @@ class MotionConsistencyEstimator:
         """(C_k, |K_k|, active pixels) at (x, y) px, t_us us (ints): :meth:`keypoints` and
         :func:`consistency_kernel` with one Numba call after ORB (:func:`keypoint_consistency`), C_k = 0 without
         keypoints."""
+        if self._fused_blur and self.backend == "numba":
+            sc = self._scr
+            c, n_kp, n_active = mce_numba(
+                T, x, y, t_us, self._lut, self._size, self._kq, self._pad, self._hbuf, self._acc, self._blurred,
+                int(self.cfg.orb_fast_threshold), self._orb_edge, int(self.cfg.orb_max_keypoints), self._umax,
+                self._half_k, sc.score, sc.cand, sc.kx, sc.ky, sc.kr, sc.angle, sc.hist, self._pts, self._rho_us,
+                self._window_us, EPS)
+            return float(c), int(n_kp), int(n_active)
         if self._fused_blur:
             n_active = sae_image_blur(T, x, y, t_us, self._lut, self._size, self._kq, self._pad, self._hbuf,
                                       self._acc, self._blurred, 3)
@@ -193,14 +250,12 @@ class MotionConsistencyEstimator:
             img = cv2.GaussianBlur(self._img, (0, 0), cfg.sae_blur) if cfg.sae_blur > 0 else self._img
         if n_active < 3:
             return 0.0, 0, n_active
-        kps = self._orb.detect(img, None)
-        if not kps:
+        ang, pts = self._orb_keypoints(img)
+        if ang.size == 0:
             return 0.0, 0, n_active
-        ang = np.array([kp.angle for kp in kps], np.float64)
-        pts = cv2.KeyPoint_convert(kps).reshape(-1, 2)
         c = keypoint_consistency(T, ang, pts, x - self._half, y - self._half, t_us, self._rho_us, self._window_us,
                                  EPS)
-        return float(c), len(kps), n_active
+        return float(c), int(ang.size), n_active
 
     def plane_fit(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[int, float, float, float]:
         """(active pixels, R^2, vx px/s, vy px/s) of the SAE plane fit at (x, y), the speed clamped to
