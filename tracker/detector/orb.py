@@ -161,18 +161,27 @@ def orb_detect(img, fast_t, edge, max_kp, umax, half_k, score, cand, kx, ky, kr,
     for k in range(8):
         pair_a[k] = np.uint64((3 + FAST_DY[k]) * w + 3 + FAST_DX[k])
         pair_b[k] = np.uint64((3 + FAST_DY[k + 8]) * w + 3 + FAST_DX[k + 8])
+    lo = np.empty(w, np.int32)
+    hi = np.empty(w, np.int32)
+    nj = j1 - j0
     for i in range(i0, i1):
-        for j in range(j0, j1):
-            base = np.uint64(i - 3) * uw + np.uint64(j - 3)
-            c = np.int32(f[base + o])
-            lo = c - t
-            hi = c + t
-            m = np.int32(3)
-            for q in range(8):
-                a = np.int32(f[base + pair_a[q]])
-                b = np.int32(f[base + pair_b[q]])
-                m &= (np.int32((a < lo) | (b < lo))) | (np.int32((a > hi) | (b > hi)) << 1)
-            mask[j] = m
+        # per row, pair by pair over contiguous columns (constant offsets: vectorisable loops)
+        row0 = np.uint64(i) * uw + np.uint64(j0)
+        for jj in range(nj):
+            c = np.int32(f[row0 + np.uint64(jj)])
+            lo[jj] = c - t
+            hi[jj] = c + t
+            mask[j0 + jj] = 3
+        start = row0 - o
+        for q in range(8):
+            sa = start + pair_a[q]
+            sb = start + pair_b[q]
+            for jj in range(nj):
+                a = np.int32(f[sa + np.uint64(jj)])
+                b = np.int32(f[sb + np.uint64(jj)])
+                vl = lo[jj]
+                vh = hi[jj]
+                mask[j0 + jj] &= np.int32((a < vl) | (b < vl)) | (np.int32((a > vh) | (b > vh)) << 1)
         for j in range(j0, j1):
             if mask[j] == 0:
                 continue

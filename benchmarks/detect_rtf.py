@@ -1,0 +1,103 @@
+"""Real-time factor of the ASUMOT detector (full and --tiny) on cluttered synthetic scenes of about 0.3, 0.6 and
+1.0 million events/s, in this source tree and a baseline tree (e.g. a ``git archive`` copy of main), runs
+alternating so that both see the same machine load.
+
+    python benchmarks/detect_rtf.py --baseline /tmp/main_tree [--seed 501] [--duration 1.0] [--repeats 1]
+
+Scenes: ``esuav synth`` (``dataset.synth.write_scene``) 1280x720, 3 drones, clutter on, ``--seed``,
+event_rate_scale 0.75 / 1.45 / 2.5 (about 0.3 / 0.6 / 1.0 Mev/s). Each run is a fresh process on one thread
+(numba, OpenMP, BLAS) with ``PYTHONPATH`` set to its tree and the tree's own Numba cache (warmed by one untimed
+run first). Printed per scene, variant and tree:
+
+* RTF: seconds of recording per CPU second of the detector (``time.process_time`` over the whole recording fed in
+  1 ms slices, after the first slice), and the same as Mev/s;
+* start-up: wall seconds from the process start (before any import) to the labels of the first 1 ms slice
+  (imports, weights, Numba cache, first control step);
+* peak RSS of the process (MiB).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+CHILD = r"""
+import sys, time
+t_spawn = float(sys.argv[3])
+import json, resource
+import numpy as np
+from dataset.eventfile import EventFile
+from tracker.detector.config import DetectorConfig
+from tracker.detector.pipeline import Detector
+ef = EventFile(sys.argv[1]); ev = ef.read(); W, H = ef.info.width, ef.info.height
+det = Detector(width=W, height=H, config=DetectorConfig(tiny=sys.argv[2] == "tiny"))
+edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
+idx = np.searchsorted(ev.t, edges)
+det.process(ev.slice(int(idx[0]), int(idx[1])))
+startup = time.time() - t_spawn
+c0 = time.process_time()
+for k in range(1, edges.size - 1):
+    a, b = int(idx[k]), int(idx[k + 1])
+    if b > a:
+        det.process(ev.slice(a, b))
+det.finish()
+cpu = time.process_time() - c0
+dur = (int(ev.t[-1]) - int(ev.t[0])) * 1e-6
+n = int(ev.size - idx[1])
+print(json.dumps({"events": n, "dur": dur, "cpu": cpu, "startup": startup, "input": ev.size / dur,
+                  "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+RATES = ((0.75, "0.3"), (1.45, "0.6"), (2.5, "1.0"))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--baseline", required=True, help="root of the baseline source tree")
+    ap.add_argument("--seed", type=int, default=501)
+    ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--repeats", type=int, default=1)
+    args = ap.parse_args()
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    trees = {"baseline": os.path.abspath(args.baseline), "this tree": here}
+    from dataset.synth import write_scene
+
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; CPU-time RTF (one thread)")
+
+    def run(root, scene, v):
+        env = dict(os.environ, PYTHONPATH=root, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
+                   OPENBLAS_NUM_THREADS="1", NUMBA_CACHE_DIR="/tmp/numba_rtf" + root.replace("/", "_"))
+        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time())], capture_output=True,
+                             text=True, env=env, cwd=root)
+        if out.returncode:
+            print(out.stderr, file=sys.stderr)
+            raise SystemExit(1)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    for scale, name in RATES:
+        scene = f"/tmp/esuav_bench_rtf_{args.seed}_{scale}_{args.duration}.h5"
+        if not os.path.exists(scene):
+            write_scene(scene, seed=args.seed, duration_s=args.duration, drones=3, event_rate_scale=scale)
+        for v in ("full", "tiny"):
+            res: dict[str, list[dict]] = {}
+            for root in trees.values():
+                run(root, scene, v)  # warm the tree's Numba cache
+            for _ in range(args.repeats):
+                for tn, root in trees.items():
+                    res.setdefault(tn, []).append(run(root, scene, v))
+            for tn, ds in res.items():
+                cpu = statistics.median(d["cpu"] for d in ds)
+                d = ds[0]
+                print(f"~{name} Mev/s (input {d['input'] / 1e6:.2f}) {v:>4} {tn:>9}: RTF {d['dur'] / cpu:5.2f}, "
+                      f"{d['events'] / cpu / 1e6:.3f} Mev/s, start-up {statistics.median(x['startup'] for x in ds):.2f} s, "
+                      f"peak RSS {max(x['rss'] for x in ds):.0f} MiB; load {os.getloadavg()[0]:.1f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
