@@ -11,6 +11,17 @@ from pathlib import Path
 from dataset.errors import EsuavError
 
 
+def _serve_until_interrupted(stop) -> None:
+    """Blocks while the server threads serve; Ctrl-C (or SIGTERM, through the dispatcher) then calls ``stop``."""
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop()
+
+
 def demo_path() -> Path:
     """The cached demo recording (dataset.synth)."""
     try:
@@ -55,14 +66,11 @@ def run(args: argparse.Namespace) -> int:
         ann.close()
         raise
     print(f"esuav annotate: {ann.source.recording} -> {app.url}  (project {ann.project_path})", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
+    def stop() -> None:
         app.stop()
         ann.close()
+
+    _serve_until_interrupted(stop)
     return 0
 
 
@@ -124,11 +132,5 @@ def run_dataset(args: argparse.Namespace, root: Path) -> int:
         if e.problem:
             print(f"esuav annotate: {e.name}: {e.problem}", flush=True)
     print(f"esuav annotate: dataset {root} ({len(browser.session.entries)} sequences) -> {browser.url}", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        browser.stop()
+    _serve_until_interrupted(browser.stop)
     return 0
