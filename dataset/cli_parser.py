@@ -7,7 +7,7 @@ import argparse
 
 from dataset.defaults import DEFAULT_CHUNK
 from dataset.errors import EXIT_BAD_INPUT
-from dataset.synth.defaults import DEFAULT_SEED
+from dataset.synth.defaults import DEFAULT_SEED, FAMILY_NAMES
 
 
 def _add_reader_options(p: argparse.ArgumentParser) -> None:
@@ -72,6 +72,9 @@ def _register_synth(sub) -> None:
     p.add_argument("--event-rate-scale", type=float, default=1.0,
                    help="multiply clutter and noise (2.5 gives about 1e6 events/s at 1280x720)")
     p.add_argument("--render-hz", type=int, default=1000, help="log-intensity render rate, Hz (default 1000)")
+    p.add_argument("--family", default=None, choices=FAMILY_NAMES, metavar="NAME",
+                   help="a scene family: drone models, sizes, rotor rates, background, clutter and sensor ranges "
+                        f"(docs/synth.md; one of {', '.join(FAMILY_NAMES)}; default: the default scene)")
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(handler="dataset.synth_cli:cmd_synth")

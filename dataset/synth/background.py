@@ -1,11 +1,21 @@
-"""The static background: an urban view from a ground camera (sky, skyline, street), linear intensity 0..1.
+"""The static background: a view from a ground camera (sky, skyline, street), linear intensity 0..1.
 
 The camera does not move, so the background itself never fires; it only sets the contrast that moving objects
 make against it (a dark drone against bright sky fires strongly, the same drone over a building barely).
 
 Layout (fractions of the height ``H``): sky above the horizon ``h = 0.58 H`` (bright, vertical gradient, faint
 static clouds); a skyline of buildings with window grids rising above the horizon; a sidewalk band at
-``0.74-0.80 H``, a road at ``0.80-0.95 H`` with lane marks, and kerb/grass below.
+``0.74-0.80 H``, a road at ``0.80-0.95 H`` with lane marks, and kerb/grass below. That is the ``urban`` kind;
+the other kinds (``BACKGROUNDS``) move the horizon and change the skyline:
+
+========== ======= ========================================================================================
+kind       horizon skyline
+========== ======= ========================================================================================
+urban      0.58 H  buildings 0.04-0.30 H tall
+sky        0.92 H  none: open sky down to a strip of ground (sidewalk 0.93-0.95 H, road below)
+buildings  0.78 H  tall, close blocks 0.25-0.70 H (sidewalk 0.82-0.86 H, road 0.86-0.98 H)
+streets    0.40 H  low buildings 0.03-0.18 H over a deep street (sidewalk 0.52-0.60 H, road 0.60-0.92 H)
+========== ======= ========================================================================================
 """
 
 from __future__ import annotations
@@ -26,10 +36,21 @@ class Layout:
     lanes: tuple[float, ...]
 
 
-def layout(width: int, height: int) -> Layout:
+BACKGROUNDS = ("urban", "sky", "buildings", "streets")
+# kind: horizon, sidewalk, road (fractions of H), building height range (fractions of H), building width range px
+_KINDS = {
+    "urban": (0.58, (0.74, 0.80), (0.80, 0.95), (0.04, 0.30), (40, 220)),
+    "sky": (0.92, (0.93, 0.95), (0.95, 1.0), None, None),
+    "buildings": (0.78, (0.82, 0.86), (0.86, 0.98), (0.25, 0.70), (50, 160)),
+    "streets": (0.40, (0.52, 0.60), (0.60, 0.92), (0.03, 0.18), (30, 140)),
+}
+
+
+def layout(width: int, height: int, kind: str = "urban") -> Layout:
     H = float(height)
-    road = (0.80 * H, 0.95 * H)
-    return Layout(horizon=0.58 * H, sidewalk=(0.74 * H, 0.80 * H), road=road,
+    hz, sw, rd, _, _ = _KINDS[kind]
+    road = (rd[0] * H, rd[1] * H)
+    return Layout(horizon=hz * H, sidewalk=(sw[0] * H, sw[1] * H), road=road,
                   lanes=(road[0] + 0.30 * (road[1] - road[0]), road[0] + 0.75 * (road[1] - road[0])))
 
 
@@ -42,10 +63,14 @@ def smooth_noise(rng: np.random.Generator, width: int, height: int, cell: float)
     return np.ascontiguousarray(big[:height, :width])
 
 
-def render_background(rng: np.random.Generator, width: int, height: int) -> tuple[np.ndarray, Layout]:
-    """Background linear intensity float32 (H, W) in (0, 1) and its layout."""
+def render_background(rng: np.random.Generator, width: int, height: int,
+                      kind: str = "urban") -> tuple[np.ndarray, Layout]:
+    """Background linear intensity float32 (H, W) in (0, 1) and its layout (``kind``: one of ``BACKGROUNDS``)."""
+    if kind not in _KINDS:
+        raise ValueError(f"unknown background {kind!r}")
     W, H = width, height
-    lay = layout(W, H)
+    lay = layout(W, H, kind)
+    _, _, _, b_h, b_w = _KINDS[kind]
     yy = np.arange(H, dtype=np.float32)[:, None]
     img = np.empty((H, W), np.float32)
     hz = lay.horizon
@@ -53,10 +78,10 @@ def render_background(rng: np.random.Generator, width: int, height: int) -> tupl
     sky = 0.62 + 0.22 * np.clip(yy / max(hz, 1.0), 0, 1) + 0.05 * smooth_noise(rng, W, H, 160.0)
     img[:] = sky
     # skyline: buildings standing on the horizon
-    x = -rng.uniform(0, 60)
+    x = -rng.uniform(0, 60) if b_h is not None else float(W)
     while x < W:
-        bw = rng.uniform(40, 220)
-        bh = rng.uniform(0.04, 0.30) * H
+        bw = rng.uniform(*b_w)
+        bh = rng.uniform(*b_h) * H
         tone = rng.uniform(0.18, 0.50)
         x0, x1 = int(max(x, 0)), int(min(x + bw, W))
         y0, y1 = int(max(hz - bh, 0)), int(min(lay.sidewalk[0], H))

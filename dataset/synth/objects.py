@@ -3,10 +3,17 @@
 Every object has ``n_prims`` rows, a render ``period`` (in render steps: slow objects such as foliage are
 re-rendered less often) and ``rows(t)`` giving its ``(S, n_prims, K)`` rows at times ``t`` (s).
 
-* :class:`Drone`: a body, four rotors (a two-blade propeller each, spinning) and four faint arms. Seen from the
-  ground at elevation factor ``e`` (the rotor plane is squashed vertically by ``e``). The arms barely reach the
-  contrast threshold, so one drone fires as several blobs (body, rotors), and the spinning blades fire even while
-  it hovers. Parts: 0 body, 1-4 rotors, 5-8 arms.
+* :class:`Drone`: one of three models (``model``):
+
+  - ``quad``: a body, four rotors (a two-blade propeller each, spinning) and four faint arms. Seen from the
+    ground at elevation factor ``e`` (the rotor plane is squashed vertically by ``e``). The arms barely reach
+    the contrast threshold, so one drone fires as several blobs (body, rotors), and the spinning blades fire
+    even while it hovers. Parts: 0 body, 1-4 rotors, 5-8 arms.
+  - ``hexa``: the same with six rotors and arms at 60 degree spacing. Parts: 0 body, rotors 1-4 and 9-10,
+    arms 5-8 and 11-12.
+  - ``fixed-wing``: a fuselage along the heading (the direction of flight; the initial yaw while it
+    hovers), two wings across it (the span ``S`` is the wingspan, foreshortened by ``e`` across the image
+    rows), a tail plane and a spinning nose propeller. Parts: 0 fuselage, 1 propeller, 5-6 wings, 7 tail.
 * :class:`CarLane`: a lane with a stream of cars (body, cabin, windows, wheels), large and fast.
 * :class:`Pedestrian`: head, torso, swinging arms and legs; walks, stops, turns.
 * :class:`Bird`: a stream of birds crossing the sky with flapping, gliding wings: small fast hard negatives.
@@ -26,19 +33,28 @@ from dataset.synth.trajectory import Dropouts, Plan, drone_plan, dropouts, walke
 TWO_PI = 2.0 * math.pi
 
 BODY, ROTOR0, ARM0 = 0, 1, 5
-N_PARTS = 9
+N_PARTS = 13  # 0 body, 1-4 rotors, 5-8 arms, 9-10 rotors 5-6 and 11-12 arms 5-6 of a hexacopter
+DRONE_MODELS = ("quad", "hexa", "fixed-wing")
+_ROTOR_PART = (1, 2, 3, 4, 9, 10)
+_ARM_PART = (5, 6, 7, 8, 11, 12)
 
 
 class Drone:
-    """A quadrotor. ``span`` (px) is about the width of its box; ``target`` its identity (>= 1)."""
+    """A drone of ``model`` (quad, hexa, fixed-wing). ``span`` (px) is about the width of its box; ``target`` its
+    identity (>= 1); ``rotor_hz`` the range of the apparent propeller rates, rev/s."""
 
-    n_prims = 9
     period = 1
 
     def __init__(self, rng: np.random.Generator, *, target: int, duration_s: float, width: int, height: int,
                  layout: Layout, span: tuple[float, float] = (16.0, 36.0),
                  speed: tuple[float, float] = (40.0, 260.0), dash_rng: np.random.Generator | None = None,
-                 dash_prob: float = 0.0, dash_speed: tuple[float, float] = (2000.0, 20000.0)) -> None:
+                 dash_prob: float = 0.0, dash_speed: tuple[float, float] = (2000.0, 20000.0),
+                 model: str = "quad", rotor_hz: tuple[float, float] = (35.0, 90.0)) -> None:
+        if model not in DRONE_MODELS:
+            raise ValueError(f"unknown drone model {model!r}")
+        self.model = model
+        self.n_rot = {"quad": 4, "hexa": 6, "fixed-wing": 1}[model]
+        self.n_prims = {"quad": 9, "hexa": 13, "fixed-wing": 5}[model]
         self.target = int(target)
         self.span = float(rng.uniform(*span))
         self.elev = float(rng.uniform(0.3, 0.7))
@@ -48,8 +64,9 @@ class Drone:
         self.rotor_i = float(rng.uniform(0.04, 0.15))
         self.arm_alpha = float(rng.uniform(0.08, 0.15))
         # apparent propeller rate (rev/s) as sampled at the render rate (real props alias at 1 kHz)
-        self.rotor_hz = rng.uniform(35.0, 90.0, 4) * rng.choice((-1.0, 1.0), 4)
-        self.rotor_phase = rng.uniform(0, math.pi, 4)
+        nr = max(self.n_rot, 4) if model != "fixed-wing" else 4  # quad and fixed-wing: the quad's draws
+        self.rotor_hz = rng.uniform(float(rotor_hz[0]), float(rotor_hz[1]), nr) * rng.choice((-1.0, 1.0), nr)
+        self.rotor_phase = rng.uniform(0, math.pi, nr)
         self.wob_a = float(rng.uniform(0.3, 0.9))
         self.wob_f = rng.uniform(0.5, 2.0, 2)
         self.wob_p = rng.uniform(0, TWO_PI, 2)
@@ -74,48 +91,103 @@ class Drone:
     def contrast(self, t: np.ndarray) -> np.ndarray:
         return self.drop.factor(t)
 
+    def heading(self, t: np.ndarray) -> np.ndarray:
+        """Direction of flight (rad, image axes) of a fixed-wing drone; the initial yaw while it hovers."""
+        _, _, vx, vy = self.plan.at(t)
+        return np.where(np.hypot(vx, vy) > 1.0, np.arctan2(vy, vx), self.yaw0)
+
     def rotor_centres(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(S, 4) x and y of the rotor hubs."""
+        """(S, n) x and y of the rotor hubs (n = 4 quad, 6 hexa; the nose propeller of a fixed-wing)."""
         cx, cy = self.centre(t)
+        if self.model == "fixed-wing":
+            h = self.heading(t)
+            L = 0.42 * self.span
+            return (cx + L * np.cos(h))[:, None], (cy + L * self.elev * np.sin(h))[:, None]
         yaw = self.yaw0 + self.yaw_rate * t
-        ang = yaw[:, None] + (math.pi / 4 + np.arange(4) * math.pi / 2)[None, :]
+        n = self.n_rot
+        ang = yaw[:, None] + (math.pi / n + np.arange(n) * (TWO_PI / n))[None, :]
         rx = cx[:, None] + self.arm_len * np.cos(ang)
         ry = cy[:, None] + self.arm_len * self.elev * np.sin(ang)
         return rx, ry
 
+    def _wing_points(self, t: np.ndarray):
+        """Fixed-wing geometry: centre, wing tips (left, right), tail ends (two points), foreshortened by elev."""
+        cx, cy = self.centre(t)
+        h = self.heading(t)
+        hx, hy = np.cos(h), np.sin(h) * self.elev
+        nx, ny = -np.sin(h), np.cos(h) * self.elev
+        half = 0.5 * self.span
+        tail_x, tail_y = cx - 0.4 * self.span * hx, cy - 0.4 * self.span * hy
+        return (cx, cy, (cx + half * nx, cy + half * ny), (cx - half * nx, cy - half * ny),
+                (tail_x + 0.16 * self.span * nx, tail_y + 0.16 * self.span * ny),
+                (tail_x - 0.16 * self.span * nx, tail_y - 0.16 * self.span * ny), h)
+
     def parts(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(S, 9) centres x, y and radius (px) of the parts 0 body, 1-4 rotors, 5-8 arms."""
+        """(S, N_PARTS) centres x, y and radius (px) of the parts (numbering: the module docstring; NaN: none)."""
         cx, cy = self.centre(t)
         rx, ry = self.rotor_centres(t)
         S = t.shape[0]
-        px = np.empty((S, N_PARTS))
-        py = np.empty((S, N_PARTS))
-        rad = np.empty((S, N_PARTS))
+        px = np.full((S, N_PARTS), np.nan)
+        py = np.full((S, N_PARTS), np.nan)
+        rad = np.full((S, N_PARTS), np.nan)
+        if self.model == "fixed-wing":
+            _, _, (lx, ly), (qx, qy), (ax, ay), (bx, by), _ = self._wing_points(t)
+            px[:, BODY], py[:, BODY], rad[:, BODY] = cx, cy, 0.42 * self.span
+            px[:, ROTOR0], py[:, ROTOR0], rad[:, ROTOR0] = rx[:, 0], ry[:, 0], self.rotor_r
+            for j, (ex, ey) in ((ARM0, (lx, ly)), (ARM0 + 1, (qx, qy))):
+                px[:, j], py[:, j] = 0.5 * (cx + ex), 0.5 * (cy + ey)
+                rad[:, j] = 0.5 * np.hypot(ex - cx, ey - cy)
+            px[:, ARM0 + 2], py[:, ARM0 + 2] = 0.5 * (ax + bx), 0.5 * (ay + by)
+            rad[:, ARM0 + 2] = 0.5 * np.hypot(ax - bx, ay - by)
+            return px, py, rad
         px[:, BODY], py[:, BODY], rad[:, BODY] = cx, cy, max(self.body_a, self.body_b)
-        px[:, ROTOR0:ROTOR0 + 4], py[:, ROTOR0:ROTOR0 + 4] = rx, ry
-        rad[:, ROTOR0:ROTOR0 + 4] = self.rotor_r
-        px[:, ARM0:ARM0 + 4] = 0.5 * (rx + cx[:, None])
-        py[:, ARM0:ARM0 + 4] = 0.5 * (ry + cy[:, None])
-        rad[:, ARM0:ARM0 + 4] = 0.5 * np.hypot(rx - cx[:, None], ry - cy[:, None])
+        for k in range(self.n_rot):
+            r, a = _ROTOR_PART[k], _ARM_PART[k]
+            px[:, r], py[:, r], rad[:, r] = rx[:, k], ry[:, k], self.rotor_r
+            px[:, a] = 0.5 * (rx[:, k] + cx)
+            py[:, a] = 0.5 * (ry[:, k] + cy)
+            rad[:, a] = 0.5 * np.hypot(rx[:, k] - cx, ry[:, k] - cy)
         return px, py, rad
 
     def rows(self, t: np.ndarray) -> np.ndarray:
         S = t.shape[0]
         out = P.empty(S, self.n_prims)
-        cx, cy = self.centre(t)
-        rx, ry = self.rotor_centres(t)
         c = self.contrast(t)
         on = np.ones(S, bool)
-        for k in range(4):
-            P.segment(out, k, on, P.drone_tag(self.target, ARM0 + k), self.body_i, self.arm_alpha * c,
+        if self.model == "fixed-wing":
+            return self._rows_fixed_wing(t, out, c, on)
+        cx, cy = self.centre(t)
+        rx, ry = self.rotor_centres(t)
+        n = self.n_rot
+        for k in range(n):
+            P.segment(out, k, on, P.drone_tag(self.target, _ARM_PART[k]), self.body_i, self.arm_alpha * c,
                       cx, cy, rx[:, k], ry[:, k], 0.35)
-        P.ellipse(out, 4, on, P.drone_tag(self.target, BODY), self.body_i, 0.95 * c, cx, cy, self.body_a, self.body_b)
-        for k in range(4):
+        P.ellipse(out, n, on, P.drone_tag(self.target, BODY), self.body_i, 0.95 * c, cx, cy, self.body_a, self.body_b)
+        for k in range(n):
             th = self.rotor_phase[k] + TWO_PI * self.rotor_hz[k] * t
             ex = self.rotor_r * np.cos(th)
             ey = self.rotor_r * self.elev * np.sin(th)
-            P.segment(out, 5 + k, on, P.drone_tag(self.target, ROTOR0 + k), self.rotor_i, self.blade_alpha * c,
-                      rx[:, k] - ex, ry[:, k] - ey, rx[:, k] + ex, ry[:, k] + ey, self.blade_hw)
+            P.segment(out, n + 1 + k, on, P.drone_tag(self.target, _ROTOR_PART[k]), self.rotor_i,
+                      self.blade_alpha * c, rx[:, k] - ex, ry[:, k] - ey, rx[:, k] + ex, ry[:, k] + ey, self.blade_hw)
+        return out
+
+    def _rows_fixed_wing(self, t, out, c, on):
+        cx, cy, (lx, ly), (qx, qy), (ax, ay), (bx, by), h = self._wing_points(t)
+        S = self.span
+        tag = P.drone_tag
+        fl = 0.42 * S
+        P.ellipse(out, 0, on, tag(self.target, BODY), self.body_i, 0.95 * c, cx, cy, fl,
+                  0.05 * S + 0.4, np.arctan2(self.elev * np.sin(h), np.cos(h)))
+        ww = max(0.45, 0.045 * S)
+        P.segment(out, 1, on, tag(self.target, ARM0), self.body_i, 0.9 * c, cx, cy, lx, ly, ww)
+        P.segment(out, 2, on, tag(self.target, ARM0 + 1), self.body_i, 0.9 * c, cx, cy, qx, qy, ww)
+        P.segment(out, 3, on, tag(self.target, ARM0 + 2), self.body_i, 0.9 * c, ax, ay, bx, by, 0.7 * ww)
+        rx, ry = self.rotor_centres(t)
+        th = self.rotor_phase[0] + TWO_PI * self.rotor_hz[0] * t
+        ex = self.rotor_r * np.cos(th) * -np.sin(h)  # the blade turns in the plane across the heading
+        ey = self.rotor_r * np.cos(th) * np.cos(h) * self.elev
+        P.segment(out, 4, on, tag(self.target, ROTOR0), self.rotor_i, self.blade_alpha * c,
+                  rx[:, 0] - ex, ry[:, 0] - ey, rx[:, 0] + ex, ry[:, 0] + ey, self.blade_hw)
         return out
 
 
@@ -218,17 +290,20 @@ class Pedestrian:
 
 
 class Bird:
-    """Birds crossing the sky one after another: 8-22 px, 120-450 px/s, flapping 4-11 Hz with glides."""
+    """Birds crossing the sky one after another: ``span`` px (default 8-22), 120-450 px/s, flapping 4-11 Hz with
+    glides; ``glide`` in [0, 1) lengthens the glides (0: the default share, near 1: mostly gliding)."""
 
     n_prims = 5
     period = 1
 
-    def __init__(self, rng: np.random.Generator, *, duration_s: float, width: int, layout: Layout) -> None:
+    def __init__(self, rng: np.random.Generator, *, duration_s: float, width: int, layout: Layout,
+                 span: tuple[float, float] = (8.0, 22.0), glide: float = 0.0) -> None:
         W = float(width)
         self.W = W
+        self.glide = float(glide)
 
         def make():
-            s = rng.uniform(8.0, 22.0)
+            s = rng.uniform(float(span[0]), float(span[1]))
             v = rng.uniform(120.0, 450.0)
             head = rng.uniform(-0.3, 0.3) + (0.0 if rng.random() < 0.5 else math.pi)
             y0 = rng.uniform(0.05, 0.9) * layout.horizon
@@ -251,6 +326,8 @@ class Bird:
         cx = x_start + v * hx * tau
         cy = y0 + v * hy * tau + 3.0 * np.sin(TWO_PI * 0.7 * tau + ph)
         amp = np.clip(1.5 * np.sin(TWO_PI * fg * tau / 3.0 + ph) + 0.8, 0.0, 1.0)  # glides when 0
+        if self.glide > 0:
+            amp = np.clip(1.5 * np.sin(TWO_PI * fg * tau / 3.0 + ph) + 0.8 - 2.3 * self.glide, 0.0, 1.0)
         beta = 0.9 * amp * np.sin(TWO_PI * f * tau + ph)
         tag = P.TAG_CLUTTER
         P.ellipse(out, 0, on, tag, tone, 1.0, cx, cy, 0.2 * s, 0.07 * s + 0.3, np.arctan2(hy, hx))

@@ -6,7 +6,7 @@ background intensity, then the primitives that overlap it composited in painter'
 
 * ``lmem``: log intensity at its last render ``trend``; ``ref``: the log intensity of its last reset;
 * ``con``, ``coff``: its ON / OFF contrast thresholds (drawn once, with pixel-to-pixel spread);
-* ``tlast``: time of its last event (refractory period ``refr`` us).
+* ``tlast``: time of its last event (refractory period ``refr[y, x]`` us, per pixel).
 
 Between the previous render (``tp = max(trend, t1 - dt_region)``) and ``t1`` the log intensity is taken as linear,
 ``L(t) = L_old + (L_new - L_old) (t - tp) / (t1 - tp)``. While ``L_new - ref >= con`` (ON) or
@@ -121,6 +121,7 @@ def render_steps(s_begin, times, prims, regions, margins, tex, ibg, lmem, ref, c
         regions: int64 (S, R, 5): x0, y0, x1, y1 (exclusive), region dt (us); empty when x1 <= x0.
         margins: int64 (S,): the most events step s can produce (buffer check before a step starts).
         ibg, lmem, ref, con, coff: float32 (H, W); tlast, trend: int64 (H, W); owner: int32 (H, W).
+        refr: int64 (H, W) refractory period of each pixel, us.
         emit: False renders without events (the initial frame).
         ox, oy, ot, op, otag: output buffers; n: events already in them; cand: int64 (P,) scratch.
 
@@ -200,8 +201,8 @@ def render_steps(s_begin, times, prims, regions, margins, tex, ibg, lmem, ref, c
                                 f = (level - lold) / dl
                             te = tp + np.int64(f * span)
                             delayed = False
-                            if te < tl + refr:
-                                te = tl + refr
+                            if te < tl + refr[y, x]:
+                                te = tl + refr[y, x]
                                 delayed = True
                             if te >= t1:
                                 break

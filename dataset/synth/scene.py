@@ -20,16 +20,16 @@ import numpy as np
 from dataset.errors import EsuavError
 from dataset.events import Events
 from dataset.synth import prims as P
-from dataset.synth.background import render_background
-from dataset.synth.objects import N_PARTS, Bird, CarLane, Drone, Pedestrian, Tree
+from dataset.synth.background import BACKGROUNDS, render_background
+from dataset.synth.objects import DRONE_MODELS, N_PARTS, Bird, CarLane, Drone, Pedestrian, Tree
 from dataset.synth.render import render_steps
-from dataset.synth.sensor import C_MIN, Noise, SensorConfig, thresholds
+from dataset.synth.sensor import C_MIN, Noise, SensorConfig, refractory_map, thresholds
 
 CHUNK_US = 100_000
 SYNTH_VERSION = 1  # bump whenever the events for a given config change: cached demo scenes are keyed by it
 
 # roles of the random streams
-_BG, _SENSOR, _DRONE, _CAR, _PED, _BIRD, _TREE, _NOISE, _NOISEMAP, _INIT, _DASH = range(1, 12)
+_BG, _SENSOR, _DRONE, _CAR, _PED, _BIRD, _TREE, _NOISE, _NOISEMAP, _INIT, _DASH, _MODEL, _REFR = range(1, 14)
 
 DRONE_COLUMNS = ("t_us", "target", "cx", "cy", "vx", "vy", "x0", "y0", "x1", "y1", "n_events", "contrast")
 PART_COLUMNS = ("t_us", "target", "part", "cx", "cy", "radius_px", "n_events")
@@ -55,6 +55,15 @@ class SceneConfig:
         dash_speed_px_s: range of a dash's speed, px/s, drawn log-uniformly; a dash is a flight to a waypoint at
             that speed (so it lasts the distance over the speed, e.g. 600 px at 3000 px/s: 200 ms).
         sensor: the pixel model (:class:`SensorConfig`).
+        family: the name of the scene family (:mod:`dataset.synth.families`) these values came from, or None.
+        drone_models: the drone models to draw from, one per drone (quad, hexa, fixed-wing; uniformly, from the
+            drone's own random stream when there is more than one).
+        rotor_hz: range of the apparent propeller rates, rev/s (as sampled at the render rate).
+        background: the static background (``urban``, ``sky``, ``buildings``, ``streets``; docs/synth.md).
+        cars, pedestrians, birds, trees: multiply the number of car lanes, walkers, bird streams and trees.
+        bird_span_px: range of bird sizes (wingspan), px.
+        bird_glide: in [0, 1): 0 the default mix of flapping and gliding, larger values glide longer.
+        wind: multiplies the sway amplitude of the foliage.
     """
 
     seed: int = 0
@@ -70,6 +79,17 @@ class SceneConfig:
     dash_prob: float = 0.0
     dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0)
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    family: str | None = None
+    drone_models: tuple[str, ...] = ("quad",)
+    rotor_hz: tuple[float, float] = (35.0, 90.0)
+    background: str = "urban"
+    cars: float = 1.0
+    pedestrians: float = 1.0
+    birds: float = 1.0
+    trees: float = 1.0
+    bird_span_px: tuple[float, float] = (8.0, 22.0)
+    bird_glide: float = 0.0
+    wind: float = 1.0
 
     def validate(self) -> "SceneConfig":
         if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
@@ -95,7 +115,26 @@ class SceneConfig:
         lo, hi = self.dash_speed_px_s
         if not (0.0 < lo <= hi and math.isfinite(hi)):
             raise EsuavError(f"dash_speed_px_s must be (low, high) with 0 < low <= high, got {self.dash_speed_px_s}")
+        if not self.drone_models or any(m not in DRONE_MODELS for m in self.drone_models):
+            raise EsuavError(f"drone_models must be a non-empty choice of {', '.join(DRONE_MODELS)}, "
+                             f"got {self.drone_models}")
+        lo, hi = self.rotor_hz
+        if not (0.0 <= lo <= hi and math.isfinite(hi)):
+            raise EsuavError(f"rotor_hz must be (low, high) with 0 <= low <= high, got {self.rotor_hz}")
+        if self.background not in BACKGROUNDS:
+            raise EsuavError(f"background must be one of {', '.join(BACKGROUNDS)}, got {self.background!r}")
+        for name in ("cars", "pedestrians", "birds", "trees", "wind"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise EsuavError(f"{name} must be >= 0, got {v}")
+        lo, hi = self.bird_span_px
+        if not (2.0 <= lo <= hi and math.isfinite(hi)):
+            raise EsuavError(f"bird_span_px must be (low, high) with 2 <= low <= high, got {self.bird_span_px}")
+        if not 0.0 <= self.bird_glide < 1.0:
+            raise EsuavError(f"bird_glide must lie in [0, 1), got {self.bird_glide}")
         s = self.sensor
+        if s.refractory_sigma_us < 0 or not math.isfinite(s.refractory_sigma_us):
+            raise EsuavError(f"refractory_sigma_us must be >= 0, got {s.refractory_sigma_us}")
         if s.refractory_us < 0 or s.noise_hz < 0 or s.threshold_sigma < 0 or s.log_eps <= 0:
             raise EsuavError("sensor parameters must be non-negative (log_eps positive)")
         if min(s.threshold_on, s.threshold_off) < C_MIN:
@@ -103,7 +142,20 @@ class SceneConfig:
         return self
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The config as plain data; the scene-variety fields appear only where they differ from their defaults, so
+        a default scene's file is the same bytes as one written before those fields existed."""
+        d = asdict(self)
+        ref = asdict(SceneConfig())
+        for k in _VARIETY_FIELDS:
+            if d[k] == ref[k]:
+                del d[k]
+        if d["sensor"]["refractory_sigma_us"] == 0.0:
+            del d["sensor"]["refractory_sigma_us"]
+        return d
+
+
+_VARIETY_FIELDS = ("family", "drone_models", "rotor_hz", "background", "cars", "pedestrians", "birds", "trees",
+                   "bird_span_px", "bird_glide", "wind")
 
 
 @dataclass
@@ -141,32 +193,34 @@ class Simulator:
         self.duration_us = int(round(cfg.duration_s * 1000)) * 1000
         self.step_us = 1_000_000 // cfg.render_hz
         dur = self.duration_us / 1e6
-        self.ibg, self.layout = render_background(_rng(cfg.seed, _BG), W, H)
+        self.ibg, self.layout = render_background(_rng(cfg.seed, _BG), W, H, cfg.background)
         lay = self.layout
         objects: list = []
         texture: list[np.ndarray] = []
         if cfg.clutter:
             sc = cfg.event_rate_scale
             off = 0
-            for i in range(_count(3, sc, W)):
+            for i in range(_count(3, sc * cfg.trees, W)):
                 tr = Tree(_rng(cfg.seed, _TREE, i), duration_s=dur, width=W, height=H, layout=lay, bg=self.ibg,
-                          offset=off)
+                          offset=off, sway=cfg.wind)
                 texture.append(tr.texture)
                 off += tr.texture.size
                 objects.append(tr)
-            for i in range(_count(2, sc, W)):
+            for i in range(_count(2, sc * cfg.cars, W)):
                 near = i % 2 == 1
                 objects.append(CarLane(_rng(cfg.seed, _CAR, i), duration_s=dur, width=W,
                                        y=lay.lanes[1] if near else lay.lanes[0], scale=1.0 if near else 0.8,
                                        direction=1.0 if near else -1.0))
-            for i in range(_count(4, sc, W)):
+            for i in range(_count(4, sc * cfg.pedestrians, W)):
                 objects.append(Pedestrian(_rng(cfg.seed, _PED, i), duration_s=dur, width=W, layout=lay))
-            for i in range(_count(2, sc, W)):
-                objects.append(Bird(_rng(cfg.seed, _BIRD, i), duration_s=dur, width=W, layout=lay))
+            for i in range(_count(2, sc * cfg.birds, W)):
+                objects.append(Bird(_rng(cfg.seed, _BIRD, i), duration_s=dur, width=W, layout=lay,
+                                    span=cfg.bird_span_px, glide=cfg.bird_glide))
         self.drones = [Drone(_rng(cfg.seed, _DRONE, i), target=i + 1, duration_s=dur, width=W, height=H, layout=lay,
                              span=cfg.drone_span_px, speed=cfg.drone_speed_px_s,
                              dash_rng=_rng(cfg.seed, _DASH, i) if cfg.dash_prob > 0 else None,
-                             dash_prob=cfg.dash_prob, dash_speed=cfg.dash_speed_px_s)
+                             dash_prob=cfg.dash_prob, dash_speed=cfg.dash_speed_px_s, model=self._model(i),
+                             rotor_hz=cfg.rotor_hz)
                        for i in range(cfg.drones)]
         self.objects = objects + self.drones  # painter's order: drones on top
         self.tex = np.concatenate(texture) if texture else np.zeros(4, np.float32)
@@ -175,13 +229,21 @@ class Simulator:
         s = cfg.sensor
         self.con, self.coff = thresholds(_rng(cfg.seed, _SENSOR), s, W, H)
         self.noise = Noise(_rng(cfg.seed, _NOISEMAP), s, W, H, cfg.event_rate_scale)
+        self.refr = refractory_map(_rng(cfg.seed, _REFR) if s.refractory_sigma_us > 0 else None, s, W, H)
+        r_min = int(self.refr.min())
         # per-pixel events per step can never exceed this (refractory, or the log range over the smallest C)
-        if s.refractory_us > 0:
-            self._per_px = lambda dt: dt // s.refractory_us + 1
+        if r_min > 0:
+            self._per_px = lambda dt: dt // r_min + 1
         else:
             span = math.log((1 + s.log_eps) / s.log_eps) + 2 * max(s.threshold_on, s.threshold_off) + 1
             bound = int(math.ceil(span / C_MIN)) + 2
             self._per_px = lambda dt: np.full_like(dt, bound)
+
+    def _model(self, i: int) -> str:
+        models = self.cfg.drone_models
+        if len(models) == 1:
+            return models[0]
+        return models[int(_rng(self.cfg.seed, _MODEL, i).integers(0, len(models)))]
 
     # -- state ----------------------------------------------------------------------------------------
     def _init_state(self) -> None:
@@ -203,7 +265,7 @@ class Simulator:
             regions[0, i] = self._clip(b) + (1,)
         dummy = np.zeros(1, np.int64)
         render_steps(0, np.zeros(2, np.int64), rows, regions, np.zeros(1, np.int64), self.tex, self.ibg, self.lmem,
-                     self.ref, self.con, self.coff, self.tlast, self.trend, self.owner, eps, cfg.sensor.refractory_us,
+                     self.ref, self.con, self.coff, self.tlast, self.trend, self.owner, eps, self.refr,
                      False, dummy.astype(np.uint16), dummy.astype(np.uint16), dummy, dummy.astype(np.uint8),
                      dummy.astype(np.int32), 0, np.zeros(max(self.n_prims, 1), np.int64))
         u = _rng(cfg.seed, _INIT).uniform(-0.25, 0.25, (H, W)).astype(np.float32)
@@ -276,7 +338,7 @@ class Simulator:
             while s < S:
                 s, n = render_steps(s, times, rows, regions, margins, self.tex, self.ibg, self.lmem, self.ref,
                                     self.con, self.coff, self.tlast, self.trend, self.owner, cfg.sensor.log_eps,
-                                    cfg.sensor.refractory_us, True, *bufs, n, cand)
+                                    self.refr, True, *bufs, n, cand)
                 if s < 0:
                     raise RuntimeError("synth: event buffer overflow (margin bound violated)")
                 parts_ev.append(Events(*(b[:n].copy() for b in bufs[:4])))

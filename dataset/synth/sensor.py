@@ -5,6 +5,8 @@
 * Background activity: a Poisson process per pixel with rate ``noise_hz`` (events / px / s) times a per-pixel
   log-normal factor (some pixels are leakier than others), ON with probability ``noise_on_fraction``. The
   events are independent of the pixel's reference (they are sprinkled after the pixel model, label 0).
+* Refractory period: ``refractory_us`` for every pixel, or with ``refractory_sigma_us > 0`` drawn per pixel from
+  ``N(refractory_us, refractory_sigma_us)`` clipped at 0 (:func:`refractory_map`, its own random stream).
 * Hot pixels: ``hot_pixels_per_mpx`` per megapixel, each firing as a Poisson process at a rate drawn
   log-uniformly from ``hot_hz``, with its own polarity bias.
 """
@@ -33,6 +35,7 @@ class SensorConfig:
         hot_pixels_per_mpx: hot pixels per 10^6 pixels.
         hot_hz: (low, high) firing-rate range of a hot pixel, events / s (log-uniform).
         log_eps: offset in ``L = log(I + log_eps)`` (dark pixels respond less).
+        refractory_sigma_us: pixel-to-pixel standard deviation of the refractory period, us (0: all equal).
     """
 
     threshold_on: float = 0.25
@@ -44,12 +47,21 @@ class SensorConfig:
     hot_pixels_per_mpx: float = 25.0
     hot_hz: tuple[float, float] = (20.0, 400.0)
     log_eps: float = 0.02
+    refractory_sigma_us: float = 0.0
 
 
 def thresholds(rng: np.random.Generator, cfg: SensorConfig, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     con = rng.normal(cfg.threshold_on, cfg.threshold_sigma, (height, width))
     coff = rng.normal(cfg.threshold_off, cfg.threshold_sigma, (height, width))
     return (np.maximum(con, C_MIN).astype(np.float32), np.maximum(coff, C_MIN).astype(np.float32))
+
+
+def refractory_map(rng: np.random.Generator | None, cfg: SensorConfig, width: int, height: int) -> np.ndarray:
+    """int64 (H, W) refractory period per pixel, us; ``rng`` is drawn only when ``refractory_sigma_us > 0``."""
+    if cfg.refractory_sigma_us <= 0 or rng is None:
+        return np.full((height, width), int(cfg.refractory_us), np.int64)
+    r = rng.normal(float(cfg.refractory_us), float(cfg.refractory_sigma_us), (height, width))
+    return np.maximum(np.round(r), 0).astype(np.int64)
 
 
 class Noise:
