@@ -59,3 +59,15 @@ def test_patches_are_balanced_and_labelled_from_ground_truth_and_training_lowers
     train_verifier(P.astype(np.float32), y, phi, epochs=3, batch=32, log=losses.append)
     first, last = (float(m.split("loss ")[1].split(",")[0]) for m in (losses[0], losses[-1]))
     assert last < first
+
+
+def test_neg_ratio_keeps_more_clutter_patches_and_ratio_one_is_the_balanced_set():
+    sc = toy_scene(seed=21, duration_s=1.0, drones=3, clutter=3, width=480, height=320)
+    chunks = [sc.events.slice(s, s + 50_000) for s in range(0, sc.events.size, 50_000)]
+    P1, y1, _ = collect_patches(chunks, sc.width, sc.height, sc.gt, max_per_class=200)
+    P1b, y1b, _ = collect_patches(chunks, sc.width, sc.height, sc.gt, max_per_class=200, neg_ratio=1.0)
+    assert np.array_equal(P1, P1b) and np.array_equal(y1, y1b)
+    P2, y2, _ = collect_patches(chunks, sc.width, sc.height, sc.gt, max_per_class=200, neg_ratio=2.0)
+    n_pos, n_neg = int(y2.sum()), int((1 - y2).sum())
+    assert n_pos == int(y1.sum())
+    assert n_pos < n_neg <= 2 * n_pos

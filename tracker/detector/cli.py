@@ -41,9 +41,12 @@ def cmd_train(args) -> int:
 
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
+    if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
+        raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
     torch.set_num_threads(max(1, args.threads))
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
-                            seed=args.seed, lr=args.lr, log=lambda m: print(m, file=sys.stderr))
+                            seed=args.seed, lr=args.lr, neg_ratio=args.neg_ratio,
+                            log=lambda m: print(m, file=sys.stderr))
     print(f"{meta['pt']} and {meta['npz']}: verifier trained on {meta['n_patches']} patches from "
           f"{len(args.inputs)} file(s)")
     return 0

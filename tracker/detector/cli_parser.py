@@ -28,5 +28,7 @@ def register(sub) -> None:
     q.add_argument("--max-per-class", type=int, default=3000, help="patches per class per file at most")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--lr", type=float, default=5e-4)
+    q.add_argument("--neg-ratio", type=float, default=1.0,
+                   help="non-UAV patches kept per UAV patch (default 1: balanced classes)")
     q.add_argument("--threads", type=int, default=1)
     q.set_defaults(handler="tracker.detector.cli:cmd_train")

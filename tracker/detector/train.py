@@ -5,7 +5,8 @@ detector runs on the labelled recording with the verifier switched off (``use_mt
 kept), and each time a blob has taken ``verify_min_events`` new events its 128x128 patch is rendered. A patch is
 a UAV sample (y = 1) when the blob centre lies inside a ground-truth box of a target (grown by ``box_margin``
 px); it is a non-UAV sample (y = 0) when it is at least ``neg_margin`` px away from every box; patches in
-between are ambiguous and not used. The direction label phi is the direction of the target's ground-truth
+between are ambiguous and not used (``neg_ratio`` > 1 keeps up to that many non-UAV patches per UAV patch, so
+the verifier sees more of the clutter it must reject). The direction label phi is the direction of the target's ground-truth
 motion at that time (centre difference over +-``dir_window_us``).
 
 Ground truth per target and millisecond comes from the file's ``/tracks/gt_drones`` table when it has one (the
@@ -93,8 +94,10 @@ class _GtLookup:
 
 def collect_patches(events_iter, width: int, height: int, gt: dict[str, np.ndarray], *,
                     config: DetectorConfig | None = None, box_margin: float = 4.0, neg_margin: float = 20.0,
-                    dir_window_us: int = 20_000, max_per_class: int = 3000, seed: int = 0):
-    """Runs the detector (verifier off) over ``events_iter`` and returns (patches float16[N,128,128], y, phi)."""
+                    dir_window_us: int = 20_000, max_per_class: int = 3000, seed: int = 0, neg_ratio: float = 1.0):
+    """Runs the detector (verifier off) over ``events_iter`` and returns (patches float16[N,128,128], y, phi):
+    every UAV patch kept up to the balance and ``neg_ratio`` times as many non-UAV ones (reservoirs of at most
+    ``max_per_class`` UAV and ``neg_ratio * max_per_class`` non-UAV patches)."""
     from tracker.detector.pipeline import Detector
 
     cfg = (config or DetectorConfig()).replace(use_mt=False, use_mcc=True)
@@ -103,6 +106,7 @@ def collect_patches(events_iter, width: int, height: int, gt: dict[str, np.ndarr
     rng = np.random.default_rng(seed)
     pos, neg = [], []
     n_pos = n_neg = 0
+    neg_cap = int(round(max_per_class * max(neg_ratio, 1.0)))
 
     def hook(t_b, slots, cx, cy, patches):
         nonlocal n_pos, n_neg
@@ -120,7 +124,7 @@ def collect_patches(events_iter, width: int, height: int, gt: dict[str, np.ndarr
                 _reservoir(pos, n_pos, (patches[k].astype(np.float16), 1.0, phi), max_per_class, rng)
             elif best_d >= neg_margin:
                 n_neg += 1
-                _reservoir(neg, n_neg, (patches[k].astype(np.float16), 0.0, 0.0), max_per_class, rng)
+                _reservoir(neg, n_neg, (patches[k].astype(np.float16), 0.0, 0.0), neg_cap, rng)
 
     det.patch_hook = hook
     for chunk in events_iter:
@@ -128,7 +132,8 @@ def collect_patches(events_iter, width: int, height: int, gt: dict[str, np.ndarr
     m = min(len(pos), len(neg))
     if m == 0:
         raise EsuavError(f"no balanced training patches ({len(pos)} UAV, {len(neg)} non-UAV)")
-    sel = [pos[i] for i in rng.permutation(len(pos))[:m]] + [neg[i] for i in rng.permutation(len(neg))[:m]]
+    m_neg = min(len(neg), int(round(neg_ratio * m)))
+    sel = [pos[i] for i in rng.permutation(len(pos))[:m]] + [neg[i] for i in rng.permutation(len(neg))[:m_neg]]
     return (np.stack([s[0] for s in sel]), np.array([s[1] for s in sel], np.float32),
             np.array([s[2] for s in sel], np.float32))
 
@@ -201,7 +206,7 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
 
 
 def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 8, max_per_class: int = 3000,
-                     seed: int = 0, log=print, **kw) -> dict:
+                     seed: int = 0, neg_ratio: float = 1.0, log=print, **kw) -> dict:
     """Collects patches from every file, trains, and writes the weights twice: ``OUT.pt`` (the torch network,
     for more training and the FLOP count) and ``OUT.npz`` (its folded arrays, which the detector loads without
     torch); ``out`` may name either. Returns the metadata stored with them (plus the two paths)."""
@@ -210,13 +215,13 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
         raise EsuavError("verifier weights must be written as OUT.pt or OUT.npz", path=out)
     ps, ys, phs = [], [], []
     for i, path in enumerate(paths):
-        p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=seed + i)
+        p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=seed + i, neg_ratio=neg_ratio)
         log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
         ps.append(p); ys.append(y); phs.append(ph)
     P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
     net = train_verifier(P, Y, PH, epochs=epochs, seed=seed, log=log, **kw)
     meta = {"files": [Path(p).name for p in paths], "n_patches": int(P.shape[0]), "epochs": int(epochs),
-            "seed": int(seed)}
+            "seed": int(seed), "neg_ratio": float(neg_ratio)}
     pt, npz = out.with_suffix(".pt"), out.with_suffix(".npz")
     save_weights(net, pt, **meta)
     save_arrays(export_arrays(net.eval()), npz, **meta)
