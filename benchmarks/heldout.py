@@ -132,7 +132,8 @@ def main() -> int:
                 print(f"{fam} seed {seed}: {s['events']} events ({s['rate_ev_per_s'] / 1e6:.2f} Mev/s), "
                       f"{s['labelled']} on drones of {[d['span_px'] for d in s['drones']]} px", flush=True)
             for name, (kind, sw, w) in vs.items():
-                pred = os.path.join(args.dir, f"pred_{fam}_{seed}_{name.replace(' ', '_').replace('(', '').replace(')', '')}.h5")
+                slug = name.replace(" ", "_").replace("(", "").replace(")", "")
+                pred = os.path.join(args.dir, f"pred_{fam}_{seed}_{slug}.h5")
                 secs = run_one(kind, sw, w, scene, pred)
                 ev = evaluate_pair(scene, pred, **({"field": "label"} if kind == "asumot" else {}))
                 n_id, n_gt = identities(scene, pred)

@@ -38,7 +38,8 @@ def _run(refractory_us: int, step_us: int = 1000, b: float = B, a: float = A):
     out = (np.zeros(cap, np.uint16), np.zeros(cap, np.uint16), np.zeros(cap, np.int64), np.zeros(cap, np.uint8),
            np.zeros(cap, np.int32))
     s, n = render_steps(0, times, rows, regions, np.full(n_steps, 100, np.int64), np.zeros(4, np.float32), ibg, lmem,
-                        ref, con, coff, tlast, trend, owner, EPS, refractory_us, True, *out, 0, np.zeros(1, np.int64))
+                        ref, con, coff, tlast, trend, owner, EPS, np.full((Hh, Ww), refractory_us, np.int64), True,
+                        *out, 0, np.zeros(1, np.int64))
     assert s == n_steps
     return out[2][:n], out[3][:n], out[0][:n], out[1][:n]
 
