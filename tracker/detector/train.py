@@ -6,12 +6,12 @@ kept), and each time a blob has taken ``verify_min_events`` new events its 128x1
 a UAV sample (y = 1) when the blob centre lies inside a ground-truth box of a target (grown by ``box_margin``
 px); it is a non-UAV sample (y = 0) when it is at least ``neg_margin`` px away from every box; patches in
 between are ambiguous and not used (``neg_ratio`` > 1 keeps up to that many non-UAV patches per UAV patch, so
-the verifier sees more of the clutter it must reject). The direction label phi is the direction of the target's ground-truth
-motion at that time (centre difference over +-``dir_window_us``).
+the verifier sees more of the clutter it must reject). The direction label phi is the direction of the target's
+ground-truth motion at that time (centre difference over +-``dir_window_us``).
 
 Ground truth per target and millisecond comes from the file's ``/tracks/gt_drones`` table when it has one (the
 synthetic scenes), otherwise from the labelled events themselves (:func:`gt_from_labels`: centroid and extent of
-each target's events in ``bin_us`` bins). Classes are balanced by subsampling the larger one.
+each target's events in ``bin_us`` bins). Classes are balanced by subsampling the larger one (``neg_ratio`` 1).
 """
 
 from __future__ import annotations
