@@ -168,12 +168,18 @@ def recording_path(project_path: str | os.PathLike, loaded: dict) -> Path:
     return Path(loaded["project"].recording_path())
 
 
+MAX_NAME_BYTES = 200  # file systems allow 255 bytes; the atomic writer's temporary adds a suffix
+
+
 def safe_child(folder: str | os.PathLike, name: str) -> Path:
     """``folder / name`` for a file name typed in the browser, refusing anything that would leave ``folder``."""
     base = Path(folder).resolve()
     name = str(name).strip()
     if not name or name in (".", "..") or "/" in name or "\\" in name or "\x00" in name or name.startswith("."):
         raise EsuavError(f"{name!r} is not a plain file name")
+    if len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_BYTES:
+        raise EsuavError(f"the file name is {len(name.encode('utf-8', 'surrogatepass'))} bytes long; at most "
+                         f"{MAX_NAME_BYTES} fit (with room for a temporary's suffix)")
     p = (base / name).resolve()
     if p.parent != base:
         raise EsuavError(f"{name!r} would leave the project folder")

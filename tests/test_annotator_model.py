@@ -297,6 +297,10 @@ def test_names_from_the_browser_stay_in_the_folder(tmp_path):
     for bad in ("../x.h5", "/etc/passwd", "a/b.h5", "..", "", ".hidden", "x\\..\\y"):
         with pytest.raises(EsuavError):
             safe_child(tmp_path, bad)
+    # an export stem of 240 characters: one clear line, not the file system's "name too long" mid-write
+    with pytest.raises(EsuavError, match="bytes long"):
+        safe_child(tmp_path, "s" * 240 + ".labels.h5")
+    assert safe_child(tmp_path, "s" * 180 + ".labels.h5").parent == tmp_path.resolve()
 
 
 # -- exports and the view ---------------------------------------------------------------------------------
