@@ -54,16 +54,18 @@ class Scene:
 
 def _config(seed: int, duration_s: float, drones: int, width: int, height: int, clutter: bool,
             event_rate_scale: float, render_hz: int, drone_span_px: tuple[float, float],
-            sensor: SensorConfig | None) -> SceneConfig:
+            sensor: SensorConfig | None, **motion) -> SceneConfig:
     return SceneConfig(seed=int(seed), duration_s=float(duration_s), drones=int(drones), width=int(width),
                        height=int(height), clutter=bool(clutter), event_rate_scale=float(event_rate_scale),
                        render_hz=int(render_hz), drone_span_px=(float(drone_span_px[0]), float(drone_span_px[1])),
-                       sensor=sensor or SensorConfig()).validate()
+                       sensor=sensor or SensorConfig(), **motion).validate()
 
 
 def generate_scene(*, seed: int, duration_s: float, drones: int, width: int = 1280, height: int = 720,
                    clutter: bool = True, event_rate_scale: float = 1.0, render_hz: int = 1000,
-                   drone_span_px: tuple[float, float] = (16.0, 36.0), sensor: SensorConfig | None = None) -> Scene:
+                   drone_span_px: tuple[float, float] = (16.0, 36.0), sensor: SensorConfig | None = None,
+                   drone_speed_px_s: tuple[float, float] = (40.0, 260.0), dash_prob: float = 0.0,
+                   dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0)) -> Scene:
     """Simulates a scene in memory (for short scenes; use :func:`write_scene` for long ones).
 
     Args:
@@ -76,8 +78,11 @@ def generate_scene(*, seed: int, duration_s: float, drones: int, width: int = 12
         render_hz: log-intensity render rate, Hz (>= 1000).
         drone_span_px: drone size range, px.
         sensor: pixel model parameters (thresholds, refractory period, noise); defaults when None.
+        drone_speed_px_s, dash_prob, dash_speed_px_s: drone flight speeds and dashes (:class:`SceneConfig`).
     """
-    cfg = _config(seed, duration_s, drones, width, height, clutter, event_rate_scale, render_hz, drone_span_px, sensor)
+    cfg = _config(seed, duration_s, drones, width, height, clutter, event_rate_scale, render_hz, drone_span_px, sensor,
+                  drone_speed_px_s=tuple(map(float, drone_speed_px_s)), dash_prob=float(dash_prob),
+                  dash_speed_px_s=tuple(map(float, dash_speed_px_s)))
     chunks = list(Simulator(cfg).chunks())
     ev = Events.concat([c.events for c in chunks])
     tag = np.concatenate([c.tag for c in chunks]) if chunks else np.zeros(0, np.int32)
@@ -105,7 +110,9 @@ def write_scene(out_h5: str | os.PathLike, *, raw_out: str | os.PathLike | None 
                 duration_s: float, drones: int, width: int = 1280, height: int = 720, clutter: bool = True,
                 event_rate_scale: float = 1.0, render_hz: int = 1000,
                 drone_span_px: tuple[float, float] = (16.0, 36.0), sensor: SensorConfig | None = None,
-                compression: str | None = "lzf", on_chunk: Callable[[int, int], None] | None = None) -> dict:
+                compression: str | None = "lzf", on_chunk: Callable[[int, int], None] | None = None,
+                drone_speed_px_s: tuple[float, float] = (40.0, 260.0), dash_prob: float = 0.0,
+                dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0)) -> dict:
     """Simulates a scene straight into an event file (and optionally a RAW EVT 3.0 file), in time chunks.
 
     Memory stays bounded by one chunk (100 ms of events) plus the truth tables. Both outputs appear only when
@@ -123,7 +130,9 @@ def write_scene(out_h5: str | os.PathLike, *, raw_out: str | os.PathLike | None 
     """
     from dataset.eventfile import EventFileWriter
 
-    cfg = _config(seed, duration_s, drones, width, height, clutter, event_rate_scale, render_hz, drone_span_px, sensor)
+    cfg = _config(seed, duration_s, drones, width, height, clutter, event_rate_scale, render_hz, drone_span_px, sensor,
+                  drone_speed_px_s=tuple(map(float, drone_speed_px_s)), dash_prob=float(dash_prob),
+                  dash_speed_px_s=tuple(map(float, dash_speed_px_s)))
     out_h5 = os.fspath(out_h5)
     if raw_out is not None and os.path.abspath(os.fspath(raw_out)) == os.path.abspath(out_h5):
         raise EsuavError("--raw and --out name the same file", path=out_h5)

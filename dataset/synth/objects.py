@@ -36,7 +36,9 @@ class Drone:
     period = 1
 
     def __init__(self, rng: np.random.Generator, *, target: int, duration_s: float, width: int, height: int,
-                 layout: Layout, span: tuple[float, float] = (16.0, 36.0)) -> None:
+                 layout: Layout, span: tuple[float, float] = (16.0, 36.0),
+                 speed: tuple[float, float] = (40.0, 260.0), dash_rng: np.random.Generator | None = None,
+                 dash_prob: float = 0.0, dash_speed: tuple[float, float] = (2000.0, 20000.0)) -> None:
         self.target = int(target)
         self.span = float(rng.uniform(*span))
         self.elev = float(rng.uniform(0.3, 0.7))
@@ -52,7 +54,8 @@ class Drone:
         self.wob_f = rng.uniform(0.5, 2.0, 2)
         self.wob_p = rng.uniform(0, TWO_PI, 2)
         self.plan: Plan = drone_plan(rng, duration_s=duration_s, width=width, height=height,
-                                     horizon=layout.horizon, span=self.span)
+                                     horizon=layout.horizon, span=self.span, speed=speed, dash_rng=dash_rng,
+                                     dash_prob=dash_prob, dash_speed=dash_speed)
         self.drop: Dropouts = dropouts(rng, duration_s=duration_s)
         S = self.span
         self.arm_len = 0.5 * S

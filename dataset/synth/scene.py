@@ -29,7 +29,7 @@ CHUNK_US = 100_000
 SYNTH_VERSION = 1  # bump whenever the events for a given config change: cached demo scenes are keyed by it
 
 # roles of the random streams
-_BG, _SENSOR, _DRONE, _CAR, _PED, _BIRD, _TREE, _NOISE, _NOISEMAP, _INIT = range(1, 11)
+_BG, _SENSOR, _DRONE, _CAR, _PED, _BIRD, _TREE, _NOISE, _NOISEMAP, _INIT, _DASH = range(1, 12)
 
 DRONE_COLUMNS = ("t_us", "target", "cx", "cy", "vx", "vy", "x0", "y0", "x1", "y1", "n_events", "contrast")
 PART_COLUMNS = ("t_us", "target", "part", "cx", "cy", "radius_px", "n_events")
@@ -50,6 +50,10 @@ class SceneConfig:
         render_hz: render rate of the log intensity, Hz: 1000 or more, with a whole number of us per step that
             divides 1000 (1000, 2000, 4000, 5000, 8000, 10000, ...).
         drone_span_px: range of drone sizes (about the box width), px.
+        drone_speed_px_s: range of a drone's flight speed between waypoints (image speed), px/s.
+        dash_prob: share of the flights between waypoints inside the view that are dashes (0: none).
+        dash_speed_px_s: range of a dash's speed, px/s, drawn log-uniformly; a dash is a flight to a waypoint at
+            that speed (so it lasts the distance over the speed, e.g. 600 px at 3000 px/s: 200 ms).
         sensor: the pixel model (:class:`SensorConfig`).
     """
 
@@ -62,6 +66,9 @@ class SceneConfig:
     event_rate_scale: float = 1.0
     render_hz: int = 1000
     drone_span_px: tuple[float, float] = (16.0, 36.0)
+    drone_speed_px_s: tuple[float, float] = (40.0, 260.0)
+    dash_prob: float = 0.0
+    dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0)
     sensor: SensorConfig = field(default_factory=SensorConfig)
 
     def validate(self) -> "SceneConfig":
@@ -80,6 +87,14 @@ class SceneConfig:
         lo, hi = self.drone_span_px
         if not (2.0 <= lo <= hi):
             raise EsuavError(f"drone_span_px must be (low, high) with 2 <= low <= high, got {self.drone_span_px}")
+        lo, hi = self.drone_speed_px_s
+        if not (0.0 < lo <= hi and math.isfinite(hi)):
+            raise EsuavError(f"drone_speed_px_s must be (low, high) with 0 < low <= high, got {self.drone_speed_px_s}")
+        if not 0.0 <= self.dash_prob <= 1.0:
+            raise EsuavError(f"dash_prob must lie in [0, 1], got {self.dash_prob}")
+        lo, hi = self.dash_speed_px_s
+        if not (0.0 < lo <= hi and math.isfinite(hi)):
+            raise EsuavError(f"dash_speed_px_s must be (low, high) with 0 < low <= high, got {self.dash_speed_px_s}")
         s = self.sensor
         if s.refractory_us < 0 or s.noise_hz < 0 or s.threshold_sigma < 0 or s.log_eps <= 0:
             raise EsuavError("sensor parameters must be non-negative (log_eps positive)")
@@ -149,7 +164,10 @@ class Simulator:
             for i in range(_count(2, sc, W)):
                 objects.append(Bird(_rng(cfg.seed, _BIRD, i), duration_s=dur, width=W, layout=lay))
         self.drones = [Drone(_rng(cfg.seed, _DRONE, i), target=i + 1, duration_s=dur, width=W, height=H, layout=lay,
-                             span=cfg.drone_span_px) for i in range(cfg.drones)]
+                             span=cfg.drone_span_px, speed=cfg.drone_speed_px_s,
+                             dash_rng=_rng(cfg.seed, _DASH, i) if cfg.dash_prob > 0 else None,
+                             dash_prob=cfg.dash_prob, dash_speed=cfg.dash_speed_px_s)
+                       for i in range(cfg.drones)]
         self.objects = objects + self.drones  # painter's order: drones on top
         self.tex = np.concatenate(texture) if texture else np.zeros(4, np.float32)
         self.n_prims = sum(o.n_prims for o in self.objects)

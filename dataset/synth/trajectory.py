@@ -67,7 +67,9 @@ class _Builder:
 
 
 def drone_plan(rng: np.random.Generator, *, duration_s: float, width: int, height: int, horizon: float,
-               span: float, speed: tuple[float, float] = (40.0, 260.0)) -> Plan:
+               span: float, speed: tuple[float, float] = (40.0, 260.0),
+               dash_rng: np.random.Generator | None = None, dash_prob: float = 0.0,
+               dash_speed: tuple[float, float] = (2000.0, 20000.0)) -> Plan:
     """A drone's flight: waypoint flights, hovers, abrupt turns, exits and re-entries.
 
     Args:
@@ -75,6 +77,10 @@ def drone_plan(rng: np.random.Generator, *, duration_s: float, width: int, heigh
         width, height: view, px; horizon: y of the horizon, px (most waypoints are above it).
         span: drone size, px (how far outside the view counts as gone).
         speed: flight speed range, px/s.
+        dash_rng, dash_prob, dash_speed: with a generator, each flight to a waypoint inside the view is, with
+            probability ``dash_prob``, a dash at a speed drawn log-uniformly from ``dash_speed`` (px/s). The dash
+            draws come from their own generator, so the waypoints and every other draw stay those of the same
+            plan without dashes (only the timing after a dash moves).
     """
     W, H = float(width), float(height)
     out = span + 4.0
@@ -114,7 +120,11 @@ def drone_plan(rng: np.random.Generator, *, duration_s: float, width: int, heigh
             b.go(*outside(), rng.uniform(*speed))
             gone = True
         else:
-            b.go(*inside(), rng.uniform(*speed))
+            tx, ty = inside()
+            v = rng.uniform(*speed)
+            if dash_rng is not None and dash_rng.random() < dash_prob:
+                v = float(np.exp(dash_rng.uniform(np.log(dash_speed[0]), np.log(dash_speed[1]))))
+            b.go(tx, ty, v)
     return b.plan()
 
 
