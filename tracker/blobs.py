@@ -86,7 +86,7 @@ class BlobTracker:
 
     def seed(self, *, blob_id: int, target: int, t_us: int, x: float, y: float, end_us: int | None = None,
              l1: float | None = None, l2: float | None = None, theta: float = 0.0,
-             status: int = VALID) -> int:
+             status: int = VALID, vx: float | None = None, vy: float | None = None) -> int:
         """Starts a blob at ``(x, y)`` px that exists from ``t_us`` on (in the direction of propagation).
 
         Args:
@@ -96,6 +96,7 @@ class BlobTracker:
             x, y: centre, px. l1, l2: initial scales, px (default ``params.lambda_init``). theta: rad.
             end_us: the blob ends exactly there: it handles events with ``t < end_us`` (backward: ``t > end_us``).
             status: VALID (annotated seed) or CANDIDATE (detector proposals).
+            vx, vy: initial velocity, px/s in real time (default: at rest); e.g. from a seed given twice.
         Returns:
             The slot index.
         """
@@ -114,6 +115,9 @@ class BlobTracker:
                       NO_END if end_us is None else self.direction * int(end_us), float(x), float(y),
                       float(l1 if l1 is not None else p.lambda_init), float(l2 if l2 is not None else p.lambda_init),
                       float(theta), float(p.rate_init))
+        if vx is not None or vy is not None:
+            self.state.x[i, 2] = self.direction * float(vx or 0.0)
+            self.state.x[i, 3] = self.direction * float(vy or 0.0)
         return i
 
     def end(self, blob_id: int, t_us: int) -> None:

@@ -1,0 +1,171 @@
+"""Per-UAV options of the UAV layer, as stored in a project's optional ``"uavs"`` list (design §2.3)::
+
+    "uavs": [{"target": 1, "enabled": true, "max_coast_us": 400000, ...}]
+
+Every field is optional; a missing one takes the default below. :meth:`UavOptions.from_dict` validates a
+project entry and raises :class:`dataset.errors.EsuavError` naming the field; :meth:`UavOptions.to_array` packs
+the options into the ``float64`` row the kernels read (layout: the ``J_*`` constants).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from dataset.errors import EsuavError
+
+J_ENABLED = 0
+J_MAX_COAST_US = 1
+J_GATE_PX = 2
+J_GATE_GROWTH = 3
+J_GATE_SPEED = 4
+J_GATE_MAX_PX = 5
+J_WINDOW_US = 6
+J_CLUSTER_PX = 7
+J_MIN_EVENTS = 8
+J_MIN_PIXELS = 9
+J_MAX_BLOBS = 10
+J_FRAGMENT_PX = 11
+J_AUTO_INACTIVE_US = 12
+J_CLEARANCE_PX = 13
+J_DENSITY_FACTOR = 14
+N_UOPT = 15
+
+
+@dataclass(frozen=True, kw_only=True)
+class UavOptions:
+    """Options of one UAV (units as named: px, px/s, us).
+
+    Attributes:
+        enabled: UAV-level propagation on (False: the UAV's trackers are plain blob trackers).
+        max_coast_us: longest time the UAV coasts with no blob before it ends, us.
+        gate_px: radius of the re-acquisition gate at the moment of loss, px.
+        gate_growth_px_s: growth of the gate radius per second lost, px/s.
+        gate_speed_factor: further growth per second lost, in multiples of the UAV's speed (dimensionless).
+        gate_max_px: largest gate radius, px.
+        window_us: a coherent blob is looked for among the unassociated events of this much recent time, us.
+        cluster_px: radius of a coherent blob in motion-compensated coordinates, px.
+        min_events: events a coherent blob needs inside ``cluster_px`` within ``window_us``.
+        min_pixels: distinct pixels among them (one hot pixel firing many times is no blob).
+        max_blobs: most blobs (seeded and automatic) the UAV has alive at once.
+        fragment_px: unassociated events within this distance of one of the UAV's blobs can form a sibling
+            blob, px.
+        auto_inactive_us: an automatic blob with no update for this long ends, us.
+        clearance_px: a spawn needs its centre this far outside the support gate of every other UAV's blob, px.
+        density_factor: a coherent blob needs this many times the events that the background density would put
+            into its disc over the window.
+    """
+
+    enabled: bool = True
+    max_coast_us: int = 400_000
+    gate_px: float = 24.0
+    gate_growth_px_s: float = 3000.0
+    gate_speed_factor: float = 1.0
+    gate_max_px: float = 300.0
+    window_us: int = 8_000
+    cluster_px: float = 5.0
+    min_events: int = 8
+    min_pixels: int = 5
+    max_blobs: int = 6
+    fragment_px: float = 24.0
+    auto_inactive_us: int = 20_000
+    clearance_px: float = 4.0
+    density_factor: float = 5.0
+
+    # (low, high) bounds of each numeric field; ints must be whole numbers
+    _BOUNDS = {
+        "max_coast_us": (0, 60_000_000), "gate_px": (1.0, 2000.0), "gate_growth_px_s": (0.0, 1e6),
+        "gate_speed_factor": (0.0, 100.0), "gate_max_px": (1.0, 10000.0), "window_us": (500, 1_000_000),
+        "cluster_px": (1.0, 100.0), "min_events": (2, 10_000), "min_pixels": (1, 10_000), "max_blobs": (1, 64),
+        "fragment_px": (0.0, 1000.0), "auto_inactive_us": (1000, 10_000_000), "clearance_px": (0.0, 1000.0),
+        "density_factor": (0.0, 1e6),
+    }
+    _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise EsuavError(f"UAV option enabled must be true or false, got {self.enabled!r}")
+        for name, (lo, hi) in self._BOUNDS.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise EsuavError(f"UAV option {name} must be a number, got {v!r}")
+            if name in self._INTS and not float(v).is_integer():
+                raise EsuavError(f"UAV option {name} must be a whole number, got {v!r}")
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise EsuavError(f"UAV option {name} must lie in [{lo}, {hi}], got {v!r}")
+        if self.gate_max_px < self.gate_px:
+            raise EsuavError(f"UAV option gate_max_px ({self.gate_max_px}) is below gate_px ({self.gate_px})")
+        if self.min_pixels > self.min_events:
+            raise EsuavError(f"UAV option min_pixels ({self.min_pixels}) exceeds min_events ({self.min_events})")
+
+    def to_array(self) -> np.ndarray:
+        """The packed ``float64[N_UOPT]`` row (layout: the ``J_*`` constants of this module)."""
+        a = np.zeros(N_UOPT, np.float64)
+        a[J_ENABLED] = 1.0 if self.enabled else 0.0
+        a[J_MAX_COAST_US] = self.max_coast_us
+        a[J_GATE_PX] = self.gate_px
+        a[J_GATE_GROWTH] = self.gate_growth_px_s
+        a[J_GATE_SPEED] = self.gate_speed_factor
+        a[J_GATE_MAX_PX] = self.gate_max_px
+        a[J_WINDOW_US] = self.window_us
+        a[J_CLUSTER_PX] = self.cluster_px
+        a[J_MIN_EVENTS] = self.min_events
+        a[J_MIN_PIXELS] = self.min_pixels
+        a[J_MAX_BLOBS] = self.max_blobs
+        a[J_FRAGMENT_PX] = self.fragment_px
+        a[J_AUTO_INACTIVE_US] = self.auto_inactive_us
+        a[J_CLEARANCE_PX] = self.clearance_px
+        a[J_DENSITY_FACTOR] = self.density_factor
+        return a
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict, *, where: str = "uav") -> "UavOptions":
+        """Options from a project entry (``target`` and unknown keys are refused by name, except ``target``,
+        ``extra`` and ``name``, which belong to the entry, not to the options)."""
+        if not isinstance(d, dict):
+            raise EsuavError(f"{where} must be an object")
+        known = {f.name for f in fields(cls)}
+        opts = {k: v for k, v in d.items() if k not in ("target", "extra", "name")}
+        unknown = sorted(set(opts) - known)
+        if unknown:
+            raise EsuavError(f"{where}: unknown UAV option(s) {', '.join(unknown)}")
+        try:
+            return cls(**opts)
+        except EsuavError as e:
+            raise EsuavError(f"{where}: {e}") from None
+
+
+def uav_options_from_project(entries, targets) -> dict[int, UavOptions]:
+    """Validates a project's ``"uavs"`` list against the targets that have seeds; returns ``{target: options}``
+    (targets without an entry get the defaults).
+
+    Raises:
+        EsuavError: not a list, an entry without a valid ``target``, a duplicate, a target with no seed, or an
+            option out of range (the message names the entry and the field).
+    """
+    targets = set(int(t) for t in targets)
+    out = {t: UavOptions() for t in targets}
+    if entries is None:
+        return out
+    if not isinstance(entries, list):
+        raise EsuavError("'uavs' must be a list")
+    seen: set[int] = set()
+    for k, e in enumerate(entries):
+        where = f"uavs[{k}]"
+        if not isinstance(e, dict):
+            raise EsuavError(f"{where} is not an object")
+        tg = e.get("target")
+        if isinstance(tg, bool) or not isinstance(tg, int) or tg < 1:
+            raise EsuavError(f"{where}.target must be an integer >= 1, got {tg!r}")
+        if tg in seen:
+            raise EsuavError(f"{where}: duplicate entry for UAV {tg}")
+        seen.add(tg)
+        if tg not in targets:
+            raise EsuavError(f"{where}: UAV {tg} has no seed (no tracker with target {tg})")
+        out[tg] = UavOptions.from_dict(e, where=f"{where} (UAV {tg})")
+    return out

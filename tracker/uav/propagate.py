@@ -1,0 +1,170 @@
+"""The chunk kernel with the UAV layer: the blob kernel of :mod:`tracker.propagate` plus a UAV tick on a fixed
+clock of event time.
+
+Per event, exactly as :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, gather, support
+label, association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none
+gated) is offered to the UAV gates (:mod:`tracker.uav.gate`).
+
+UAV ticks run at the internal times ``tau = k UAV_TICK_US`` (whole multiples, us), right after the trajectory
+tick of the same millisecond, i.e. before the first event with ``t >= tau``. Per tick and UAV (tracking or
+coasting, in row order): the rules for its automatic blobs (:mod:`tracker.uav.stop`), the aggregate or the
+coast (:mod:`tracker.uav.motion`), the UAV stop rules, then one search: re-acquisition when it has no blob
+(:mod:`tracker.uav.reacquire`), fragment coverage when it has fewer than ``max_blobs``
+(:mod:`tracker.uav.fragments`), and its gate for the next interval. So the layer's decisions are a pure function
+of the seeds placed and of the events before each tick: not of how the stream is cut into chunks or blocks, and
+a run resumed from a checkpoint of both states continues bit for bit. A tick that may spawn needs a free blob
+slot per active UAV; when there are fewer, the kernel stops before the tick with ``u.flags[0] = 1`` (the wrapper
+grows the state and calls again).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from tracker.associate import blob_near_a
+from tracker.params import I_SUPPORT_GATE
+from tracker.propagate import event_a, take_samples
+from tracker.state import NO_TICK, TICK_US, UNASSOCIATED
+from tracker.uav.fragments import fragment_radius, fragment_step
+from tracker.uav.gate import event_cell_a, offer_a, set_gate
+from tracker.uav.motion import aggregate, coast
+from tracker.uav.options import J_MAX_BLOBS
+from tracker.uav.reacquire import coast_radius, reacquire_step
+from tracker.uav.spawn import count_inactive
+from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING
+from tracker.uav.stop import auto_blob_rules, uav_alive
+
+import math
+
+
+@njit(cache=True, nogil=True)
+def n_active_uavs(u):
+    n = 0
+    for j in range(u.status.shape[0]):
+        if u.status[j] == U_TRACKING or u.status[j] == U_COASTING:
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def uav_tick(s, prm, u, tau, direction):
+    """One UAV tick at internal time ``tau`` (module docstring)."""
+    sg = math.sqrt(prm[I_SUPPORT_GATE])
+    for j in range(u.status.shape[0]):
+        st = u.status[j]
+        if st != U_TRACKING and st != U_COASTING:
+            continue
+        auto_blob_rules(s, prm, u, j, tau)
+        n = aggregate(s, prm, u, j, tau)
+        if n > 0:
+            u.status[j] = U_TRACKING
+        else:
+            if st == U_TRACKING:
+                u.status[j] = U_COASTING
+                u.t_lost[j] = tau
+            coast(u, j, tau)
+        u.n_alive[j] = n
+        if not uav_alive(prm, u, j, tau):
+            set_gate(u, j, s.grid, 0.0, 0.0, 0.0, tau)
+            continue
+        if n == 0:
+            i = reacquire_step(s, prm, u, j, tau, direction)
+            if i >= 0:
+                u.n_alive[j] = 1
+                u.extent[j] = sg * max(s.x[i, 4], s.x[i, 5])
+        elif n < u.opts[j, J_MAX_BLOBS]:
+            fragment_step(s, prm, u, j, tau, direction)
+        r = fragment_radius(u, j) if u.status[j] == U_TRACKING else coast_radius(u, j, tau)
+        set_gate(u, j, s.grid, u.pos[j, 0], u.pos[j, 1], r, tau)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def process_chunk_uav(s, prm, u, xs, ys, ts, ps, direction, start, assign, label, target, smp, work, slots, dist):
+    """:func:`tracker.propagate.process_chunk` with the UAV layer ``u`` (:class:`tracker.uav.state.UavState`).
+
+    Returns the index of the first event not processed: ``N`` when done; less when the sample buffer must grow
+    or, with ``u.flags[0] = 1``, the blob state needs more slots (grow, call again with that ``start``).
+    """
+    X = s.x
+    Pc = s.P
+    status = s.status
+    reason = s.reason
+    tgt_of = s.target
+    t_start = s.t_start
+    t_pred = s.t_pred
+    t_update = s.t_update
+    t_end = s.t_end
+    n_events = s.n_events
+    n_ambiguous = s.n_ambiguous
+    ring_w = s.ring_w
+    ring_b = s.ring_b
+    rate = s.rate
+    ring_head = s.ring_head
+    ring_n = s.ring_n
+    cell = s.cell
+    nxt = s.nxt
+    prv = s.prv
+    head = s.head
+    grid = s.grid
+    clock = s.clock
+    bg = s.bg
+    blob_id = s.blob_id
+    ucount = u.ucount
+    ustatus = u.status
+    ugate = u.gate
+    uvel = u.vel
+    urx = u.ring_x
+    ury = u.ring_y
+    urt = u.ring_t
+    urh = u.ring_head
+    urn = u.ring_n
+    uclock = u.clock
+    cap = status.shape[0]
+    rows = smp.blob_id.shape[0]
+    for k in range(start, ts.shape[0]):
+        t = direction * ts[k]
+        if clock[0] == NO_TICK:
+            clock[0] = -((-t) // TICK_US) * TICK_US
+        if uclock[0] == NO_TICK:
+            uclock[0] = -((-clock[0]) // UAV_TICK_US) * UAV_TICK_US
+        while clock[0] <= t:
+            if smp.n[0] + cap > rows:
+                return k
+            due = clock[0] >= uclock[0]
+            if due and count_inactive(status) < n_active_uavs(u):
+                u.flags[0] = 1
+                return k
+            take_samples(s, clock[0], prm, smp, direction)
+            if due:
+                uav_tick(s, prm, u, uclock[0], direction)
+                uclock[0] += UAV_TICK_US
+                uclock[1] += 1
+            clock[0] += TICK_US
+        xi = np.int64(xs[k])
+        yi = np.int64(ys[k])
+        if not blob_near_a(head, grid, xi, yi):
+            bg[1] += 1.0
+            assign[k] = UNASSOCIATED
+            label[k] = 0
+            target[k] = 0
+            if ucount[event_cell_a(grid, xi, yi)] > 0:
+                offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, np.float64(xs[k]), np.float64(ys[k]), t)
+            continue
+        sg = 1.0 if ps[k] > 0 else -1.0
+        res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events, n_ambiguous,
+                           ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm,
+                           np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
+        if res >= 0:
+            assign[k] = blob_id[res]
+        else:
+            assign[k] = res
+            if res == UNASSOCIATED and ucount[event_cell_a(grid, xi, yi)] > 0:
+                offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, np.float64(xs[k]), np.float64(ys[k]), t)
+        if tgt > 0:
+            label[k] = 1
+            target[k] = tgt
+        else:
+            label[k] = 0
+            target[k] = 0
+    return ts.shape[0]

@@ -1,0 +1,77 @@
+"""Stop rules of the UAV layer, so that it never wanders.
+
+At every tick ``tau`` (internal time), for a tracking or coasting UAV ``j``:
+
+* it ends at its trackers' end: ``tau >= t_end`` (the latest explicit end of its seeded trackers, when every
+  one of them has one; automatic blobs carry that end, or an earlier cut, as their own ``t_end``, so they stop
+  exactly there);
+* a coasting UAV ends after ``max_coast_us`` without a blob;
+* a coasting UAV ends when its predicted centre leaves the sensor ``[0, W-1] x [0, H-1]``.
+
+For its automatic blobs (the seeded ones keep the plain lifecycle of :mod:`tracker.lifecycle`):
+
+* one with no update for ``auto_inactive_us`` ends (lost, ``inactive``);
+* one that comes within ``sqrt(gate) (max(l_i) + max(l_k)) + clearance_px`` of a blob k of another target ends
+  (lost, ``removed``): it yields, so that it never takes that UAV's events.
+
+An ended UAV does nothing until one of its seeds is placed again.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from tracker.lifecycle import mark_lost
+from tracker.params import I_GATE, I_HEIGHT, I_WIDTH
+from tracker.predict import centre_a
+from tracker.state import CANDIDATE, LOST_INACTIVE, LOST_REMOVED, VALID
+from tracker.uav.options import J_AUTO_INACTIVE_US, J_CLEARANCE_PX, J_MAX_COAST_US
+from tracker.uav.state import U_COASTING, U_ENDED, UEND_COAST, UEND_END, UEND_LEFT
+
+
+@njit(cache=True, nogil=True)
+def uav_alive(prm, u, j, tau):
+    """Applies the UAV stop rules at internal time ``tau``; returns False when UAV ``j`` ended now."""
+    r = 0
+    if tau >= u.t_end[j]:
+        r = UEND_END
+    elif u.status[j] == U_COASTING:
+        if tau - u.t_lost[j] > u.opts[j, J_MAX_COAST_US]:
+            r = UEND_COAST
+        else:
+            px = u.pos[j, 0]
+            py = u.pos[j, 1]
+            if px < 0.0 or py < 0.0 or px > prm[I_WIDTH] - 1.0 or py > prm[I_HEIGHT] - 1.0:
+                r = UEND_LEFT
+    if r == 0:
+        return True
+    u.status[j] = U_ENDED
+    u.reason[j] = r
+    return False
+
+
+@njit(cache=True, nogil=True)
+def auto_blob_rules(s, prm, u, j, tau):
+    """Ends UAV ``j``'s automatic blobs that are inactive or too close to another UAV's blob."""
+    sg = math.sqrt(prm[I_GATE])
+    inactive = u.opts[j, J_AUTO_INACTIVE_US]
+    clear = u.opts[j, J_CLEARANCE_PX]
+    tgt = u.target[j]
+    for i in range(s.status.shape[0]):
+        if u.b_uav[i] != j or u.b_auto[i] == 0 or s.status[i] != VALID or s.t_start[i] > tau:
+            continue
+        if tau - s.t_update[i] > inactive:
+            mark_lost(s, i, LOST_INACTIVE)
+            continue
+        px, py = centre_a(s.x, s.t_pred, i, tau)
+        li = max(s.x[i, 4], s.x[i, 5])
+        for k in range(s.status.shape[0]):
+            st = s.status[k]
+            if (st != VALID and st != CANDIDATE) or s.target[k] == tgt or s.t_start[k] > tau:
+                continue
+            qx, qy = centre_a(s.x, s.t_pred, k, tau)
+            if math.hypot(px - qx, py - qy) <= sg * (li + max(s.x[k, 4], s.x[k, 5])) + clear:
+                mark_lost(s, i, LOST_REMOVED)
+                break

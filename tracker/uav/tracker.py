@@ -1,0 +1,253 @@
+"""``UavTracker``: the blob tracker with the UAV layer, and :func:`make_tracker`, the one factory that
+``esuav label`` and the annotator both build their trackers with.
+
+Example::
+
+    trk = make_tracker(width=1280, height=720, params=BlobParams(), direction=1, uavs={1: UavOptions()})
+    trk.schedule(seeds)                     # tracker.replay.SeededRun does this: the UAVs' ends and cuts
+    trk.seed(blob_id=1, target=1, t_us=1_500_000, x=640.0, y=300.0)
+    res = trk.step(chunk)                   # as BlobTracker.step; automatic blobs label events of their UAV
+
+UAV rows are added in the order in which their first seed is placed (a pure function of the seeds), with the
+options of ``uavs`` (defaults for a target it does not name). With every UAV switched off, :func:`make_tracker`
+returns a plain :class:`tracker.blobs.BlobTracker`, so that such a project replays exactly as without the layer.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dataset.errors import EsuavError
+from dataset.events import Events
+from tracker.blobs import BlobTracker, StepResult
+from tracker.checkpoint import Checkpoint, make_checkpoint
+from tracker.lifecycle import initiate_slot
+from tracker.params import BlobParams
+from tracker.propagate import grow_samples, new_samples
+from tracker.state import CANDIDATE, LOST_REASONS, NO_END, NO_TICK, VALID
+from tracker.uav.gate import set_gate
+from tracker.uav.options import J_ENABLED, N_UOPT, UavOptions
+from tracker.uav.propagate import process_chunk_uav
+from tracker.uav.spawn import auto_end, lowest_inactive
+from tracker.uav.state import (U_COASTING, U_ENDED, U_IDLE, U_TRACKING, UEND_NONE, UEND_REASONS, UavState,
+                               grow_blob_slots, new_uav_state, with_cuts)
+
+NO_TAU = 1 << 62
+U_STATUS = {U_IDLE: "idle", U_TRACKING: "tracking", U_COASTING: "coasting", U_ENDED: "ended"}
+
+
+def make_tracker(*, width: int, height: int, params: BlobParams | None = None, direction: int = 1,
+                 uavs: dict[int, UavOptions] | None = None, capacity: int = 16):
+    """The tracker a replay runs: :class:`UavTracker` when at least one UAV has the layer on (targets not in
+    ``uavs`` count as on: the default), else a plain :class:`BlobTracker`. ``uavs=None``: every UAV on."""
+    if uavs is not None and uavs and not any(o.enabled for o in uavs.values()):
+        return BlobTracker(width=width, height=height, params=params, capacity=capacity, direction=direction)
+    return UavTracker(width=width, height=height, params=params, capacity=capacity, direction=direction,
+                      uavs=uavs or {})
+
+
+def _add_row(u: UavState, target: int, opts: np.ndarray) -> UavState:
+    """A copy of ``u`` with one more (idle) UAV row."""
+    one = new_uav_state([target], opts.reshape(1, N_UOPT), blob_capacity=0, n_cells=0, n_cuts=u.cut_t.shape[1],
+                        ring_len=u.ring_x.shape[1])
+    per_uav = set(UavState._fields) - {"ucount", "b_uav", "b_auto", "clock", "flags", "work"}
+    return UavState(*(np.concatenate([a, b]) if name in per_uav else a
+                      for name, a, b in zip(UavState._fields, u, one)))
+
+
+class UavTracker(BlobTracker):
+    """A :class:`BlobTracker` whose seeds of one target form a UAV (:mod:`tracker.uav`).
+
+    Args:
+        uavs: options per target (a target not named gets :class:`UavOptions` defaults).
+        Other arguments: as :class:`BlobTracker`.
+    """
+
+    def __init__(self, *, width: int, height: int, params: BlobParams | None = None, capacity: int = 16,
+                 direction: int = 1, uavs: dict[int, UavOptions] | None = None) -> None:
+        super().__init__(width=width, height=height, params=params, capacity=capacity, direction=direction)
+        self.options = dict(uavs or {})
+        self.uav = new_uav_state([], np.zeros((0, N_UOPT)), blob_capacity=self.capacity,
+                                 n_cells=int(self.state.head.shape[0]))
+        self._ends: dict[int, int] = {}
+        self._cuts: dict[int, list[int]] = {}
+
+    # -- UAV rows ---------------------------------------------------------------------------------------
+    def _opts(self, target: int) -> np.ndarray:
+        return self.options.get(int(target), UavOptions()).to_array()
+
+    def row_of(self, target: int) -> int | None:
+        hit = np.flatnonzero(self.uav.target == int(target))
+        return int(hit[0]) if hit.size else None
+
+    def _ensure_row(self, target: int) -> int:
+        j = self.row_of(target)
+        if j is None:
+            self.uav = _add_row(self.uav, int(target), self._opts(target))
+            j = self.uav.target.shape[0] - 1
+            self._apply_schedule_row(j)
+        return j
+
+    def schedule(self, seeds) -> None:
+        """Takes the run's seeds (``tracker.replay.RunSeed``: processing times ``tau``, ``tau_end``): each UAV
+        ends at the latest end of its seeds when every one has an end, and in the forward direction each explicit
+        end is a cut (automatic blobs spawned before it end there). Also refreshes the options of existing rows
+        and the ends of alive automatic blobs (after a checkpoint restore under edited seeds)."""
+        ends: dict[int, int] = {}
+        cuts: dict[int, list[int]] = {}
+        by_target: dict[int, list] = {}
+        for s in seeds:
+            by_target.setdefault(int(s.target), []).append(s)
+        for tg, ss in by_target.items():
+            if all(s.tau_end < NO_TAU for s in ss):
+                ends[tg] = max(int(s.tau_end) for s in ss)
+            if self.direction == 1:
+                cuts[tg] = sorted(int(s.tau_end) for s in ss if s.tau_end < NO_TAU)
+        self._ends, self._cuts = ends, cuts
+        need = max([len(c) for c in cuts.values()] + [1])
+        self.uav = with_cuts(self.uav, need)
+        for j in range(self.uav.target.shape[0]):
+            self.uav.opts[j] = self._opts(int(self.uav.target[j]))
+            self._apply_schedule_row(j)
+        s, u = self.state, self.uav
+        for i in np.flatnonzero(((s.status == VALID) | (s.status == CANDIDATE)) & (u.b_auto == 1)):
+            s.t_end[i] = auto_end(u, int(u.b_uav[i]), int(s.t_start[i]))
+
+    def _apply_schedule_row(self, j: int) -> None:
+        tg = int(self.uav.target[j])
+        self.uav.t_end[j] = self._ends.get(tg, NO_END)
+        c = self._cuts.get(tg, [])
+        self.uav.cut_t[j] = NO_END
+        self.uav.cut_t[j, :len(c)] = c
+        self.uav.n_cut[j] = len(c)
+
+    # -- blobs ------------------------------------------------------------------------------------------
+    def _grow(self, capacity: int) -> None:
+        super()._grow(capacity)
+        self.uav = grow_blob_slots(self.uav, capacity)
+
+    def seed(self, *, blob_id: int, target: int, t_us: int, x: float, y: float, end_us: int | None = None,
+             l1: float | None = None, l2: float | None = None, theta: float = 0.0, status: int = VALID,
+             vx: float | None = None, vy: float | None = None) -> int:
+        """As :meth:`BlobTracker.seed`; the blob joins UAV ``target``. Its initial velocity is ``(vx, vy)``
+        (px/s) when given, else the UAV's velocity when the UAV is tracking or coasting, else zero."""
+        if status not in (VALID, CANDIDATE):
+            raise EsuavError("a blob is seeded VALID or CANDIDATE")
+        if not (0.0 <= x <= self.width - 1 and 0.0 <= y <= self.height - 1):
+            raise EsuavError(f"seed ({x}, {y}) lies outside the {self.width}x{self.height} sensor")
+        if self.slot_of(blob_id) is not None:
+            raise EsuavError(f"blob id {blob_id} is already active")
+        i = lowest_inactive(self.state.status)
+        if i < 0:
+            self._grow(2 * self.capacity)
+            i = lowest_inactive(self.state.status)
+        p = self.params
+        d = self.direction
+        tau = d * int(t_us)
+        l1 = float(l1 if l1 is not None else p.lambda_init)
+        l2 = float(l2 if l2 is not None else p.lambda_init)
+        initiate_slot(self.state, self.prm, i, int(blob_id), int(target), int(status), tau,
+                      NO_END if end_us is None else d * int(end_us), float(x), float(y), l1, l2, float(theta),
+                      float(p.rate_init))
+        j = self._ensure_row(int(target))
+        u = self.uav
+        u.b_uav[i] = -1
+        u.b_auto[i] = 0
+        if vx is not None or vy is not None:
+            v = (d * float(vx or 0.0), d * float(vy or 0.0))
+        else:
+            v = None
+        if u.opts[j, J_ENABLED] == 0.0:
+            if v is not None:
+                self.state.x[i, 2], self.state.x[i, 3] = v
+            return i
+        u.b_uav[i] = j
+        if v is None and u.status[j] in (U_TRACKING, U_COASTING):
+            v = (float(u.vel[j, 0]), float(u.vel[j, 1]))
+        if v is not None:
+            self.state.x[i, 2], self.state.x[i, 3] = v
+        if u.status[j] in (U_IDLE, U_ENDED) and status == VALID:
+            u.status[j] = U_TRACKING
+            u.reason[j] = UEND_NONE
+            u.pos[j] = (float(x), float(y))
+            u.vel[j] = v if v is not None else (0.0, 0.0)
+            u.t_pos[j] = tau
+            u.t_lost[j] = NO_TICK
+            u.extent[j] = math.sqrt(p.support_gate) * max(l1, l2)
+            u.ring_n[j] = 0
+            u.ring_head[j] = 0
+            set_gate(u, j, self.state.grid, float(x), float(y),
+                     min(u.extent[j] + self.options.get(int(target), UavOptions()).fragment_px,
+                         self.options.get(int(target), UavOptions()).gate_max_px), tau)
+        return i
+
+    # -- propagation ------------------------------------------------------------------------------------
+    def step(self, events: Events) -> StepResult:
+        """As :meth:`BlobTracker.step`, with the UAV layer."""
+        x, y, t, p = Events.from_arrays(*events)
+        n = t.shape[0]
+        assign = np.empty(n, np.int64)
+        label = np.empty(n, np.uint8)
+        target = np.empty(n, np.int32)
+        if n == 0:
+            return StepResult(assign, label, target)
+        d = self.direction
+        if self._t_last is not None and d * int(t[0]) < d * self._t_last:
+            raise EsuavError("events go back in time (in the direction of propagation) across chunks")
+        if n > 1 and bool(np.any(d * np.diff(t) < 0)):
+            raise EsuavError("events within a chunk are not ordered in the direction of propagation")
+        start = 0
+        while True:
+            work, slots, dist = self._work
+            start = process_chunk_uav(self.state, self.prm, self.uav, x, y, t, p, d, start, assign, label, target,
+                                      self._smp, work, slots, dist)
+            if start >= n:
+                break
+            if self.uav.flags[0]:
+                self.uav.flags[0] = 0
+                self._grow(2 * self.capacity)
+            else:
+                self._smp = grow_samples(self._smp, 2 * self._smp.blob_id.shape[0] + self.capacity)
+        self._t_last = int(t[-1])
+        return StepResult(assign, label, target)
+
+    # -- outputs ----------------------------------------------------------------------------------------
+    def blobs(self, *, include_lost: bool = False) -> dict[str, np.ndarray]:
+        """As :meth:`BlobTracker.blobs`, plus ``auto`` (bool: spawned by the UAV layer)."""
+        out = super().blobs(include_lost=include_lost)
+        out["auto"] = self.uav.b_auto[out["slot"]].astype(bool)
+        return out
+
+    def uavs(self) -> dict[str, np.ndarray]:
+        """One row per UAV: ``target, status`` (idle / tracking / coasting / ended), ``reason``, ``x, y`` px,
+        ``vx, vy`` px/s (real time), ``n_alive``, ``n_spawned``."""
+        u, d = self.uav, self.direction
+        return {"target": u.target.copy(), "status": np.array([U_STATUS[int(s)] for s in u.status], dtype=object),
+                "reason": np.array([UEND_REASONS[int(r)] for r in u.reason], dtype=object),
+                "x": u.pos[:, 0].copy(), "y": u.pos[:, 1].copy(), "vx": d * u.vel[:, 0], "vy": d * u.vel[:, 1],
+                "n_alive": u.n_alive.copy(), "n_spawned": u.n_spawned.copy()}
+
+    # -- checkpoints ------------------------------------------------------------------------------------
+    def checkpoint(self) -> Checkpoint:
+        return make_checkpoint(self.state, direction=self.direction, prm=self.prm, width=self.width,
+                               height=self.height, n_samples=int(self._smp.n[0]), t_us=self._t_last, uav=self.uav)
+
+    def restore(self, cp: Checkpoint) -> None:
+        if cp.uav is None:
+            raise EsuavError("checkpoint was taken by a tracker without the UAV layer")
+        super().restore(cp)
+        self.uav = UavState(*(a.copy() for a in cp.uav))
+        self.uav = grow_blob_slots(self.uav, self.capacity)
+
+    @classmethod
+    def from_checkpoint(cls, cp: Checkpoint, params: BlobParams, uavs: dict[int, UavOptions] | None = None):
+        trk = cls(width=cp.width, height=cp.height, params=params, capacity=cp.state.x.shape[0],
+                  direction=cp.direction, uavs=uavs)
+        trk.restore(cp)
+        trk._smp.n[0] = 0
+        return trk
+
+
+__all__ = ["UavTracker", "make_tracker", "LOST_REASONS"]
