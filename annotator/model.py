@@ -33,17 +33,29 @@ TRAIL_US = 300_000
 STATUS_VALID, STATUS_LOST = 2, 3
 
 
-def default_tracker_factory(width: int, height: int, params: dict | None = None) -> Callable[[int], object]:
-    """``direction -> tracker.blobs.BlobTracker`` for this sensor (the shared Numba core)."""
-    from tracker.blobs import BlobTracker
+def default_tracker_factory(width: int, height: int, params: dict | None = None,
+                            uavs: dict | Callable[[], dict] | None = None) -> Callable[[int], object]:
+    """``direction -> tracker`` for this sensor: :func:`tracker.uav.tracker.make_tracker`, the factory
+    ``esuav label`` uses (the shared Numba core with the UAV layer). ``uavs``: ``{target: UavOptions}`` for every
+    UAV, or a function returning it at the time a tracker is made."""
     from tracker.params import BlobParams
+    from tracker.uav.tracker import make_tracker
 
     prm = BlobParams(**(params or {}))
 
     def make(direction: int):
-        return BlobTracker(width=width, height=height, params=prm, direction=direction)
+        opts = uavs() if callable(uavs) else uavs
+        return make_tracker(width=width, height=height, params=prm, direction=direction, uavs=opts, capacity=16)
 
     return make
+
+
+def velocity_from_clicks(first: tuple[int, float, float], second: tuple[int, float, float]) -> tuple[float, float]:
+    """Image velocity (px/s) of a drone clicked at ``(t_us, x, y)`` twice (two clicks some windows apart)."""
+    dt = (int(second[0]) - int(first[0])) * 1e-6
+    if abs(dt) < 1e-3:
+        raise EsuavError("the two clicks of a velocity must be at least 1 ms apart")
+    return (float(second[1]) - float(first[1])) / dt, (float(second[2]) - float(first[2])) / dt
 
 
 @dataclass
@@ -76,19 +88,24 @@ class Annotation:
     Args:
         source: the opened recording.
         project_path: where the project autosaves (None: never saved).
-        make_tracker: ``direction -> tracker`` (default: the Numba BlobTracker with ``params``).
+        make_tracker: ``direction -> tracker`` (default: :func:`default_tracker_factory` with ``params`` and the
+            per-UAV options ``uavs``).
         params: BlobParams overrides stored in the project.
+        uavs: the project's ``"uavs"`` list (per-UAV options of the UAV layer, ``tracker.uav.options``).
         block_us: checkpoint spacing, us.
     """
 
     def __init__(self, source: EventSource, *, project_path: str | os.PathLike | None = None,
                  make_tracker: Callable[[int], object] | None = None, params: dict | None = None,
-                 block_us: int = 200_000) -> None:
+                 block_us: int = 200_000, uavs: list | None = None) -> None:
         self.source = source
         self.sensor = S.Sensor(source.width, source.height, source.t_start_us, source.t_end_us)
         self.project_path = Path(project_path) if project_path is not None else None
         self.params = dict(params or {})
-        self.make_tracker = make_tracker or default_tracker_factory(source.width, source.height, self.params)
+        self.uavs: list[dict] = [dict(e) for e in (uavs or [])]
+        self.make_tracker = make_tracker or default_tracker_factory(source.width, source.height, self.params,
+                                                                    self.uav_options)
+        self._tracker_kind: bool | None = None
         self.lock = threading.RLock()
         self.spec = S.Spec()
         self.log = S.UndoLog()
@@ -137,6 +154,8 @@ class Annotation:
                                      path=project)
         source = EventSource.open(rec, show_progress=show_progress)
         params = d["project"].params if d is not None else None
+        if d is not None:
+            kw.setdefault("uavs", d["project"].uavs)
         ann = cls(source, project_path=project, params=params, **kw)
         if d is not None:
             ann._resume(d)
@@ -185,7 +204,42 @@ class Annotation:
                 spec=self.spec, params=self.params, fingerprint=self.fingerprint(),
                 session={"t_us": self.view_t_us, "window_us": self.window_us,
                          "forward_until_us": self.forward_until_us},
-                history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]})
+                history={"done": self.log.done[-100:], "undone": self.log.undone[-100:]},
+                uavs=self._uav_entries())
+
+    # -- UAV-level propagation -------------------------------------------------------------------
+    def _uav_entries(self) -> list[dict]:
+        """The project's ``uavs`` entries of UAVs that still have a tracker."""
+        used = {t.target for t in self.spec.trackers}
+        return [e for e in self.uavs if e.get("target") in used]
+
+    def uav_options(self) -> dict:
+        """``{target: UavOptions}`` for every UAV of the annotation (the defaults where the project names none)."""
+        from tracker.uav.options import uav_options_from_project
+
+        return uav_options_from_project(self._uav_entries(), {t.target for t in self.spec.trackers})
+
+    def set_uav_options(self, target: int, **options) -> None:
+        """Sets UAV-level options of UAV ``target`` (``enabled=False``: its trackers are plain blob trackers);
+        the propagation is recomputed from that UAV's first seed. Raises EsuavError for an unknown option or a
+        value out of range (nothing changes then)."""
+        from tracker.uav.options import UavOptions
+
+        with self.lock:
+            target = int(target)
+            mine = [t for t in self.spec.trackers if t.target == target]
+            if not mine:
+                raise EsuavError(f"UAV {target} has no tracker")
+            old = next((e for e in self.uavs if e.get("target") == target), {"target": target})
+            new = {**old, **options, "target": target}
+            UavOptions.from_dict(new, where=f"UAV {target}")
+            self.uavs = [e for e in self.uavs if e.get("target") != target] + [new]
+            self.forward.invalidate_from(self.forward.tau_of(min(t.t_us for t in mine)))
+            self.backward.invalidate_from(self.backward.tau0)
+            self._push_seeds()
+            self.save()
+            self._notify("edit")
+            self._repropagate()
 
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -220,10 +274,28 @@ class Annotation:
         self._notify("edit")
         self._repropagate()
 
-    def add_seed(self, *, t_us: int, x: float, y: float, target: int | None = None, back: bool = False) -> int:
-        """A new tracker seeded at ``(t_us, x, y)`` (us, px) for UAV ``target`` (None: a new UAV). Returns its id."""
+    def add_seed(self, *, t_us: int, x: float, y: float, target: int | None = None, back: bool = False,
+                 vx: float | None = None, vy: float | None = None) -> int:
+        """A new tracker seeded at ``(t_us, x, y)`` (us, px) for UAV ``target`` (None: a new UAV), optionally
+        with an initial velocity ``(vx, vy)`` px/s. Returns its id."""
         return self._edit(f"seed at ({x:.0f}, {y:.0f})",
-                          lambda s: S.add_seed(s, self.sensor, t_us=t_us, x=x, y=y, target=target, back=back))
+                          lambda s: S.add_seed(s, self.sensor, t_us=t_us, x=x, y=y, target=target, back=back,
+                                               vx=vx, vy=vy))
+
+    def second_click(self, tracker_id: int, *, t_us: int, x: float, y: float) -> tuple[float, float]:
+        """The seed of ``tracker_id`` given again at ``(t_us, x, y)`` (a click some windows later, or the end of a
+        drag): sets its initial velocity to the motion between the two (px/s). Returns that velocity."""
+        from dataclasses import replace
+
+        with self.lock:
+            trk = self.spec.tracker(tracker_id)
+            self.sensor.check_point(int(t_us), float(x), float(y))
+            vx, vy = velocity_from_clicks((trk.t_us, trk.x, trk.y), (t_us, x, y))
+            new = replace(trk, vx=vx, vy=vy)
+            self._edit(f"velocity of tracker {tracker_id}",
+                       lambda s: (replace(s, trackers=tuple(new if t.id == trk.id else t for t in s.trackers)),
+                                  trk.t_us))
+            return vx, vy
 
     def delete_tracker(self, tracker_id: int) -> None:
         self._edit(f"delete tracker {tracker_id}", lambda s: S.delete_tracker(s, tracker_id))
@@ -264,9 +336,16 @@ class Annotation:
     def _push_seeds(self) -> None:
         # the seeds `esuav label` replays (tracker.replay.run_seed: forward over [t_us, end_us), backward over
         # [back_us, t_us))
+        kind = bool(self.spec.trackers) and any(o.enabled for o in self.uav_options().values())
+        if self._tracker_kind is not None and kind != self._tracker_kind:
+            # the replay switches between plain blob trackers and the UAV layer: no checkpoint carries over
+            for engine in (self.forward, self.backward):
+                engine.invalidate_from(engine.tau0)
+                engine.checkpoints.clear()
+        self._tracker_kind = kind
         for engine in (self.forward, self.backward):
             seeds = (run_seed(engine.direction, id=t.id, target=t.target, seed_t_us=t.t_us, x=t.x, y=t.y,
-                              end_us=t.end_us, start_us=t.back_us) for t in self.spec.trackers)
+                              end_us=t.end_us, start_us=t.back_us, vx=t.vx, vy=t.vy) for t in self.spec.trackers)
             engine.set_seeds([s for s in seeds if s is not None])
 
     # -- propagation -----------------------------------------------------------------------------
@@ -285,13 +364,12 @@ class Annotation:
             if back_to_us is not None:
                 back_to_us = max(int(back_to_us), self.source.t_start_us)
                 lo = back_to_us
+                from dataclasses import replace
+
                 trackers = tuple(
-                    t if t.t_us <= lo or (t.back_us is not None and t.back_us <= lo)
-                    else S.TrackerSpec(t.id, t.target, t.t_us, t.x, t.y, t.end_us, lo)
+                    t if t.t_us <= lo or (t.back_us is not None and t.back_us <= lo) else replace(t, back_us=lo)
                     for t in self.spec.trackers)
                 if trackers != self.spec.trackers:
-                    from dataclasses import replace
-
                     before = self.spec
                     self.spec = replace(before, trackers=trackers)
                     self.log.record(f"propagate backward to {lo / 1e3:.1f} ms", before, self.spec)

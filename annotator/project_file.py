@@ -32,20 +32,23 @@ def default_project_path(recording: str | os.PathLike) -> Path:
 
 def spec_to_json(spec: Spec) -> dict:
     """A compact JSON form of a spec (used for the undo log)."""
-    return {"trackers": [[t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us] for t in spec.trackers],
+    return {"trackers": [[t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us]
+                         + ([t.vx, t.vy] if t.vx is not None or t.vy is not None else []) for t in spec.trackers],
             "targets": [[k, n] for k, n in spec.targets], "next": [spec.next_tracker, spec.next_target]}
 
 
 def spec_from_json(d: dict) -> Spec:
     trackers = tuple(TrackerSpec(int(a), int(b), int(c), float(x), float(y), None if e is None else int(e),
-                                 None if s is None else int(s)) for a, b, c, x, y, e, s in d["trackers"])
+                                 None if s is None else int(s),
+                                 *(None if v is None else float(v) for v in (rest + [None, None])[:2]))
+                     for a, b, c, x, y, e, s, *rest in d["trackers"])
     return Spec(trackers, tuple((int(k), str(n)) for k, n in d["targets"]), int(d["next"][0]), int(d["next"][1]))
 
 
 def spec_from_project(proj: Project) -> Spec:
     ann = (proj.extra or {}).get("annotator") or {}
-    trackers = tuple(TrackerSpec(t.id, t.target, t.seed_t_us, t.seed_x, t.seed_y, t.end_us, t.start_us)
-                     for t in proj.trackers)
+    trackers = tuple(TrackerSpec(t.id, t.target, t.seed_t_us, t.seed_x, t.seed_y, t.end_us, t.start_us,
+                                 t.seed_vx, t.seed_vy) for t in proj.trackers)
     names = {int(g["id"]): str(g.get("name", f"UAV {g['id']}")) for g in ann.get("targets", [])}
     for t in trackers:
         names.setdefault(t.target, f"UAV {t.target}")
@@ -85,7 +88,7 @@ def _strip(e: EsuavError, path: Path) -> str:
 
 def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_info: dict, spec: Spec,
          params: dict | None = None, session: dict | None = None, history: dict | None = None,
-         fingerprint: dict | None = None) -> None:
+         fingerprint: dict | None = None, uavs: list | None = None) -> None:
     """Writes the project atomically; ``recording`` is stored relative to the project's folder when possible."""
     path = Path(path)
     rec = Path(recording).resolve()
@@ -99,8 +102,10 @@ def dump(path: str | os.PathLike, *, recording: str | os.PathLike, recording_inf
         "recording_info": recording_info, "session": dict(session or {}),
         "history": {k: [[w, spec_to_json(a), spec_to_json(b)] for w, a, b in v] for k, v in (history or {}).items()},
     }}
-    trackers = [ProjTracker(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us) for t in spec.trackers]
-    save_project(path, Project(rec_s, trackers, fingerprint, dict(params) if params else None, extra))
+    trackers = [ProjTracker(t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.back_us, seed_vx=t.vx, seed_vy=t.vy)
+                for t in spec.trackers]
+    save_project(path, Project(rec_s, trackers, fingerprint, dict(params) if params else None, extra,
+                               uavs=list(uavs) if uavs else None))
 
 
 def fingerprint(recording: str | os.PathLike, n_events: int | None) -> dict:

@@ -120,8 +120,8 @@ class PropagationEngine:
                 a, b = self.seeds.get(sid), new.get(sid)
                 if a == b:
                     continue
-                if a is not None and b is not None and (a.target, a.tau, a.x, a.y, a.l1, a.l2) == (
-                        b.target, b.tau, b.x, b.y, b.l1, b.l2):
+                if a is not None and b is not None and (a.target, a.tau, a.x, a.y, a.l1, a.l2, a.vx, a.vy) == (
+                        b.target, b.tau, b.x, b.y, b.l1, b.l2, b.vx, b.vy):
                     tau_aff = min(tau_aff, a.tau_end, b.tau_end)  # only the end moved
                 else:
                     tau_aff = min(tau_aff, *(s.tau for s in (a, b) if s is not None))

@@ -30,6 +30,8 @@ class TrackerSpec:
     y: float
     end_us: int | None = None
     back_us: int | None = None
+    vx: float | None = None  # seed velocity, px/s (a seed given twice); None: at rest / the UAV's velocity
+    vy: float | None = None
 
 
 @dataclass(frozen=True)
@@ -96,13 +98,15 @@ def _drop_unused_targets(spec: Spec) -> Spec:
 
 
 def add_seed(spec: Spec, sensor: Sensor, *, t_us: int, x: float, y: float, target: int | None = None,
-             back: bool = False) -> tuple[Spec, int, int]:
-    """Seeds a tracker at ``(t_us, x, y)`` for UAV ``target`` (None: a new UAV). Returns (spec, t_aff, id)."""
+             back: bool = False, vx: float | None = None, vy: float | None = None) -> tuple[Spec, int, int]:
+    """Seeds a tracker at ``(t_us, x, y)`` for UAV ``target`` (None: a new UAV), optionally with an initial
+    velocity ``(vx, vy)`` px/s. Returns (spec, t_aff, id)."""
     t_us = int(t_us)
     sensor.check_point(t_us, float(x), float(y))
     spec, target = _with_target(spec, target)
     tid = spec.next_tracker
-    trk = TrackerSpec(tid, target, t_us, float(x), float(y), None, sensor.t_start_us if back else None)
+    trk = TrackerSpec(tid, target, t_us, float(x), float(y), None, sensor.t_start_us if back else None,
+                      None if vx is None else float(vx), None if vy is None else float(vy))
     spec = replace(spec, trackers=spec.trackers + (trk,), next_tracker=tid + 1)
     return spec, t_us, tid
 
@@ -230,8 +234,8 @@ def affected_between(a: Spec, b: Spec) -> int:
             if s is None:
                 continue
             cands.append(_start(s))
-        if x is not None and y is not None and (x.target, x.t_us, x.x, x.y, x.back_us) == \
-                (y.target, y.t_us, y.x, y.y, y.back_us):
+        if x is not None and y is not None and (x.target, x.t_us, x.x, x.y, x.back_us, x.vx, x.vy) == \
+                (y.target, y.t_us, y.x, y.y, y.back_us, y.vx, y.vy):
             # only the end moved: the state before the earlier end is unchanged
             ends = [e for e in (x.end_us, y.end_us) if e is not None]
             cands = [min(ends)] if ends else cands

@@ -9,8 +9,9 @@
 3. Forward pass over the whole recording in chunks: trackers are seeded when the stream reaches their seed
    time (so the active capacity stays small), each handles ``[seed, end_us)`` until lost. An event's label comes
    from the forward pass, or from the backward pass where the forward pass gave none.
-   Both passes feed events through :class:`tracker.replay.SeededRun`, the same code the annotator's block-wise
-   propagation uses: it fixes where each seed enters the stream and that a pass starts at its first seed, so
+   Both passes run the tracker of :func:`tracker.uav.tracker.make_tracker` (the UAV layer with the project's
+   ``uavs`` options; plain blob trackers when every UAV has it off) and feed events through
+   :class:`tracker.replay.SeededRun`, the same code the annotator's block-wise propagation uses: it fixes where each seed enters the stream and that a pass starts at its first seed, so
    that the annotator's labels equal these exactly.
 4. Output: the event file with ``labels/label`` and ``labels/target`` and the table ``/tracks/blob_tracks``
    (one row per tracker per millisecond: ``blob_id, target, t_us, x, y, vx, vy, l1, l2, theta, status,
@@ -33,9 +34,10 @@ from dataset.events import Events
 from dataset.progress import progress
 from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
-from tracker.blobs import BlobTracker
 from tracker.project import Project, recording_fingerprint
 from tracker.replay import SeededRun, direction_seeds
+from tracker.uav.state import auto_target, is_auto_id
+from tracker.uav.tracker import make_tracker
 
 TRACK_COLUMNS = ("blob_id", "target", "t_us", "x", "y", "vx", "vy", "l1", "l2", "theta", "status", "direction")
 
@@ -112,8 +114,8 @@ def _samples_table(parts: list[tuple[dict, int]], targets: dict[int, int]) -> di
             continue
         for c in TRACK_COLUMNS:
             if c == "target":
-                cols[c].append(np.array([targets.get(int(b), 0) for b in smp["blob_id"]], np.int32)
-                               if n else np.empty(0, np.int32))
+                cols[c].append(np.array([targets.get(int(b), auto_target(b) if is_auto_id(int(b)) else 0)
+                                         for b in smp["blob_id"]], np.int32) if n else np.empty(0, np.int32))
             elif c == "direction":
                 cols[c].append(np.full(n, direction, np.int8))
             else:
@@ -130,13 +132,13 @@ def _count(assigned: dict, a: np.ndarray) -> None:
         assigned[i] = assigned.get(i, 0) + c
 
 
-def _backward(proj: Project, ef: EventFile, params, chunk_size: int, assigned: dict):
+def _backward(proj: Project, ef: EventFile, params, chunk_size: int, assigned: dict, uavs: dict):
     """Backward pass: sparse labels (global index, target) and samples."""
     seeds = direction_seeds(proj.trackers, -1)
     back = [t for t in proj.trackers if t.start_us is not None and t.start_us < t.seed_t_us]
     w, h = ef.info.width, ef.info.height
-    run = SeededRun(BlobTracker(width=w, height=h, params=params, capacity=max(1, len(seeds)), direction=-1),
-                    seeds)
+    run = SeededRun(make_tracker(width=w, height=h, params=params, capacity=max(1, len(seeds)), direction=-1,
+                                 uavs=uavs), seeds)
     trk = run.tracker
     i0, _ = ef.index_range(min(t.start_us for t in back), min(t.start_us for t in back) + 1)
     i1, _ = ef.index_range(max(t.seed_t_us for t in back), max(t.seed_t_us for t in back) + 1)
@@ -170,6 +172,7 @@ def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_
     """
     rec, n_total, _, _ = validate_project(proj)
     params = proj.blob_params()
+    uavs = proj.uav_options()
     w, h = rec.info.width, rec.info.height
     out = None if out is None else os.fspath(out)
     if out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(out))):
@@ -191,13 +194,13 @@ def replay_labels(proj: Project, *, out: str | os.PathLike | None = None, chunk_
                     for c in rec.chunks(chunk_size):
                         wr.append(c)
                 ef = EventFile(tmp)
-            b_idx, b_tgt, bsmp = _backward(proj, ef, params, chunk_size, assigned)
+            b_idx, b_tgt, bsmp = _backward(proj, ef, params, chunk_size, assigned, uavs)
             if bsmp is not None:
                 parts.append((bsmp, -1))
             if ef is not rec:
                 ef.close()
 
-        run = SeededRun(BlobTracker(width=w, height=h, params=params, capacity=16, direction=1),
+        run = SeededRun(make_tracker(width=w, height=h, params=params, capacity=16, direction=1, uavs=uavs),
                         direction_seeds(proj.trackers, 1))
         trk = run.tracker
         offset = 0

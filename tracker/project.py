@@ -8,11 +8,14 @@ Schema (JSON object; only ``recording`` and ``trackers`` are required, every oth
                            (sha256 of the first and of the last MiB of the file)
     params                 {BlobParams field: value}: tracker settings the replay must use
     trackers               [{"id": int, "target": int >= 1,
-                             "seed": {"t_us": int, "x": px, "y": px},
+                             "seed": {"t_us": int, "x": px, "y": px,
+                                      "vx": px/s, "vy": px/s   (optional: initial velocity, e.g. from two clicks)},
                              "end_us": int | null      (tracker deleted there: handles t < end_us)
                              "start_us": int | null    (also propagate backwards from the seed to start_us)
                              "l1", "l2": px | null     (initial blob scales)
                              "extra": {}}]
+    uavs                   [{"target": int, UavOptions field: value}]: per-UAV options of the UAV layer
+                           (tracker.uav.options; a UAV not listed gets the defaults, the layer on)
     extra                  free dict (annotator state: edits, history, review, ...), kept as is
 
 :func:`load_project` validates everything that needs no recording; :func:`tracker.label.validate_project` adds
@@ -50,10 +53,15 @@ class TrackerSpec:
     l1: float | None = None
     l2: float | None = None
     extra: dict = field(default_factory=dict)
+    seed_vx: float | None = None
+    seed_vy: float | None = None
 
     def to_json(self) -> dict:
         d = {"id": self.id, "target": self.target,
              "seed": {"t_us": self.seed_t_us, "x": self.seed_x, "y": self.seed_y}, "end_us": self.end_us}
+        if self.seed_vx is not None or self.seed_vy is not None:
+            d["seed"]["vx"] = float(self.seed_vx or 0.0)
+            d["seed"]["vy"] = float(self.seed_vy or 0.0)
         for k in ("start_us", "l1", "l2"):
             if getattr(self, k) is not None:
                 d[k] = getattr(self, k)
@@ -72,6 +80,7 @@ class Project:
     params: dict | None = None
     extra: dict = field(default_factory=dict)
     path: str | None = None
+    uavs: list | None = None
 
     def recording_path(self) -> str:
         if os.path.isabs(self.recording) or self.path is None:
@@ -84,6 +93,15 @@ class Project:
         except (TypeError, EsuavError) as e:
             raise EsuavError(f"bad 'params': {e}", path=self.path) from None
 
+    def uav_options(self) -> dict:
+        """``{target: tracker.uav.options.UavOptions}`` for every target with a seed (validated)."""
+        from tracker.uav.options import uav_options_from_project
+
+        try:
+            return uav_options_from_project(self.uavs, {t.target for t in self.trackers})
+        except EsuavError as e:
+            raise EsuavError(str(e), path=self.path) from None
+
     def to_json(self) -> dict:
         d = {"version": PROJECT_VERSION, "recording": self.recording}
         if self.recording_fingerprint is not None:
@@ -91,6 +109,8 @@ class Project:
         if self.params:
             d["params"] = self.params
         d["trackers"] = [t.to_json() for t in self.trackers]
+        if self.uavs is not None:
+            d["uavs"] = self.uavs
         d["extra"] = self.extra
         return d
 
@@ -142,6 +162,8 @@ def project_from_json(d, *, path: str | None = None) -> Project:
         st = _int(seed["t_us"], f"tracker {tid} seed.t_us", path)
         sx = _num(seed["x"], f"tracker {tid} seed.x", path)
         sy = _num(seed["y"], f"tracker {tid} seed.y", path)
+        svx = None if seed.get("vx") is None else _num(seed["vx"], f"tracker {tid} seed.vx", path)
+        svy = None if seed.get("vy") is None else _num(seed["vy"], f"tracker {tid} seed.vy", path)
         end = t.get("end_us")
         end = None if end is None else _int(end, f"tracker {tid} end_us", path)
         if end is not None and end <= st:
@@ -161,7 +183,7 @@ def project_from_json(d, *, path: str | None = None) -> Project:
         extra = t.get("extra") or {}
         if not isinstance(extra, dict):
             raise EsuavError(f"tracker {tid}: extra must be an object", path=path)
-        out.append(TrackerSpec(tid, tgt, st, sx, sy, end, start, ls[0], ls[1], extra))
+        out.append(TrackerSpec(tid, tgt, st, sx, sy, end, start, ls[0], ls[1], extra, svx, svy))
     fp = d.get("recording_fingerprint")
     if fp is not None and not isinstance(fp, dict):
         raise EsuavError("recording_fingerprint must be an object", path=path)
@@ -171,8 +193,9 @@ def project_from_json(d, *, path: str | None = None) -> Project:
     extra = d.get("extra") or {}
     if not isinstance(extra, dict):
         raise EsuavError("extra must be an object", path=path)
-    proj = Project(d["recording"], out, fp, params, extra, path)
+    proj = Project(d["recording"], out, fp, params, extra, path, d.get("uavs"))
     proj.blob_params()  # validates params
+    proj.uav_options()  # validates the per-UAV options
     return proj
 
 

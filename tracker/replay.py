@@ -40,27 +40,30 @@ class RunSeed:
     tau_end: int = NO_TAU
     l1: float | None = None
     l2: float | None = None
+    vx: float | None = None  # seed velocity, px/s (real time)
+    vy: float | None = None
 
 
 def run_seed(direction: int, *, id: int, target: int, seed_t_us: int, x: float, y: float,
              end_us: int | None = None, start_us: int | None = None, l1: float | None = None,
-             l2: float | None = None) -> RunSeed | None:
+             l2: float | None = None, vx: float | None = None, vy: float | None = None) -> RunSeed | None:
     """The seed one direction (+1 / -1) runs for a tracker seeded at ``seed_t_us`` that ends at ``end_us``
     (exclusive) and reaches back to ``start_us`` (us; None: no end / no backward part), or None when that
     direction has nothing to do for it (the rules at the top of this module)."""
     if direction == 1:
         if end_us is not None and end_us <= seed_t_us:
             return None
-        return RunSeed(id, target, int(seed_t_us), x, y, NO_TAU if end_us is None else int(end_us), l1, l2)
+        return RunSeed(id, target, int(seed_t_us), x, y, NO_TAU if end_us is None else int(end_us), l1, l2, vx, vy)
     if start_us is None or start_us >= seed_t_us:
         return None
-    return RunSeed(id, target, -(int(seed_t_us) - 1), x, y, -(int(start_us) - 1), l1, l2)
+    return RunSeed(id, target, -(int(seed_t_us) - 1), x, y, -(int(start_us) - 1), l1, l2, vx, vy)
 
 
 def direction_seeds(trackers, direction: int) -> list[RunSeed]:
     """The seeds of ``direction`` (+1 / -1) for project trackers (:class:`tracker.project.TrackerSpec`)."""
     seeds = (run_seed(direction, id=t.id, target=t.target, seed_t_us=t.seed_t_us, x=t.seed_x, y=t.seed_y,
-                      end_us=t.end_us, start_us=t.start_us, l1=t.l1, l2=t.l2) for t in trackers)
+                      end_us=t.end_us, start_us=t.start_us, l1=t.l1, l2=t.l2,
+                      vx=getattr(t, "seed_vx", None), vy=getattr(t, "seed_vy", None)) for t in trackers)
     return sorted((s for s in seeds if s is not None), key=lambda s: (s.tau, s.id))
 
 
@@ -80,6 +83,9 @@ class SeededRun:
         self.direction = int(tracker.direction)
         self.seeds = sorted(seeds, key=lambda s: (s.tau, s.id))
         self.next = 0 if tau_now is None else sum(1 for s in self.seeds if s.tau < tau_now)
+        schedule = getattr(tracker, "schedule", None)
+        if schedule is not None:  # the UAV layer (tracker.uav.tracker.UavTracker): UAV ends and cuts
+            schedule(self.seeds, self.next)
 
     @property
     def started(self) -> bool:
@@ -88,9 +94,12 @@ class SeededRun:
 
     def _place(self, s) -> None:
         d = self.direction
+        vel = {}
+        if getattr(s, "vx", None) is not None or getattr(s, "vy", None) is not None:
+            vel = {"vx": s.vx, "vy": s.vy}
         self.tracker.seed(blob_id=s.id, target=s.target, t_us=d * s.tau, x=s.x, y=s.y,
                           end_us=None if s.tau_end >= NO_TAU else d * s.tau_end,
-                          l1=getattr(s, "l1", None), l2=getattr(s, "l2", None))
+                          l1=getattr(s, "l1", None), l2=getattr(s, "l2", None), **vel)
 
     def place_until(self, tau: int) -> None:
         """Places the seeds with ``tau_s < tau`` (call once no event before ``tau`` remains to be fed)."""

@@ -33,7 +33,7 @@ from tracker.uav.options import J_MAX_BLOBS
 from tracker.uav.reacquire import coast_radius, reacquire_step
 from tracker.uav.spawn import count_inactive
 from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING
-from tracker.uav.stop import auto_blob_rules, uav_alive
+from tracker.uav.stop import auto_blob_rules, end_auto_blobs, uav_alive
 
 import math
 
@@ -66,6 +66,7 @@ def uav_tick(s, prm, u, tau, direction):
             coast(u, j, tau)
         u.n_alive[j] = n
         if not uav_alive(prm, u, j, tau):
+            end_auto_blobs(s, u, j)
             set_gate(u, j, s.grid, 0.0, 0.0, 0.0, tau)
             continue
         if n == 0:

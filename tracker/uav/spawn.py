@@ -14,7 +14,7 @@ A cluster found by :func:`tracker.uav.cluster.cluster_search` becomes a blob whe
 
 The blob starts VALID at the tick with the cluster's centre, scale ``l`` (its rms radius clipped to
 ``[lambda_min, lambda_init]``), velocity = the cluster's (px/s, the UAV's velocity corrected by the fit), and
-id :func:`tracker.uav.state.auto_id`; it ends at the first cut of the UAV after the tick or at the UAV's end.
+id :func:`tracker.uav.state.auto_id`; it ends at the first cut of the UAV after the tick (or with the UAV).
 Slots: the lowest slot not in use (FREE or LOST), which depends on nothing but the sequence of spawns and
 seeds, not on the capacity.
 """
@@ -28,7 +28,7 @@ from numba import njit
 from tracker.lifecycle import initiate_slot
 from tracker.params import (I_BG_DENSITY, I_GATE, I_HEIGHT, I_LAMBDA_INIT, I_LAMBDA_MIN, I_RATE_INIT, I_WIDTH)
 from tracker.predict import centre_a, residual_a
-from tracker.state import CANDIDATE, VALID
+from tracker.state import CANDIDATE, NO_END, VALID
 from tracker.uav.options import J_CLEARANCE_PX, J_CLUSTER_PX, J_DENSITY_FACTOR, J_MIN_EVENTS, J_MIN_PIXELS, J_WINDOW_US
 from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE, AUTO_TARGET_SHIFT, U_TRACKING
 
@@ -90,15 +90,13 @@ def clear_to_spawn(s, prm, u, j, tau, cx, cy, l):
 
 @njit(cache=True, nogil=True)
 def auto_end(u, j, tau):
-    """End (internal time, exclusive) of a blob UAV ``j`` spawns at ``tau``: its next cut, or the UAV's end."""
-    e = u.t_end[j]
+    """End (internal time, exclusive) of a blob UAV ``j`` spawns at ``tau``: the UAV's next cut (NO_END: none).
+    (When the UAV itself ends, :func:`tracker.uav.stop.uav_alive` ends its automatic blobs at that tick.)"""
     for k in range(u.n_cut[j]):
         c = u.cut_t[j, k]
         if c > tau:
-            if c < e:
-                e = c
-            break
-    return e
+            return c
+    return NO_END
 
 
 @njit(cache=True, nogil=True)

@@ -2,9 +2,10 @@
 
 At every tick ``tau`` (internal time), for a tracking or coasting UAV ``j``:
 
-* it ends at its trackers' end: ``tau >= t_end`` (the latest explicit end of its seeded trackers, when every
-  one of them has one; automatic blobs carry that end, or an earlier cut, as their own ``t_end``, so they stop
-  exactly there);
+* it ends at its trackers' end: ``tau >= t_end``, once every seed of it placed so far has an end (the latest
+  of those ends); its automatic blobs end with it (lost, ``ended``). In the forward direction every explicit
+  end of one of its seeded trackers is also a cut: automatic blobs spawned before it carry it as their own
+  ``t_end`` and stop exactly there;
 * a coasting UAV ends after ``max_coast_us`` without a blob;
 * a coasting UAV ends when its predicted centre leaves the sensor ``[0, W-1] x [0, H-1]``.
 
@@ -26,7 +27,7 @@ from numba import njit
 from tracker.lifecycle import mark_lost
 from tracker.params import I_GATE, I_HEIGHT, I_WIDTH
 from tracker.predict import centre_a
-from tracker.state import CANDIDATE, LOST_INACTIVE, LOST_REMOVED, VALID
+from tracker.state import CANDIDATE, LOST_ENDED, LOST_INACTIVE, LOST_REMOVED, VALID
 from tracker.uav.options import J_AUTO_INACTIVE_US, J_CLEARANCE_PX, J_MAX_COAST_US
 from tracker.uav.state import U_COASTING, U_ENDED, UEND_COAST, UEND_END, UEND_LEFT
 
@@ -50,6 +51,14 @@ def uav_alive(prm, u, j, tau):
     u.status[j] = U_ENDED
     u.reason[j] = r
     return False
+
+
+@njit(cache=True, nogil=True)
+def end_auto_blobs(s, u, j):
+    """Ends (lost, ``ended``) every active automatic blob of UAV ``j``."""
+    for i in range(s.status.shape[0]):
+        if u.b_uav[i] == j and u.b_auto[i] == 1 and (s.status[i] == VALID or s.status[i] == CANDIDATE):
+            mark_lost(s, i, LOST_ENDED)
 
 
 @njit(cache=True, nogil=True)

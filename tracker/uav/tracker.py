@@ -48,6 +48,14 @@ def make_tracker(*, width: int, height: int, params: BlobParams | None = None, d
                       uavs=uavs or {})
 
 
+def _end_after(end: int, tau_end: int) -> int:
+    """A UAV's end once a seed ending at ``tau_end`` (``>= NO_TAU``: never) joins seeds ending at ``end``
+    (``NO_TICK``: none yet)."""
+    if tau_end >= NO_TAU or end == NO_END:
+        return NO_END
+    return max(int(end), int(tau_end))
+
+
 def _add_row(u: UavState, target: int, opts: np.ndarray) -> UavState:
     """A copy of ``u`` with one more (idle) UAV row."""
     one = new_uav_state([target], opts.reshape(1, N_UOPT), blob_capacity=0, n_cells=0, n_cuts=u.cut_t.shape[1],
@@ -71,7 +79,6 @@ class UavTracker(BlobTracker):
         self.options = dict(uavs or {})
         self.uav = new_uav_state([], np.zeros((0, N_UOPT)), blob_capacity=self.capacity,
                                  n_cells=int(self.state.head.shape[0]))
-        self._ends: dict[int, int] = {}
         self._cuts: dict[int, list[int]] = {}
 
     # -- UAV rows ---------------------------------------------------------------------------------------
@@ -88,36 +95,36 @@ class UavTracker(BlobTracker):
             self.uav = _add_row(self.uav, int(target), self._opts(target))
             j = self.uav.target.shape[0] - 1
             self._apply_schedule_row(j)
+            self.uav.t_end[j] = NO_TICK  # no seed placed yet
         return j
 
-    def schedule(self, seeds) -> None:
-        """Takes the run's seeds (``tracker.replay.RunSeed``: processing times ``tau``, ``tau_end``): each UAV
-        ends at the latest end of its seeds when every one has an end, and in the forward direction each explicit
-        end is a cut (automatic blobs spawned before it end there). Also refreshes the options of existing rows
-        and the ends of alive automatic blobs (after a checkpoint restore under edited seeds)."""
-        ends: dict[int, int] = {}
+    def schedule(self, seeds, n_placed: int = 0) -> None:
+        """Takes the run's seeds (``tracker.replay.RunSeed``, processing times ``tau``, ``tau_end``; the first
+        ``n_placed`` of them, in placement order, already placed). In the forward direction each explicit end is
+        a cut: automatic blobs of that target spawned before it end there. A UAV ends once every seed of it placed
+        so far has ended (its end is kept up to date as seeds are placed). Also refreshes the options of existing
+        rows and the ends of alive automatic blobs (needed after a checkpoint restore under edited seeds)."""
         cuts: dict[int, list[int]] = {}
-        by_target: dict[int, list] = {}
-        for s in seeds:
-            by_target.setdefault(int(s.target), []).append(s)
-        for tg, ss in by_target.items():
-            if all(s.tau_end < NO_TAU for s in ss):
-                ends[tg] = max(int(s.tau_end) for s in ss)
-            if self.direction == 1:
-                cuts[tg] = sorted(int(s.tau_end) for s in ss if s.tau_end < NO_TAU)
-        self._ends, self._cuts = ends, cuts
-        need = max([len(c) for c in cuts.values()] + [1])
-        self.uav = with_cuts(self.uav, need)
+        if self.direction == 1:
+            for s in seeds:
+                if s.tau_end < NO_TAU:
+                    cuts.setdefault(int(s.target), []).append(int(s.tau_end))
+        self._cuts = {k: sorted(v) for k, v in cuts.items()}
+        self.uav = with_cuts(self.uav, max([len(c) for c in self._cuts.values()] + [1]))
+        ends: dict[int, int] = {}
+        for s in list(seeds)[:n_placed]:
+            ends[int(s.target)] = _end_after(ends.get(int(s.target), NO_TICK), s.tau_end)
+        self._placed_ends = ends
         for j in range(self.uav.target.shape[0]):
             self.uav.opts[j] = self._opts(int(self.uav.target[j]))
             self._apply_schedule_row(j)
+            self.uav.t_end[j] = ends.get(int(self.uav.target[j]), NO_TICK)
         s, u = self.state, self.uav
         for i in np.flatnonzero(((s.status == VALID) | (s.status == CANDIDATE)) & (u.b_auto == 1)):
             s.t_end[i] = auto_end(u, int(u.b_uav[i]), int(s.t_start[i]))
 
     def _apply_schedule_row(self, j: int) -> None:
         tg = int(self.uav.target[j])
-        self.uav.t_end[j] = self._ends.get(tg, NO_END)
         c = self._cuts.get(tg, [])
         self.uav.cut_t[j] = NO_END
         self.uav.cut_t[j, :len(c)] = c
@@ -153,6 +160,7 @@ class UavTracker(BlobTracker):
                       float(p.rate_init))
         j = self._ensure_row(int(target))
         u = self.uav
+        u.t_end[j] = _end_after(int(u.t_end[j]), NO_TAU if end_us is None else d * int(end_us))
         u.b_uav[i] = -1
         u.b_auto[i] = 0
         if vx is not None or vy is not None:
