@@ -3,10 +3,11 @@
 A drone breaks into body and rotor blobs, or a blob covers only part of it. While UAV ``j`` has VALID blobs
 and fewer than ``max_blobs`` of them, its gate is the disc of radius ``extent + fragment_px`` around its
 centre (:mod:`tracker.uav.motion`), and every tick the search (:func:`tracker.uav.cluster.cluster_search`,
-rule MAX: the densest cluster, hypothesis = the UAV's velocity, as MCC's affinity groups blobs by position and
-velocity) runs on the unassociated events there. The densest coherent cluster whose centre is within
-``fragment_px`` of the support edge of one of the UAV's blobs (``|c - p_i| - sqrt(support_gate) max(l_i) <
-fragment_px``), outside the gates of its blobs, and clear of other UAVs' blobs
+rule MAX: the densest cluster, hypothesis = the UAV's velocity) runs on the unassociated events there. As MCC's
+affinity groups blobs by position and velocity, the densest coherent cluster becomes a sibling blob when its
+centre is within ``fragment_px`` of the support edge of one of the UAV's blobs (``|c - p_i| - sqrt(support_gate)
+max(l_i) < fragment_px``), it moves with the UAV (``|v_c - v| < fragment_vel_px_s``, ``v_c`` the cluster's fitted
+velocity), lies outside the gates of the UAV's blobs and clear of other UAVs (:func:`tracker.uav.spawn.clear_to_spawn`)
 (:func:`tracker.uav.spawn.clear_to_spawn`) becomes a sibling blob with the cluster's velocity. At most one
 sibling per UAV per tick.
 """
@@ -21,7 +22,7 @@ from tracker.params import I_SUPPORT_GATE
 from tracker.predict import centre_a
 from tracker.state import VALID
 from tracker.uav.cluster import RULE_MAX, cluster_search, consume
-from tracker.uav.options import J_FRAGMENT_PX, J_GATE_MAX_PX
+from tracker.uav.options import J_FRAGMENT_PX, J_FRAGMENT_VEL, J_GATE_MAX_PX
 from tracker.uav.spawn import clear_to_spawn, coherent, spawn
 
 
@@ -49,6 +50,8 @@ def fragment_step(s, prm, u, j, tau, direction):
     """One fragment-coverage attempt of tracking UAV ``j`` at internal time ``tau``; returns the new slot or -1."""
     n, n_pix, cx, cy, vx, vy, l, m = cluster_search(u, j, tau, u.vel[j, 0], u.vel[j, 1], RULE_MAX, 0.0, 0.0)
     if n == 0 or not coherent(s, prm, u, j, n, n_pix) or not near_own_blob(s, prm, u, j, tau, cx, cy):
+        return -1
+    if math.hypot(vx - u.vel[j, 0], vy - u.vel[j, 1]) >= u.opts[j, J_FRAGMENT_VEL]:
         return -1
     if not clear_to_spawn(s, prm, u, j, tau, cx, cy, l):
         return -1

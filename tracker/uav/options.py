@@ -31,7 +31,8 @@ J_FRAGMENT_PX = 11
 J_AUTO_INACTIVE_US = 12
 J_CLEARANCE_PX = 13
 J_DENSITY_FACTOR = 14
-N_UOPT = 15
+J_FRAGMENT_VEL = 15
+N_UOPT = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,6 +53,7 @@ class UavOptions:
         max_blobs: most blobs (seeded and automatic) the UAV has alive at once.
         fragment_px: unassociated events within this distance of one of the UAV's blobs can form a sibling
             blob, px.
+        fragment_vel_px_s: a sibling must move with the UAV: its fitted velocity within this of the UAV's, px/s.
         auto_inactive_us: an automatic blob with no update for this long ends, us.
         clearance_px: a spawn needs its centre this far outside the support gate of every other UAV's blob, px.
         density_factor: a coherent blob needs this many times the events that the background density would put
@@ -70,6 +72,7 @@ class UavOptions:
     min_pixels: int = 5
     max_blobs: int = 6
     fragment_px: float = 24.0
+    fragment_vel_px_s: float = 400.0
     auto_inactive_us: int = 20_000
     clearance_px: float = 4.0
     density_factor: float = 5.0
@@ -79,7 +82,7 @@ class UavOptions:
         "max_coast_us": (0, 60_000_000), "gate_px": (1.0, 2000.0), "gate_growth_px_s": (0.0, 1e6),
         "gate_speed_factor": (0.0, 100.0), "gate_max_px": (1.0, 10000.0), "window_us": (500, 1_000_000),
         "cluster_px": (1.0, 100.0), "min_events": (2, 10_000), "min_pixels": (1, 10_000), "max_blobs": (1, 64),
-        "fragment_px": (0.0, 1000.0), "auto_inactive_us": (1000, 10_000_000), "clearance_px": (0.0, 1000.0),
+        "fragment_px": (0.0, 1000.0), "fragment_vel_px_s": (0.0, 1e6), "auto_inactive_us": (1000, 10_000_000), "clearance_px": (0.0, 1000.0),
         "density_factor": (0.0, 1e6),
     }
     _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us")
@@ -118,6 +121,7 @@ class UavOptions:
         a[J_AUTO_INACTIVE_US] = self.auto_inactive_us
         a[J_CLEARANCE_PX] = self.clearance_px
         a[J_DENSITY_FACTOR] = self.density_factor
+        a[J_FRAGMENT_VEL] = self.fragment_vel_px_s
         return a
 
     def to_dict(self) -> dict:

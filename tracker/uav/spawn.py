@@ -10,7 +10,9 @@ A cluster found by :func:`tracker.uav.cluster.cluster_search` becomes a blob whe
   (``e~^T Sigma^-1 e~ >= gate``: those events are that blob's to take);
 * its support cannot reach another UAV's blob: for every active blob k of another target,
   ``|c - p_k| > sqrt(gate) (max(l_k) + l) + clearance_px``, so the spawned blob's gate and k's never overlap and
-  it never takes (nor makes ambiguous) an event that k would take.
+  it never takes (nor makes ambiguous) an event that k would take; nor a coasting UAV's drone: for every other
+  UAV that is coasting, ``|c - p_m| > max(extent_m, gate_px_m) + sqrt(gate) l + clearance_px`` (``p_m`` its
+  predicted centre), so that a UAV that has just lost its blob gets its drone back, not its neighbour.
 
 The blob starts VALID at the tick with the cluster's centre, scale ``l`` (its rms radius clipped to
 ``[lambda_min, lambda_init]``), velocity = the cluster's (px/s, the UAV's velocity corrected by the fit), and
@@ -29,8 +31,9 @@ from tracker.lifecycle import initiate_slot
 from tracker.params import (I_BG_DENSITY, I_GATE, I_HEIGHT, I_LAMBDA_INIT, I_LAMBDA_MIN, I_RATE_INIT, I_WIDTH)
 from tracker.predict import centre_a, residual_a
 from tracker.state import CANDIDATE, NO_END, VALID
-from tracker.uav.options import J_CLEARANCE_PX, J_CLUSTER_PX, J_DENSITY_FACTOR, J_MIN_EVENTS, J_MIN_PIXELS, J_WINDOW_US
-from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE, AUTO_TARGET_SHIFT, U_TRACKING
+from tracker.uav.options import (J_CLEARANCE_PX, J_CLUSTER_PX, J_DENSITY_FACTOR, J_GATE_PX, J_MIN_EVENTS,
+                                 J_MIN_PIXELS, J_WINDOW_US)
+from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE, AUTO_TARGET_SHIFT, U_COASTING, U_TRACKING
 
 
 @njit(cache=True, nogil=True)
@@ -85,6 +88,14 @@ def clear_to_spawn(s, prm, u, j, tau, cx, cy, l):
             px, py = centre_a(s.x, s.t_pred, i, tau)
             if math.hypot(cx - px, cy - py) <= sg * (max(s.x[i, 4], s.x[i, 5]) + l) + clear:
                 return False
+    for k in range(u.status.shape[0]):
+        if k == j or u.status[k] != U_COASTING:
+            continue
+        dt = (tau - u.t_pos[k]) * 1e-6
+        px = u.pos[k, 0] + dt * u.vel[k, 0]
+        py = u.pos[k, 1] + dt * u.vel[k, 1]
+        if math.hypot(cx - px, cy - py) <= max(u.extent[k], u.opts[k, J_GATE_PX]) + sg * l + clear:
+            return False
     return True
 
 
