@@ -11,8 +11,9 @@ and objects moving otherwise stay spread (the motion consistency of the seed pap
 events themselves rather than on ORB orientations). Two passes:
 
 1. hypothesis ``v0`` (the UAV's velocity), neighbourhood ``2 cluster_px``: the mode is the event with the most
-   neighbours (``rule = MAX``) or the one nearest to a predicted position among those with at least
-   ``min_events`` neighbours (``rule = NEAREST``); its members give a least-squares velocity correction
+   neighbours (``rule = MAX``), or, among those with at least ``min_events`` neighbours whose own fitted track
+   continues the lost UAV, the one that continues it best (``rule = NEAREST``, :func:`track_score`); its
+   members give a least-squares velocity correction
    ``dv = S_ct / (S_tt + n s0)`` (``S_ct = sum (dt_k - mean dt)(c_k - mean c)``, ``S_tt = sum (dt_k - mean dt)^2``,
    ``s0 = 1e-7 s^2`` a small ridge so that a burst with no time spread gives no velocity);
 2. hypothesis ``v0 + dv``, neighbourhood ``cluster_px``, mode restricted to ``3 cluster_px`` around the first
@@ -45,8 +46,21 @@ def _compensate(work, m, vx, vy):
         work[a, 5] = work[a, 1] - vy * work[a, 2]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def track_score(cx, cy, vx, vy, q):
+    """How well a cluster (centre px at ``tau``, velocity px/s) continues a lost UAV (< 1: it does).
+
+    ``q = [px, py, r_a, lx, ly, dt_lost, r_b]``: (A) it lies within ``r_a`` of the predicted centre ``(px, py)``,
+    or (B) traced back on its own velocity to the time of loss (``dt_lost`` s before ``tau``, <= 0) it lies within
+    ``r_b`` of where the UAV was last seen ``(lx, ly)``, i.e. the drone changed speed there (a dash). Returns
+    ``min(|c - p| / r_a, |c + v dt_lost - l| / r_b)``."""
+    da = math.hypot(cx - q[0], cy - q[1]) / q[2]
+    db = math.hypot(cx + vx * q[5] - q[3], cy + vy * q[5] - q[4]) / q[6]
+    return min(da, db)
+
+
 @njit(cache=True, nogil=True)
-def _mode(work, m, r, min_ev, rule, px, py, restrict, qx, qy, qr):
+def _mode(work, m, r, min_ev, rule, q, restrict, qx, qy, qr):
     r2 = r * r
     q2 = qr * qr
     best = -1
@@ -57,15 +71,37 @@ def _mode(work, m, r, min_ev, rule, px, py, restrict, qx, qy, qr):
         if restrict and (xa - qx) ** 2 + (ya - qy) ** 2 > q2:
             continue
         cnt = 0
+        st = 0.0
+        sx = 0.0
+        sy = 0.0
+        stt = 0.0
+        sxt = 0.0
+        syt = 0.0
         for b in range(m):
             dx = work[b, 4] - xa
             dy = work[b, 5] - ya
             if dx * dx + dy * dy < r2:
                 cnt += 1
+                d = work[b, 2]
+                st += d
+                sx += work[b, 4]
+                sy += work[b, 5]
+                stt += d * d
+                sxt += d * work[b, 4]
+                syt += d * work[b, 5]
         if cnt < min_ev:
             continue
         if rule == RULE_NEAREST and not restrict:
-            score = -((xa - px) ** 2 + (ya - py) ** 2)
+            mt = st / cnt
+            den = stt - cnt * mt * mt + cnt * RIDGE_S2
+            gx = (sxt - sx * mt) / den
+            gy = (syt - sy * mt) / den
+            cx = sx / cnt - gx * mt
+            cy = sy / cnt - gy * mt
+            sc = track_score(cx, cy, q[7] + gx, q[8] + gy, q)
+            if sc >= 1.0:
+                continue
+            score = -sc
         else:
             score = float(cnt)
         if score > best_score:
@@ -113,12 +149,15 @@ def _fit(work, m, cx0, cy0, r):
 
 
 @njit(cache=True, nogil=True)
-def cluster_search(u, j, tau, vx0, vy0, rule, px, py):
-    """The coherent-blob search of UAV ``j`` at internal time ``tau`` (module docstring).
+def cluster_search(u, j, tau, vx0, vy0, rule, q):
+    """The coherent-blob search of UAV ``j`` at internal time ``tau`` (module docstring); with rule NEAREST the
+    first pass keeps only modes whose own fitted track continues the lost UAV (:func:`track_score` < 1 with the
+    search parameters ``q``, ``q[7:9]`` = the hypothesis velocity) and takes the best of them.
 
-    Returns ``(n, n_pixels, cx, cy, vx, vy, radius, m)``: members, distinct pixels among them, centre at
-    ``tau`` (px), velocity (px/s), rms radius (px) and the number of window events scanned; ``n = 0`` when no
-    mode has ``min_events`` neighbours. Members are flagged in ``u.work[:m, 6]`` (ring index in column 3).
+    Returns ``(n, n_pixels, cx, cy, vx, vy, radius, sigma_v, m)``: members, distinct pixels among them, centre
+    at ``tau`` (px), velocity (px/s), rms radius (px), standard error of the velocity (px/s) and the number of
+    window events scanned; ``n = 0`` when no mode qualifies. Members are flagged in ``u.work[:m, 6]`` (ring
+    index in column 3).
     """
     work = u.work
     opts = u.opts[j]
@@ -137,20 +176,22 @@ def cluster_search(u, j, tau, vx0, vy0, rule, px, py):
         work[m, 6] = 0.0
         m += 1
     if m < min_ev:
-        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, m
+        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m
     vx = vx0
     vy = vy0
+    q[7] = vx0
+    q[8] = vy0
     _compensate(work, m, vx, vy)
-    a = _mode(work, m, 2.0 * cpx, min_ev, rule, px, py, False, 0.0, 0.0, 0.0)
+    a = _mode(work, m, 2.0 * cpx, min_ev, rule, q, False, 0.0, 0.0, 0.0)
     if a < 0:
-        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, m
+        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m
     n, gx, gy, cx, cy = _fit(work, m, work[a, 4], work[a, 5], 2.0 * cpx)
     vx += gx
     vy += gy
     _compensate(work, m, vx, vy)
-    a = _mode(work, m, cpx, min_ev, rule, px, py, True, cx, cy, 3.0 * cpx)
+    a = _mode(work, m, cpx, min_ev, rule, q, True, cx, cy, 3.0 * cpx)
     if a < 0:
-        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, m
+        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m
     n, gx, gy, cx, cy = _fit(work, m, work[a, 4], work[a, 5], cpx)
     vx += gx
     vy += gy
@@ -178,13 +219,21 @@ def cluster_search(u, j, tau, vx0, vy0, rule, px, py):
             if new_px:
                 n_pix += 1
     if n == 0:
-        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, m
+        return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m
     cx = sx / n
     cy = sy / n
+    mt = 0.0
     for a in range(m):
         if work[a, 6] == 1.0:
             ss += (work[a, 4] - cx) ** 2 + (work[a, 5] - cy) ** 2
-    return n, n_pix, cx, cy, vx, vy, math.sqrt(ss / (2.0 * n)), m
+            mt += work[a, 2]
+    mt /= n
+    stt = 0.0
+    for a in range(m):
+        if work[a, 6] == 1.0:
+            stt += (work[a, 2] - mt) ** 2
+    rad = math.sqrt(ss / (2.0 * n))
+    return n, n_pix, cx, cy, vx, vy, rad, rad / math.sqrt(stt + n * RIDGE_S2), m
 
 
 @njit(cache=True, nogil=True)

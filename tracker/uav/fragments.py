@@ -6,8 +6,8 @@ centre (:mod:`tracker.uav.motion`), and every tick the search (:func:`tracker.ua
 rule MAX: the densest cluster, hypothesis = the UAV's velocity) runs on the unassociated events there. As MCC's
 affinity groups blobs by position and velocity, the densest coherent cluster becomes a sibling blob when its
 centre is within ``fragment_px`` of the support edge of one of the UAV's blobs (``|c - p_i| - sqrt(support_gate)
-max(l_i) < fragment_px``), it moves with the UAV (``|v_c - v| < fragment_vel_px_s``, ``v_c`` the cluster's fitted
-velocity), lies outside the gates of the UAV's blobs and clear of other UAVs (:func:`tracker.uav.spawn.clear_to_spawn`)
+max(l_i) < fragment_px``), it moves with the UAV (``|v_c - v| < fragment_vel_px_s + 2 s_v``, ``v_c`` the
+cluster's fitted velocity, ``s_v`` its standard error), lies outside the gates of the UAV's blobs and clear of other UAVs (:func:`tracker.uav.spawn.clear_to_spawn`)
 (:func:`tracker.uav.spawn.clear_to_spawn`) becomes a sibling blob with the cluster's velocity. At most one
 sibling per UAV per tick.
 """
@@ -48,10 +48,10 @@ def near_own_blob(s, prm, u, j, tau, cx, cy):
 @njit(cache=True, nogil=True)
 def fragment_step(s, prm, u, j, tau, direction):
     """One fragment-coverage attempt of tracking UAV ``j`` at internal time ``tau``; returns the new slot or -1."""
-    n, n_pix, cx, cy, vx, vy, l, m = cluster_search(u, j, tau, u.vel[j, 0], u.vel[j, 1], RULE_MAX, 0.0, 0.0)
+    n, n_pix, cx, cy, vx, vy, l, sv, m = cluster_search(u, j, tau, u.vel[j, 0], u.vel[j, 1], RULE_MAX, u.q)
     if n == 0 or not coherent(s, prm, u, j, n, n_pix) or not near_own_blob(s, prm, u, j, tau, cx, cy):
         return -1
-    if math.hypot(vx - u.vel[j, 0], vy - u.vel[j, 1]) >= u.opts[j, J_FRAGMENT_VEL]:
+    if math.hypot(vx - u.vel[j, 0], vy - u.vel[j, 1]) >= u.opts[j, J_FRAGMENT_VEL] + 2.0 * sv:
         return -1
     if not clear_to_spawn(s, prm, u, j, tau, cx, cy, l):
         return -1

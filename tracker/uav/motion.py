@@ -9,8 +9,9 @@ As motion-consistency clustering aggregates the blobs of a UAV into one measurem
 
 with ``r_i`` the blob's event rate (ev/s) decayed since its last update (``rate_tau_us``), so that a blob which
 stopped receiving events fades out of the aggregate. The extent is the largest distance from ``p`` to the edge
-of a blob's support, ``|p_i - p| + sqrt(support_gate) max(l1_i, l2_i)`` (px). With no VALID blob the UAV
-coasts: ``p <- p + v (tau - t_pos)``, velocity kept.
+of a blob's support, ``|p_i - p| + sqrt(support_gate) max(l1_i, l2_i)`` (px). The aggregate is taken only while
+at least one blob took an event within ``stale_us``; otherwise the UAV coasts: ``p <- p + v (tau - t_pos)``,
+velocity kept.
 """
 
 from __future__ import annotations
@@ -21,13 +22,17 @@ from numba import njit
 
 from tracker.params import I_RATE_TAU_US, I_SUPPORT_GATE
 from tracker.state import VALID
+from tracker.uav.options import J_STALE_US
 
 
 @njit(cache=True, nogil=True)
 def aggregate(s, prm, u, j, tau):
-    """Updates UAV ``j``'s centre, velocity and extent from its VALID blobs at internal time ``tau``; returns the
-    number of those blobs (0: nothing changed)."""
+    """Updates UAV ``j``'s centre, velocity and extent from its VALID blobs at internal time ``tau`` when one of
+    them took an event within ``stale_us``. Returns ``(n_valid, n_recent)``: its VALID blobs, and those of them
+    that took an event within ``stale_us`` (0: nothing changed)."""
     X = s.x
+    stale = u.opts[j, J_STALE_US]
+    n_recent = 0
     tau_r = prm[I_RATE_TAU_US]
     w_sum = 0.0
     sx = 0.0
@@ -46,8 +51,10 @@ def aggregate(s, prm, u, j, tau):
         svy += w * X[i, 3]
         w_sum += w
         n += 1
-    if n == 0:
-        return 0
+        if tau - s.t_update[i] <= stale:
+            n_recent += 1
+    if n_recent == 0:
+        return n, 0
     px = sx / w_sum
     py = sy / w_sum
     u.pos[j, 0] = px
@@ -65,7 +72,7 @@ def aggregate(s, prm, u, j, tau):
         if d > ext:
             ext = d
     u.extent[j] = ext
-    return n
+    return n, n_recent
 
 
 @njit(cache=True, nogil=True)

@@ -32,7 +32,10 @@ J_AUTO_INACTIVE_US = 12
 J_CLEARANCE_PX = 13
 J_DENSITY_FACTOR = 14
 J_FRAGMENT_VEL = 15
-N_UOPT = 16
+J_STALE_US = 16
+J_SEARCH_SPEED = 17
+J_COHESION_PX = 18
+N_UOPT = 19
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,10 +44,14 @@ class UavOptions:
 
     Attributes:
         enabled: UAV-level propagation on (False: the UAV's trackers are plain blob trackers).
-        max_coast_us: longest time the UAV coasts with no blob before it ends, us.
-        gate_px: radius of the re-acquisition gate at the moment of loss, px.
-        gate_growth_px_s: growth of the gate radius per second lost, px/s.
+        stale_us: the UAV has lost its drone (coasts and searches) when none of its blobs took an event for this
+            long, us (its blobs live on by their own lifecycle and may take it back).
+        max_coast_us: longest time the UAV coasts before it ends, us.
+        gate_px: radius of the re-acquisition gate at the moment of loss, px; also the radius around the point of
+            loss that a dash must be traced back into.
+        gate_growth_px_s: growth of the acceptance radius around the predicted centre per second lost, px/s.
         gate_speed_factor: further growth per second lost, in multiples of the UAV's speed (dimensionless).
+        search_speed_px_s: growth of the search area per second lost (the fastest dash looked for), px/s.
         gate_max_px: largest gate radius, px.
         window_us: a coherent blob is looked for among the unassociated events of this much recent time, us.
         cluster_px: radius of a coherent blob in motion-compensated coordinates, px.
@@ -55,17 +62,21 @@ class UavOptions:
             blob, px.
         fragment_vel_px_s: a sibling must move with the UAV: its fitted velocity within this of the UAV's, px/s.
         auto_inactive_us: an automatic blob with no update for this long ends, us.
+        cohesion_px: an automatic blob farther than this from every other blob of its UAV that took an event
+            within ``stale_us`` ends (it left the drone), px.
         clearance_px: a spawn needs its centre this far outside the support gate of every other UAV's blob, px.
         density_factor: a coherent blob needs this many times the events that the background density would put
             into its disc over the window.
     """
 
     enabled: bool = True
+    stale_us: int = 6_000
     max_coast_us: int = 400_000
     gate_px: float = 24.0
     gate_growth_px_s: float = 3000.0
     gate_speed_factor: float = 1.0
-    gate_max_px: float = 300.0
+    search_speed_px_s: float = 20000.0
+    gate_max_px: float = 400.0
     window_us: int = 8_000
     cluster_px: float = 5.0
     min_events: int = 8
@@ -74,6 +85,7 @@ class UavOptions:
     fragment_px: float = 24.0
     fragment_vel_px_s: float = 400.0
     auto_inactive_us: int = 20_000
+    cohesion_px: float = 48.0
     clearance_px: float = 4.0
     density_factor: float = 5.0
 
@@ -83,9 +95,10 @@ class UavOptions:
         "gate_speed_factor": (0.0, 100.0), "gate_max_px": (1.0, 10000.0), "window_us": (500, 1_000_000),
         "cluster_px": (1.0, 100.0), "min_events": (2, 10_000), "min_pixels": (1, 10_000), "max_blobs": (1, 64),
         "fragment_px": (0.0, 1000.0), "fragment_vel_px_s": (0.0, 1e6), "auto_inactive_us": (1000, 10_000_000), "clearance_px": (0.0, 1000.0),
-        "density_factor": (0.0, 1e6),
+        "density_factor": (0.0, 1e6), "stale_us": (1000, 1_000_000), "search_speed_px_s": (0.0, 1e6),
+        "cohesion_px": (1.0, 10000.0),
     }
-    _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us")
+    _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us", "stale_us")
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -122,6 +135,9 @@ class UavOptions:
         a[J_CLEARANCE_PX] = self.clearance_px
         a[J_DENSITY_FACTOR] = self.density_factor
         a[J_FRAGMENT_VEL] = self.fragment_vel_px_s
+        a[J_STALE_US] = self.stale_us
+        a[J_SEARCH_SPEED] = self.search_speed_px_s
+        a[J_COHESION_PX] = self.cohesion_px
         return a
 
     def to_dict(self) -> dict:

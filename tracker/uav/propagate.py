@@ -8,8 +8,9 @@ gated) is offered to the UAV gates (:mod:`tracker.uav.gate`).
 UAV ticks run at the internal times ``tau = k UAV_TICK_US`` (whole multiples, us), right after the trajectory
 tick of the same millisecond, i.e. before the first event with ``t >= tau``. Per tick and UAV (tracking or
 coasting, in row order): the rules for its automatic blobs (:mod:`tracker.uav.stop`), the aggregate or the
-coast (:mod:`tracker.uav.motion`), the UAV stop rules, then one search: re-acquisition when it has no blob
-(:mod:`tracker.uav.reacquire`), fragment coverage when it has fewer than ``max_blobs``
+coast (:mod:`tracker.uav.motion`), the UAV stop rules, then one search: re-acquisition when none of its blobs
+took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), fragment coverage when it has fewer than
+``max_blobs`` blobs
 (:mod:`tracker.uav.fragments`), and its gate for the next interval. So the layer's decisions are a pure function
 of the seeds placed and of the events before each tick: not of how the stream is cut into chunks or blocks, and
 a run resumed from a checkpoint of both states continues bit for bit. A tick that may spawn needs a free blob
@@ -56,23 +57,25 @@ def uav_tick(s, prm, u, tau, direction):
         if st != U_TRACKING and st != U_COASTING:
             continue
         auto_blob_rules(s, prm, u, j, tau)
-        n = aggregate(s, prm, u, j, tau)
-        if n > 0:
+        n, n_recent = aggregate(s, prm, u, j, tau)
+        if n_recent > 0:
             u.status[j] = U_TRACKING
         else:
             if st == U_TRACKING:
                 u.status[j] = U_COASTING
-                u.t_lost[j] = tau
+                u.t_lost[j] = u.t_pos[j]
+                u.lost_pos[j, 0] = u.pos[j, 0]
+                u.lost_pos[j, 1] = u.pos[j, 1]
             coast(u, j, tau)
         u.n_alive[j] = n
         if not uav_alive(prm, u, j, tau):
             end_auto_blobs(s, u, j)
             set_gate(u, j, s.grid, 0.0, 0.0, 0.0, tau)
             continue
-        if n == 0:
+        if n_recent == 0:
             i = reacquire_step(s, prm, u, j, tau, direction)
             if i >= 0:
-                u.n_alive[j] = 1
+                u.n_alive[j] = n + 1
                 u.extent[j] = sg * max(s.x[i, 4], s.x[i, 5])
         elif n < u.opts[j, J_MAX_BLOBS]:
             fragment_step(s, prm, u, j, tau, direction)

@@ -13,7 +13,8 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     opts       float64[U, N_UOPT]  packed :class:`tracker.uav.options.UavOptions`
     pos, vel   float64[U, 2]   aggregate centre (px) at ``t_pos`` and velocity (px/s)
     t_pos      int64[U]        internal time of ``pos``
-    t_lost     int64[U]        internal time the last blob was lost (coasting since)
+    t_lost     int64[U]        internal time it was last seen tracking (coasting since)
+    lost_pos   float64[U, 2]   its centre then, px
     t_end      int64[U]        the UAV ends here (its trackers' ends), internal time; NO_END when none
     extent     float64[U]      largest distance of a blob's support edge from the centre, px
     n_alive    int32[U]        alive blobs at the last tick
@@ -29,7 +30,7 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     b_auto     int8[C]         1 when the layer spawned the blob
     clock      int64[2]        ``[next tick, ticks so far]`` (internal us; every ``UAV_TICK_US``)
     flags      int64[2]        ``[0]``: the kernel needs more blob slots (the wrapper grows them and calls again)
-    work       float64[R, 6]   scratch of the cluster search
+    work       float64[R, 7]   scratch of the cluster search; q float64[9] its search parameters
 """
 
 from __future__ import annotations
@@ -85,6 +86,7 @@ class UavState(NamedTuple):
     vel: np.ndarray
     t_pos: np.ndarray
     t_lost: np.ndarray
+    lost_pos: np.ndarray
     t_end: np.ndarray
     extent: np.ndarray
     n_alive: np.ndarray
@@ -104,6 +106,7 @@ class UavState(NamedTuple):
     clock: np.ndarray
     flags: np.ndarray
     work: np.ndarray
+    q: np.ndarray
 
 
 def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int, n_cuts: int = 4,
@@ -115,14 +118,15 @@ def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int
     return UavState(
         target=np.asarray(targets, np.int32).copy(), status=np.zeros(u, np.int8), reason=np.zeros(u, np.int8),
         opts=np.ascontiguousarray(opts, np.float64).copy(), pos=np.zeros((u, 2)), vel=np.zeros((u, 2)),
-        t_pos=np.zeros(u, np.int64), t_lost=np.full(u, NO_TICK, np.int64), t_end=np.full(u, NO_END, np.int64),
+        t_pos=np.zeros(u, np.int64), t_lost=np.full(u, NO_TICK, np.int64), lost_pos=np.zeros((u, 2)), t_end=np.full(u, NO_END, np.int64),
         extent=np.zeros(u), n_alive=np.zeros(u, np.int32), n_spawned=np.zeros(u, np.int64),
         ring_x=np.zeros((u, r), np.float32), ring_y=np.zeros((u, r), np.float32),
         ring_t=np.full((u, r), NO_TICK, np.int64), ring_head=np.zeros(u, np.int32), ring_n=np.zeros(u, np.int32),
         gate=np.zeros((u, 4)), cut_t=np.full((u, max(1, int(n_cuts))), NO_END, np.int64),
         n_cut=np.zeros(u, np.int32), rect=np.full((u, 4), -1, np.int32), ucount=np.zeros(int(n_cells), np.int32),
         b_uav=np.full(int(blob_capacity), -1, np.int32), b_auto=np.zeros(int(blob_capacity), np.int8),
-        clock=np.array([NO_TICK, 0], np.int64), flags=np.zeros(2, np.int64), work=np.zeros((r, 6)),
+        clock=np.array([NO_TICK, 0], np.int64), flags=np.zeros(2, np.int64), work=np.zeros((r, 7)),
+        q=np.zeros(9),
     )
 
 

@@ -13,7 +13,9 @@ For its automatic blobs (the seeded ones keep the plain lifecycle of :mod:`track
 
 * one with no update for ``auto_inactive_us`` ends (lost, ``inactive``);
 * one that comes within ``sqrt(gate) (max(l_i) + max(l_k)) + clearance_px`` of a blob k of another target ends
-  (lost, ``removed``): it yields, so that it never takes that UAV's events.
+  (lost, ``removed``): it yields, so that it never takes that UAV's events;
+* one farther than ``cohesion_px`` from every other blob of its UAV, while some other blob of the UAV took an
+  event within ``stale_us``, ends (lost, ``removed``): it left the drone (e.g. onto a bird flying past).
 
 An ended UAV does nothing until one of its seeds is placed again.
 """
@@ -28,7 +30,7 @@ from tracker.lifecycle import mark_lost
 from tracker.params import I_GATE, I_HEIGHT, I_WIDTH
 from tracker.predict import centre_a
 from tracker.state import CANDIDATE, LOST_ENDED, LOST_INACTIVE, LOST_REMOVED, VALID
-from tracker.uav.options import J_AUTO_INACTIVE_US, J_CLEARANCE_PX, J_MAX_COAST_US
+from tracker.uav.options import J_AUTO_INACTIVE_US, J_CLEARANCE_PX, J_COHESION_PX, J_MAX_COAST_US, J_STALE_US
 from tracker.uav.state import U_COASTING, U_ENDED, UEND_COAST, UEND_END, UEND_LEFT
 
 
@@ -67,6 +69,8 @@ def auto_blob_rules(s, prm, u, j, tau):
     sg = math.sqrt(prm[I_GATE])
     inactive = u.opts[j, J_AUTO_INACTIVE_US]
     clear = u.opts[j, J_CLEARANCE_PX]
+    stale = u.opts[j, J_STALE_US]
+    coh = u.opts[j, J_COHESION_PX]
     tgt = u.target[j]
     for i in range(s.status.shape[0]):
         if u.b_uav[i] != j or u.b_auto[i] == 0 or s.status[i] != VALID or s.t_start[i] > tau:
@@ -76,6 +80,20 @@ def auto_blob_rules(s, prm, u, j, tau):
             continue
         px, py = centre_a(s.x, s.t_pred, i, tau)
         li = max(s.x[i, 4], s.x[i, 5])
+        near = False
+        recent = False
+        for k in range(s.status.shape[0]):
+            if k == i or u.b_uav[k] != j or s.status[k] != VALID or s.t_start[k] > tau:
+                continue
+            if tau - s.t_update[k] <= stale:
+                recent = True
+            qx, qy = centre_a(s.x, s.t_pred, k, tau)
+            if math.hypot(px - qx, py - qy) <= coh:
+                near = True
+                break
+        if recent and not near:
+            mark_lost(s, i, LOST_REMOVED)
+            continue
         for k in range(s.status.shape[0]):
             st = s.status[k]
             if (st != VALID and st != CANDIDATE) or s.target[k] == tgt or s.t_start[k] > tau:

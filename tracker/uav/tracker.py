@@ -60,7 +60,7 @@ def _add_row(u: UavState, target: int, opts: np.ndarray) -> UavState:
     """A copy of ``u`` with one more (idle) UAV row."""
     one = new_uav_state([target], opts.reshape(1, N_UOPT), blob_capacity=0, n_cells=0, n_cuts=u.cut_t.shape[1],
                         ring_len=u.ring_x.shape[1])
-    per_uav = set(UavState._fields) - {"ucount", "b_uav", "b_auto", "clock", "flags", "work"}
+    per_uav = set(UavState._fields) - {"ucount", "b_uav", "b_auto", "clock", "flags", "work", "q"}
     return UavState(*(np.concatenate([a, b]) if name in per_uav else a
                       for name, a, b in zip(UavState._fields, u, one)))
 
