@@ -61,10 +61,10 @@ def scene(kind: str, seed: int, duration_s: float, drones: int, cache: str):
     return ev, z["target"], gd, w, h
 
 
-def run_mode(ev, gt, gd, w, h, mode: str, policy: EffortPolicy, rng_seed: int):
+def run_mode(ev, gt, gd, w, h, mode: str, policy: EffortPolicy, rng_seed: int, overrides: dict | None = None):
     prm = BlobParams()
     drones = [int(d) for d in np.unique(gt[gt > 0])]
-    uavs = {d: UavOptions(enabled=(mode == "uav")) for d in drones}
+    uavs = {d: UavOptions(enabled=(mode == "uav"), **(overrides or {})) for d in drones}
 
     def make(direction: int):
         return make_tracker(width=w, height=h, params=prm, direction=direction, uavs=uavs)
@@ -85,13 +85,18 @@ def main() -> None:
     ap.add_argument("--cache", default=os.path.join(os.environ.get("ESUAV_CACHE", os.path.expanduser("~/.cache/esuav")),
                                                     "effort"))
     ap.add_argument("-v", "--verbose", action="store_true", help="print every click")
+    ap.add_argument("--uav-options", default="", help="UavOptions overrides for tuning, e.g. gate_px=16,max_blobs=4")
     args = ap.parse_args()
     scenes = ([(k, int(s)) for k, s in (p.split(":") for p in args.scenes.split(","))] if args.scenes
               else SETS[args.set])
     modes = args.modes.split(",")
+    overrides = {}
+    for kv in filter(None, args.uav_options.split(",")):
+        k, v = kv.split("=")
+        overrides[k] = type(getattr(UavOptions(), k))(float(v)) if k != "enabled" else v == "true"
     policy = EffortPolicy()
     print(f"simulated annotator (eval.effort), {args.duration:g} s scenes, {args.drones} drones, 1280x720, "
-          f"set {args.scenes or args.set}")
+          f"set {args.scenes or args.set}" + (f", UAV options {overrides}" if overrides else ""))
     print(f"{'scene':>12} {'mode':>6} {'drone-s':>8} {'corr':>5} {'corr/s':>7} {'IoU':>6} {'Pd':>6} "
           f"{'FP rate':>9} {'rounds':>6} {'time s':>7}  clicks by kind")
     keys = ("corrections", "visible_s", "inter", "union", "n_gt", "n_fp", "n_neg")
@@ -99,7 +104,7 @@ def main() -> None:
     for kind, seed in scenes:
         ev, gt, gd, w, h = scene(kind, seed, args.duration, args.drones, args.cache)
         for mode in modes:
-            res, dt = run_mode(ev, gt, gd, w, h, mode, policy, rng_seed=seed)
+            res, dt = run_mode(ev, gt, gd, w, h, mode, policy, rng_seed=seed, overrides=overrides)
             kinds = {}
             for c in res.clicks:
                 kinds[c.kind] = kinds.get(c.kind, 0) + 1

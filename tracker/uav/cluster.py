@@ -32,7 +32,7 @@ import math
 from numba import njit
 
 from tracker.state import NO_TICK
-from tracker.uav.options import J_CLUSTER_PX, J_MIN_EVENTS, J_WINDOW_US
+from tracker.uav.options import J_CLUSTER_PX, J_ISO_PX, J_MIN_EVENTS, J_WINDOW_US
 
 RULE_MAX = 0
 RULE_NEAREST = 1
@@ -156,7 +156,8 @@ def cluster_search(u, j, tau, vx0, vy0, rule, q):
 
     Returns ``(n, n_pixels, cx, cy, vx, vy, radius, sigma_v, m)``: members, distinct pixels among them, centre
     at ``tau`` (px), velocity (px/s), rms radius (px), standard error of the velocity (px/s) and the number of
-    window events scanned; ``n = 0`` when no mode qualifies. Members are flagged in ``u.work[:m, 6]`` (ring
+    window events scanned; ``n = 0`` when no mode qualifies. ``q[9]``, ``q[10]``: window events within
+    ``isolation_px`` of the centre and in the ring out to twice that (final frame). Members are flagged in ``u.work[:m, 6]`` (ring
     index in column 3).
     """
     work = u.work
@@ -232,6 +233,17 @@ def cluster_search(u, j, tau, vx0, vy0, rule, q):
     for a in range(m):
         if work[a, 6] == 1.0:
             stt += (work[a, 2] - mt) ** 2
+    ri = opts[J_ISO_PX]
+    n_in = 0
+    n_ann = 0
+    for a in range(m):
+        d2 = (work[a, 4] - cx) ** 2 + (work[a, 5] - cy) ** 2
+        if d2 < ri * ri:
+            n_in += 1
+        elif d2 < 4.0 * ri * ri:
+            n_ann += 1
+    q[9] = n_in
+    q[10] = n_ann
     rad = math.sqrt(ss / (2.0 * n))
     return n, n_pix, cx, cy, vx, vy, rad, rad / math.sqrt(stt + n * RIDGE_S2), m
 

@@ -35,7 +35,10 @@ J_FRAGMENT_VEL = 15
 J_STALE_US = 16
 J_SEARCH_SPEED = 17
 J_COHESION_PX = 18
-N_UOPT = 19
+J_ISO_PX = 19
+J_ISO_FACTOR = 20
+J_AUTO_MAX_L = 21
+N_UOPT = 22
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,11 +65,17 @@ class UavOptions:
             blob, px.
         fragment_vel_px_s: a sibling must move with the UAV: its fitted velocity within this of the UAV's, px/s.
         auto_inactive_us: an automatic blob with no update for this long ends, us.
+        auto_max_l_px: an automatic blob whose larger scale exceeds this ends (a drone part is small; a blob that
+            grows is spreading over clutter), px.
         cohesion_px: an automatic blob farther than this from every other blob of its UAV that took an event
             within ``stale_us`` ends (it left the drone), px.
         clearance_px: a spawn needs its centre this far outside the support gate of every other UAV's blob, px.
         density_factor: a coherent blob needs this many times the events that the background density would put
             into its disc over the window.
+        isolation_px, isolation_factor: a coherent blob must stand out of its surroundings: the density of window
+            events within ``isolation_px`` of its centre must be at least ``isolation_factor`` times their density
+            in the ring from ``isolation_px`` to ``2 isolation_px`` (a drone against the sky; not a piece of a
+            swaying tree or of a car), px and dimensionless (0: no test).
     """
 
     enabled: bool = True
@@ -82,12 +91,15 @@ class UavOptions:
     min_events: int = 8
     min_pixels: int = 5
     max_blobs: int = 6
-    fragment_px: float = 24.0
+    fragment_px: float = 16.0
     fragment_vel_px_s: float = 400.0
     auto_inactive_us: int = 20_000
-    cohesion_px: float = 48.0
+    auto_max_l_px: float = 8.0
+    cohesion_px: float = 32.0
     clearance_px: float = 4.0
     density_factor: float = 5.0
+    isolation_px: float = 20.0
+    isolation_factor: float = 3.0
 
     # (low, high) bounds of each numeric field; ints must be whole numbers
     _BOUNDS = {
@@ -96,7 +108,8 @@ class UavOptions:
         "cluster_px": (1.0, 100.0), "min_events": (2, 10_000), "min_pixels": (1, 10_000), "max_blobs": (1, 64),
         "fragment_px": (0.0, 1000.0), "fragment_vel_px_s": (0.0, 1e6), "auto_inactive_us": (1000, 10_000_000), "clearance_px": (0.0, 1000.0),
         "density_factor": (0.0, 1e6), "stale_us": (1000, 1_000_000), "search_speed_px_s": (0.0, 1e6),
-        "cohesion_px": (1.0, 10000.0),
+        "cohesion_px": (1.0, 10000.0), "isolation_px": (1.0, 1000.0), "isolation_factor": (0.0, 1e6),
+        "auto_max_l_px": (0.5, 1000.0),
     }
     _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us", "stale_us")
 
@@ -138,6 +151,9 @@ class UavOptions:
         a[J_STALE_US] = self.stale_us
         a[J_SEARCH_SPEED] = self.search_speed_px_s
         a[J_COHESION_PX] = self.cohesion_px
+        a[J_ISO_PX] = self.isolation_px
+        a[J_ISO_FACTOR] = self.isolation_factor
+        a[J_AUTO_MAX_L] = self.auto_max_l_px
         return a
 
     def to_dict(self) -> dict:

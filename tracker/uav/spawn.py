@@ -5,7 +5,9 @@ A cluster found by :func:`tracker.uav.cluster.cluster_search` becomes a blob whe
 * it is coherent: ``n >= min_events``, ``n_pixels >= min_pixels`` and
   ``n >= density_factor * rho * pi cluster_px^2 * window`` (``rho`` the background density, ev/px/s, of the
   blob tracker's estimate ``bg[0]`` or its fixed ``bg_density``), so that neither a single pixel nor the
-  background is taken for a blob;
+  background is taken for a blob; and it is isolated: ``n_in / 1 >= isolation_factor * n_ring / 3`` with
+  ``n_in`` the window events within ``isolation_px`` of its centre and ``n_ring`` those from there to twice that
+  distance (the ring has 3 times the area), so that a piece of a larger moving texture is not taken for one;
 * its centre lies on the sensor and outside the gate of every active blob of the UAV
   (``e~^T Sigma^-1 e~ >= gate``: those events are that blob's to take);
 * its support cannot reach another UAV's blob: for every active blob k of another target,
@@ -31,7 +33,7 @@ from tracker.lifecycle import initiate_slot
 from tracker.params import (I_BG_DENSITY, I_GATE, I_HEIGHT, I_LAMBDA_INIT, I_LAMBDA_MIN, I_RATE_INIT, I_WIDTH)
 from tracker.predict import centre_a, residual_a
 from tracker.state import CANDIDATE, NO_END, VALID
-from tracker.uav.options import (J_CLEARANCE_PX, J_CLUSTER_PX, J_DENSITY_FACTOR, J_GATE_PX, J_MIN_EVENTS,
+from tracker.uav.options import (J_CLEARANCE_PX, J_CLUSTER_PX, J_DENSITY_FACTOR, J_GATE_PX, J_ISO_FACTOR, J_MIN_EVENTS,
                                  J_MIN_PIXELS, J_WINDOW_US)
 from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE, AUTO_TARGET_SHIFT, U_COASTING, U_TRACKING
 
@@ -64,7 +66,9 @@ def coherent(s, prm, u, j, n, n_pix):
     if rho < 0.0:
         rho = s.bg[0]
     expect = rho * math.pi * o[J_CLUSTER_PX] ** 2 * o[J_WINDOW_US] * 1e-6
-    return n >= o[J_DENSITY_FACTOR] * expect
+    if n < o[J_DENSITY_FACTOR] * expect:
+        return False
+    return u.q[9] >= o[J_ISO_FACTOR] * u.q[10] / 3.0
 
 
 @njit(cache=True, nogil=True)

@@ -30,7 +30,7 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     b_auto     int8[C]         1 when the layer spawned the blob
     clock      int64[2]        ``[next tick, ticks so far]`` (internal us; every ``UAV_TICK_US``)
     flags      int64[2]        ``[0]``: the kernel needs more blob slots (the wrapper grows them and calls again)
-    work       float64[R, 7]   scratch of the cluster search; q float64[9] its search parameters
+    work       float64[R, 7]   scratch of the cluster search; q float64[11] its search parameters and isolation counts
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int
         n_cut=np.zeros(u, np.int32), rect=np.full((u, 4), -1, np.int32), ucount=np.zeros(int(n_cells), np.int32),
         b_uav=np.full(int(blob_capacity), -1, np.int32), b_auto=np.zeros(int(blob_capacity), np.int8),
         clock=np.array([NO_TICK, 0], np.int64), flags=np.zeros(2, np.int64), work=np.zeros((r, 7)),
-        q=np.zeros(9),
+        q=np.zeros(11),
     )
 
 

@@ -12,6 +12,7 @@ At every tick ``tau`` (internal time), for a tracking or coasting UAV ``j``:
 For its automatic blobs (the seeded ones keep the plain lifecycle of :mod:`tracker.lifecycle`):
 
 * one with no update for ``auto_inactive_us`` ends (lost, ``inactive``);
+* one whose larger scale exceeds ``auto_max_l_px`` ends (lost, ``degenerate``): it is spreading over clutter;
 * one that comes within ``sqrt(gate) (max(l_i) + max(l_k)) + clearance_px`` of a blob k of another target ends
   (lost, ``removed``): it yields, so that it never takes that UAV's events;
 * one farther than ``cohesion_px`` from every other blob of its UAV, while some other blob of the UAV took an
@@ -29,8 +30,8 @@ from numba import njit
 from tracker.lifecycle import mark_lost
 from tracker.params import I_GATE, I_HEIGHT, I_WIDTH
 from tracker.predict import centre_a
-from tracker.state import CANDIDATE, LOST_ENDED, LOST_INACTIVE, LOST_REMOVED, VALID
-from tracker.uav.options import J_AUTO_INACTIVE_US, J_CLEARANCE_PX, J_COHESION_PX, J_MAX_COAST_US, J_STALE_US
+from tracker.state import CANDIDATE, LOST_DEGENERATE, LOST_ENDED, LOST_INACTIVE, LOST_REMOVED, VALID
+from tracker.uav.options import J_AUTO_INACTIVE_US, J_AUTO_MAX_L, J_CLEARANCE_PX, J_COHESION_PX, J_MAX_COAST_US, J_STALE_US
 from tracker.uav.state import U_COASTING, U_ENDED, UEND_COAST, UEND_END, UEND_LEFT
 
 
@@ -77,6 +78,9 @@ def auto_blob_rules(s, prm, u, j, tau):
             continue
         if tau - s.t_update[i] > inactive:
             mark_lost(s, i, LOST_INACTIVE)
+            continue
+        if max(s.x[i, 4], s.x[i, 5]) > u.opts[j, J_AUTO_MAX_L]:
+            mark_lost(s, i, LOST_DEGENERATE)
             continue
         px, py = centre_a(s.x, s.t_pred, i, tau)
         li = max(s.x[i, 4], s.x[i, 5])
