@@ -4,7 +4,9 @@ Speed: a 1280x720 scene of about 1e6 ev/s (uniform background plus K moving Gaus
 seeded), K = 1, 4, 16, 64. Reported: events/s of ``BlobTracker.step`` over 64k-event chunks (one core, after a
 warm-up), ns per event, the fraction of events that updated a blob, and the peak of memory allocated during the
 propagation (tracemalloc); next to two baselines measured in the same run: the memory-bound floor (a Numba pass
-reading x, y, t, p) and the tracker with no blob seeded (the per-event grid look-up alone).
+reading x, y, t, p) and the tracker with no blob seeded (the per-event grid look-up alone); and the same seeds
+with the UAV layer on (``tracker.uav.tracker.UavTracker``, the blobs' targets 1-4 as four UAVs), its events/s and
+the automatic blobs it spawned.
 
     python benchmarks/track.py                # speed table
     python benchmarks/track.py --gate-sweep   # IoU/Pd vs support_gate on synthetic drone scenes (dataset.synth)
@@ -25,6 +27,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from tracker.blobs import BlobTracker  # noqa: E402
 from tracker.params import BlobParams  # noqa: E402
+from tracker.uav.state import is_auto_id  # noqa: E402
+from tracker.uav.tracker import UavTracker  # noqa: E402
 from tracker.testing import GaussBlob, blob_scene, event_iou, seeds_from_parts  # noqa: E402
 
 W, H = 1280, 720
@@ -53,16 +57,20 @@ def _scene(k: int, duration_s: float, seed: int = 0):
     return ev, src, blobs
 
 
-def _propagate(ev, blobs):
-    trk = BlobTracker(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)))
+def _propagate(ev, blobs, uav=False):
+    cls = UavTracker if uav else BlobTracker
+    trk = cls(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)))
     for i, b in enumerate(blobs):
         trk.seed(blob_id=i + 1, target=b.target, t_us=0, x=b.x0, y=b.y0, l1=3.0, l2=3.0)
     tracemalloc.start()
     t0 = time.perf_counter()
     n_upd = 0
+    n_auto = 0
     for s in range(0, ev.size, CHUNK):
         r = trk.step(ev.slice(s, s + CHUNK))
         n_upd += int(np.count_nonzero(r.assign >= 0))
+        n_auto += int(np.count_nonzero(is_auto_id(r.assign)))
+    trk.n_auto_events = n_auto
     dt = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
@@ -72,13 +80,15 @@ def _propagate(ev, blobs):
 def speed(duration_s: float, repeats: int) -> None:
     warm, _, wb = _scene(4, 0.05)
     _propagate(warm, wb)
+    _propagate(warm, wb, uav=True)
     _read_floor(warm.x, warm.y, warm.t, warm.p)
     print(f"scene {W}x{H}, ~1e6 ev/s, {duration_s:g} s, chunks of {CHUNK} events, one core, best of {repeats}")
     print(f"{'blobs':>6} {'events':>9} {'Mev/s':>8} {'ns/ev':>7} {'updates':>8} {'peak MiB':>9} "
-          f"{'floor Mev/s':>12} {'0-blob Mev/s':>13} {'alive':>6}")
+          f"{'floor Mev/s':>12} {'0-blob Mev/s':>13} {'alive':>6} {'UAV Mev/s':>10} {'UAV peak':>9} "
+          f"{'auto ev':>8} {'auto blobs':>10}")
     for k in (1, 4, 16, 64):
         ev, src, blobs = _scene(k, duration_s, seed=k)
-        best = best_floor = best_zero = np.inf
+        best = best_floor = best_zero = best_uav = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
             _read_floor(ev.x, ev.y, ev.t, ev.p)
@@ -87,10 +97,14 @@ def speed(duration_s: float, repeats: int) -> None:
             best_zero = min(best_zero, dz)
             d, peak, n_upd, trk = _propagate(ev, blobs)
             best = min(best, d)
+            du, peak_u, _, trk_u = _propagate(ev, blobs, uav=True)
+            best_uav = min(best_uav, du)
         alive = len(trk.blobs()["blob_id"])
         n = ev.size
         print(f"{k:>6} {n:>9} {n / best / 1e6:>8.2f} {best / n * 1e9:>7.0f} {n_upd / n:>8.3f} "
-              f"{peak / 2**20:>9.1f} {n / best_floor / 1e6:>12.0f} {n / best_zero / 1e6:>13.2f} {alive:>6}")
+              f"{peak / 2**20:>9.1f} {n / best_floor / 1e6:>12.0f} {n / best_zero / 1e6:>13.2f} {alive:>6} "
+              f"{n / best_uav / 1e6:>10.2f} {peak_u / 2**20:>9.1f} {trk_u.n_auto_events:>8} "
+              f"{int(trk_u.uav.n_spawned.sum()):>10}")
 
 
 def gate_sweep(scene_seeds: list[int], gates: list[float], duration_s: float) -> None:

@@ -80,12 +80,12 @@ class UavOptions:
 
     enabled: bool = True
     stale_us: int = 6_000
-    max_coast_us: int = 400_000
+    max_coast_us: int = 200_000
     gate_px: float = 24.0
-    gate_growth_px_s: float = 3000.0
-    gate_speed_factor: float = 1.0
+    gate_growth_px_s: float = 600.0
+    gate_speed_factor: float = 0.5
     search_speed_px_s: float = 20000.0
-    gate_max_px: float = 400.0
+    gate_max_px: float = 200.0
     window_us: int = 8_000
     cluster_px: float = 5.0
     min_events: int = 8

@@ -138,8 +138,10 @@ class UavTracker(BlobTracker):
     def seed(self, *, blob_id: int, target: int, t_us: int, x: float, y: float, end_us: int | None = None,
              l1: float | None = None, l2: float | None = None, theta: float = 0.0, status: int = VALID,
              vx: float | None = None, vy: float | None = None) -> int:
-        """As :meth:`BlobTracker.seed`; the blob joins UAV ``target``. Its initial velocity is ``(vx, vy)``
-        (px/s) when given, else the UAV's velocity when the UAV is tracking or coasting, else zero."""
+        """As :meth:`BlobTracker.seed`; the blob joins UAV ``target``. A seed within ``extent + fragment_px`` of
+        the centre of a tracking UAV adds a part of it and starts with the UAV's velocity; any other seed restarts
+        the UAV's motion state from itself (at rest). ``(vx, vy)`` (px/s), when given, is the initial velocity
+        either way."""
         if status not in (VALID, CANDIDATE):
             raise EsuavError("a blob is seeded VALID or CANDIDATE")
         if not (0.0 <= x <= self.width - 1 and 0.0 <= y <= self.height - 1):
@@ -172,11 +174,19 @@ class UavTracker(BlobTracker):
                 self.state.x[i, 2], self.state.x[i, 3] = v
             return i
         u.b_uav[i] = j
-        if v is None and u.status[j] in (U_TRACKING, U_COASTING):
+        o = self.options.get(int(target), UavOptions())
+        # a seed next to what the UAV tracks adds a part of it: it moves with the UAV; a seed elsewhere says
+        # where the drone really is: the UAV starts again from it
+        joins = False
+        if u.status[j] in (U_TRACKING, U_COASTING):
+            dt = (tau - int(u.t_pos[j])) * 1e-6
+            px, py = u.pos[j, 0] + dt * u.vel[j, 0], u.pos[j, 1] + dt * u.vel[j, 1]
+            joins = u.status[j] == U_TRACKING and math.hypot(x - px, y - py) <= u.extent[j] + o.fragment_px
+        if v is None and joins:
             v = (float(u.vel[j, 0]), float(u.vel[j, 1]))
         if v is not None:
             self.state.x[i, 2], self.state.x[i, 3] = v
-        if u.status[j] in (U_IDLE, U_ENDED) and status == VALID:
+        if not joins and status == VALID:
             u.status[j] = U_TRACKING
             u.reason[j] = UEND_NONE
             u.pos[j] = (float(x), float(y))
@@ -186,9 +196,7 @@ class UavTracker(BlobTracker):
             u.extent[j] = math.sqrt(p.support_gate) * max(l1, l2)
             u.ring_n[j] = 0
             u.ring_head[j] = 0
-            set_gate(u, j, self.state.grid, float(x), float(y),
-                     min(u.extent[j] + self.options.get(int(target), UavOptions()).fragment_px,
-                         self.options.get(int(target), UavOptions()).gate_max_px), tau)
+            set_gate(u, j, self.state.grid, float(x), float(y), min(u.extent[j] + o.fragment_px, o.gate_max_px), tau)
         return i
 
     # -- propagation ------------------------------------------------------------------------------------
