@@ -21,6 +21,7 @@ import numpy as np
 
 from dataset.errors import EsuavError
 from tracker.replay import run_seed
+from tracker.uav.state import auto_target, is_auto_id
 
 from annotator import project_file, spec as S
 from annotator.jobs import Job, JobRunner
@@ -461,13 +462,15 @@ class Annotation:
                 sel = np.nonzero(cat["blob_id"] == bid)[0]
                 sel = sel[np.argsort(cat["t_us"][sel], kind="stable")]
                 j = sel[-1]
-                if int(bid) not in targets:
+                auto = is_auto_id(int(bid))
+                if int(bid) not in targets and not auto:
                     continue
                 last_t = int(cat["t_us"][j])
                 lost = int(cat["status"][j]) == STATUS_LOST or last_t < t_show - 20_000
-                out.append(TrackerMark(int(bid), targets[int(bid)], float(cat["x"][j]), float(cat["y"][j]),
+                out.append(TrackerMark(int(bid), auto_target(int(bid)) if auto else targets[int(bid)],
+                                       float(cat["x"][j]), float(cat["y"][j]),
                                        float(cat["l1"][j]), float(cat["l2"][j]), float(cat["theta"][j]), lost,
-                                       cat["x"][sel].astype(np.float64), cat["y"][sel].astype(np.float64)))
+                                       cat["x"][sel].astype(np.float64), cat["y"][sel].astype(np.float64), auto))
         # dedupe (a blob may show in both directions): keep the forward one
         seen, uniq = set(), []
         for m in out:
@@ -531,6 +534,28 @@ class Annotation:
             rows.append(TrackerRow(t.id, t.target, t.t_us, sp[0] if sp else None, sp[1] if sp else None,
                                    t.end_us, status, counts.get(t.id, 0)))
         return rows
+
+    def auto_rows(self) -> list[TrackerRow]:
+        """The blobs the UAV layer spawned (not in the project: a replay of the seeds makes them), one row each,
+        sorted by UAV then first sample; ``seed_us`` is the time it was spawned, ``status`` "auto"."""
+        spans: dict[int, list] = {}
+        counts: dict[int, int] = {}
+        for eng in (self.forward, self.backward):
+            for b in eng.all_blocks():
+                for bid, n in b.blob_events.items():
+                    if is_auto_id(int(bid)):
+                        counts[bid] = counts.get(bid, 0) + n
+                s = b.samples
+                if not s or s["t_us"].size == 0:
+                    continue
+                auto = is_auto_id(s["blob_id"])
+                for bid in np.unique(s["blob_id"][auto]).tolist():
+                    ts = s["t_us"][s["blob_id"] == bid]
+                    sp = spans.setdefault(bid, [int(ts.min()), int(ts.max())])
+                    sp[0], sp[1] = min(sp[0], int(ts.min())), max(sp[1], int(ts.max()))
+        rows = [TrackerRow(int(bid), auto_target(int(bid)), sp[0], sp[0], sp[1], None, "auto", counts.get(bid, 0))
+                for bid, sp in spans.items()]
+        return sorted(rows, key=lambda r: (r.target, r.first_us, r.id))
 
     def uav_rows(self) -> list[UavRow]:
         """Per-UAV statistics: trackers, labelled events and their time span."""

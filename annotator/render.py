@@ -134,7 +134,8 @@ def render_events(x, y, p, target, *, width: int, height: int, viewport: Viewpor
 
 @dataclass(frozen=True)
 class TrackerMark:
-    """A tracker to draw: its id, UAV, state at the view time (px, rad) and trail (px)."""
+    """A tracker to draw: its id, UAV, state at the view time (px, rad) and trail (px); ``auto``: a blob the UAV
+    layer spawned (drawn dotted, without a trail, labelled with its UAV rather than an id)."""
 
     id: int
     target: int
@@ -146,6 +147,7 @@ class TrackerMark:
     lost: bool
     trail_x: np.ndarray
     trail_y: np.ndarray
+    auto: bool = False
 
 
 def draw_trackers(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,
@@ -158,6 +160,15 @@ def draw_trackers(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewpo
     sg = float(np.sqrt(gate))
     for m in marks:
         col = uav_colour(m.target)
+        if m.auto:
+            u, v = vp.to_image(m.x, m.y)
+            if not (np.isfinite(u) and np.isfinite(v)) or m.lost:
+                continue
+            ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px))))
+            c = (int(round(float(u))), int(round(float(v))))
+            for a0 in range(0, 360, 40):  # dotted: short arcs
+                cv2.ellipse(img, c, ax, float(np.degrees(m.theta)), a0, a0 + 20, col, 1, cv2.LINE_AA)
+            continue
         if m.trail_x.size >= 2:
             u, v = vp.to_image(m.trail_x, m.trail_y)
             pts = np.stack([u, v], axis=1).round().astype(np.int32).reshape(-1, 1, 2)

@@ -229,3 +229,39 @@ def test_bad_uav_options_exit_2_and_leave_the_project(tmp_path, capsys, uavs, ms
     assert len(err.splitlines()) == 1 and msg in err and "p.json" in err, err
     assert pj.read_bytes() == before and not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.json", "r.h5"]
+
+
+def test_annotator_labels_equal_esuav_label_with_auto_blobs_and_resumes(tmp_path):
+    """The annotator's checkpointed propagation (edits resume mid-recording) and ``esuav label`` give the same
+    labels, automatic blobs included."""
+    from annotator.model import Annotation
+    from annotator.source import EventSource
+    from tracker.project import load_project
+
+    ev, src = two_uav_scene()
+    rec = tmp_path / "two.h5"
+    write_event_file(rec, ev, width=W, height=H)
+    ann = Annotation(EventSource.open(rec), project_path=tmp_path / "two.h5.esuav.json", block_us=40_000)
+    t0 = int(ev.t[0])
+    a = ann.add_seed(t_us=t0, x=100.0, y=200.0)
+    b = ann.add_seed(t_us=t0, x=260.0, y=230.0)
+    ann.propagate().wait(120)
+    assert any(r.target == ann.spec.tracker(a).target for r in ann.auto_rows())
+    n_blocks = ann.forward.k_valid
+    # edits in the middle: each resumes from the checkpoint before it
+    ann.delete_from(b, 610_000)
+    ann.add_seed(t_us=640_123, x=float(260 + 20 * 0.64), y=230.0, target=ann.spec.tracker(b).target)
+    ann.second_click(a, t_us=t0 + 30_000, x=109.0, y=200.0)  # a velocity for tracker a: from its seed on
+    ann.wait(120)
+    ann.propagate().wait(120)
+    assert ann.forward.k_valid == n_blocks
+    ann.save()
+    res = replay_labels(load_project(ann.project_path), chunk_size=9_999)
+    mine = ann.labels(0, ev.size)
+    assert np.array_equal(res.target, mine), int((res.target != mine).sum())
+    assert is_auto_id(res.tracks["blob_id"]).any()
+    marks = ann.marks(500_000, 50_000)
+    assert any(m.auto for m in marks) and any(not m.auto for m in marks)
+    img = ann.render(500_000, 50_000)
+    assert img.shape == (H, W, 3)
+    ann.close()
