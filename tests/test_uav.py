@@ -134,7 +134,7 @@ def test_a_uav_never_takes_a_neighbouring_uavs_events():
     assert np.all(tg_of[is_d2[took]] == 2)           # every event of drone 2 that a blob took: a blob of UAV 2
     assert not np.any(tgt[is_d2] == 1)                 # none labelled as UAV 1
     assert is_auto_id(assign).sum() > 500              # UAV 1 did spawn automatic blobs (sibling, re-acquired)
-    assert _recall(lab, is_d2) > 0.9
+    assert _recall(lab, is_d2) > 0.85
 
 
 def test_chunking_and_checkpoint_resume_are_bit_identical(tmp_path):

@@ -10,6 +10,9 @@ so that the events of an object that moves with ``v`` pile up at its position at
 and objects moving otherwise stay spread (the motion consistency of the seed paper's MCE, measured on the
 events themselves rather than on ORB orientations). Two passes:
 
+Modes are looked for at the events of the newer half of the window (the drone is where it is now), their
+neighbours among all of the window's events.
+
 1. hypothesis ``v0`` (the UAV's velocity), neighbourhood ``2 cluster_px``: the mode is the event with the most
    neighbours (``rule = MAX``), or, among those with at least ``min_events`` neighbours whose own fitted track
    continues the lost UAV, the one that continues it best (``rule = NEAREST``, :func:`track_score`); its
@@ -60,12 +63,15 @@ def track_score(cx, cy, vx, vy, q):
 
 
 @njit(cache=True, nogil=True)
-def _mode(work, m, r, min_ev, rule, q, restrict, qx, qy, qr):
+def _mode(work, m, r, min_ev, rule, q, restrict, qx, qy, qr, half):
     r2 = r * r
     q2 = qr * qr
     best = -1
     best_score = -1e300
     for a in range(m):
+        # a blob is where the drone is now: modes are looked for at the newer half of the window's events
+        if work[a, 2] < half:
+            continue
         xa = work[a, 4]
         ya = work[a, 5]
         if restrict and (xa - qx) ** 2 + (ya - qy) ** 2 > q2:
@@ -183,14 +189,15 @@ def cluster_search(u, j, tau, vx0, vy0, rule, q):
     q[7] = vx0
     q[8] = vy0
     _compensate(work, m, vx, vy)
-    a = _mode(work, m, 2.0 * cpx, min_ev, rule, q, False, 0.0, 0.0, 0.0)
+    half = -0.5 * win * 1e-6
+    a = _mode(work, m, 2.0 * cpx, min_ev, rule, q, False, 0.0, 0.0, 0.0, half)
     if a < 0:
         return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m
     n, gx, gy, cx, cy = _fit(work, m, work[a, 4], work[a, 5], 2.0 * cpx)
     vx += gx
     vy += gy
     _compensate(work, m, vx, vy)
-    a = _mode(work, m, cpx, min_ev, rule, q, True, cx, cy, 3.0 * cpx)
+    a = _mode(work, m, cpx, min_ev, rule, q, True, cx, cy, 3.0 * cpx, half)
     if a < 0:
         return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m
     n, gx, gy, cx, cy = _fit(work, m, work[a, 4], work[a, 5], cpx)

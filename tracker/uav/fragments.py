@@ -1,8 +1,8 @@
 """Fragment coverage: unassociated events that move with a tracking UAV, next to its blobs, become sibling blobs.
 
 A drone breaks into body and rotor blobs, or a blob covers only part of it. While UAV ``j`` has VALID blobs
-and fewer than ``max_blobs`` of them, its gate is the disc of radius ``extent + fragment_px`` around its
-centre (:mod:`tracker.uav.motion`), and every tick the search (:func:`tracker.uav.cluster.cluster_search`,
+and fewer than ``max_blobs`` of them, the unassociated events next to its blobs go into its ring
+(:mod:`tracker.uav.gate`), and every tick the search (:func:`tracker.uav.cluster.cluster_search`,
 rule MAX: the densest cluster, hypothesis = the UAV's velocity) runs on the unassociated events there. As MCC's
 affinity groups blobs by position and velocity, the densest coherent cluster becomes a sibling blob when its
 centre is within ``fragment_px`` of the support edge of one of the UAV's blobs (``|c - p_i| - sqrt(support_gate)
@@ -22,14 +22,8 @@ from tracker.params import I_SUPPORT_GATE
 from tracker.predict import centre_a
 from tracker.state import VALID
 from tracker.uav.cluster import RULE_MAX, cluster_search, consume
-from tracker.uav.options import J_FRAGMENT_PX, J_FRAGMENT_VEL, J_GATE_MAX_PX
+from tracker.uav.options import J_FRAGMENT_PX, J_FRAGMENT_VEL
 from tracker.uav.spawn import clear_to_spawn, coherent, spawn
-
-
-@njit(cache=True, nogil=True)
-def fragment_radius(u, j):
-    """The fragment gate radius of tracking UAV ``j``, px."""
-    return min(u.extent[j] + u.opts[j, J_FRAGMENT_PX], u.opts[j, J_GATE_MAX_PX])
 
 
 @njit(cache=True, nogil=True)

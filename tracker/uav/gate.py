@@ -1,11 +1,16 @@
-"""The UAV's search gate and the per-event offer of unassociated events to it.
+"""The UAV's search gates and the per-event offer of unassociated events to them.
 
-Each tracking or coasting UAV has a gate, a disc of radius ``r`` (px) around its centre moving with its
-velocity: ``c(t) = c_k + v (t - t_k)`` between ticks ``t_k``. An unassociated event ``e`` at internal time ``t``
-with ``|e - c(t)| < r`` is pushed into the UAV's ring of recent candidate events (:mod:`tracker.uav.state`);
-the cluster search of the next tick reads that ring. The early test per event is one look-up in ``ucount``:
-the number of UAV gates whose bounding rectangle (grown by the distance the centre moves in one tick) covers
-the event's cell of the blob grid, so an event far from every UAV costs a few integer operations.
+A coasting UAV has a gate, a disc of radius ``r`` (px) around its predicted centre moving with its velocity:
+``c(t) = c_k + v (t - t_k)`` between ticks ``t_k``. An unassociated event ``e`` at internal time ``t`` with
+``|e - c(t)| < r`` is pushed into the UAV's ring of recent candidate events (:mod:`tracker.uav.state`); the
+cluster search of the next tick reads that ring. The early test per event is one look-up in ``ucount``: the
+number of gates whose bounding rectangle (grown by the distance the centre moves in one tick) covers the
+event's cell of the blob grid, so an event far from every coasting UAV costs a few integer operations.
+
+A tracking UAV looks for fragments next to its blobs: an unassociated event within
+``sqrt(support_gate) max(l_i) + fragment_px`` of the stored centre of one of its blobs ``i`` (among the blobs the
+event's own association gathered: those within the coarse gate) goes into its ring
+(``tracker.uav.propagate.offer_gathered_a``). So the cost of fragment coverage follows the unassociated events next to blobs, not the UAV's extent.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import math
 
 from numba import njit
 
-from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING
+from tracker.uav.state import UAV_TICK_US, U_COASTING
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -73,13 +78,23 @@ def set_gate(u, j, grid, cx, cy, r, t):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def offer_a(status, gate, vel, ring_x, ring_y, ring_t, ring_head, ring_n, ex, ey, t):
-    """Pushes an unassociated event ``(ex, ey)`` px at internal time ``t`` into the ring of every UAV whose gate
-    holds it."""
+def push_a(ring_x, ring_y, ring_t, ring_head, ring_n, j, ex, ey, t):
     L = ring_t.shape[1]
+    h = ring_head[j]
+    ring_x[j, h] = ex
+    ring_y[j, h] = ey
+    ring_t[j, h] = t
+    ring_head[j] = (h + 1) % L
+    if ring_n[j] < L:
+        ring_n[j] += 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def offer_a(status, gate, vel, ring_x, ring_y, ring_t, ring_head, ring_n, ex, ey, t):
+    """Pushes an unassociated event ``(ex, ey)`` px at internal time ``t`` into the ring of every coasting UAV
+    whose gate holds it."""
     for j in range(status.shape[0]):
-        st = status[j]
-        if st != U_TRACKING and st != U_COASTING:
+        if status[j] != U_COASTING:
             continue
         r = gate[j, 2]
         if r <= 0.0:
@@ -88,10 +103,4 @@ def offer_a(status, gate, vel, ring_x, ring_y, ring_t, ring_head, ring_n, ex, ey
         dx = ex - (gate[j, 0] + vel[j, 0] * dt)
         dy = ey - (gate[j, 1] + vel[j, 1] * dt)
         if dx * dx + dy * dy < r * r:
-            h = ring_head[j]
-            ring_x[j, h] = ex
-            ring_y[j, h] = ey
-            ring_t[j, h] = t
-            ring_head[j] = (h + 1) % L
-            if ring_n[j] < L:
-                ring_n[j] += 1
+            push_a(ring_x, ring_y, ring_t, ring_head, ring_n, j, ex, ey, t)

@@ -9,8 +9,8 @@ UAV ticks run at the internal times ``tau = k UAV_TICK_US`` (whole multiples, us
 tick of the same millisecond, i.e. before the first event with ``t >= tau``. Per tick and UAV (tracking or
 coasting, in row order): the rules for its automatic blobs (:mod:`tracker.uav.stop`), the aggregate or the
 coast (:mod:`tracker.uav.motion`), the UAV stop rules, then one search: re-acquisition when none of its blobs
-took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), fragment coverage when it has fewer than
-``max_blobs`` blobs
+took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), fragment coverage (on every second tick, ``tau / UAV_TICK_US`` even) when it has
+fewer than ``max_blobs`` blobs
 (:mod:`tracker.uav.fragments`), and its gate for the next interval. So the layer's decisions are a pure function
 of the seeds placed and of the events before each tick: not of how the stream is cut into chunks or blocks, and
 a run resumed from a checkpoint of both states continues bit for bit. A tick that may spawn needs a free blob
@@ -23,12 +23,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tracker.associate import blob_near_a
-from tracker.params import I_SUPPORT_GATE
-from tracker.propagate import event_a, take_samples
-from tracker.state import NO_TICK, TICK_US, UNASSOCIATED
-from tracker.uav.fragments import fragment_radius, fragment_step
-from tracker.uav.gate import event_cell_a, offer_a, set_gate
+from tracker.associate import associate_a, blob_near_a, gather_a, grid_place_a
+from tracker.lifecycle import check_blob_a
+from tracker.params import I_MIN_UPDATE_US, I_SUPPORT_GATE
+from tracker.predict import predict_a
+from tracker.propagate import take_samples
+from tracker.state import AMBIGUOUS, NO_TICK, TICK_US, UNASSOCIATED, VALID
+from tracker.support import support_target_a
+from tracker.update import update_a
+from tracker.uav.options import J_FRAGMENT_PX
+from tracker.uav.fragments import fragment_step
+from tracker.uav.gate import event_cell_a, offer_a, push_a, set_gate
 from tracker.uav.motion import aggregate, coast
 from tracker.uav.options import J_MAX_BLOBS
 from tracker.uav.reacquire import coast_radius, reacquire_step
@@ -37,6 +42,63 @@ from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING
 from tracker.uav.stop import auto_blob_rules, end_auto_blobs, uav_alive
 
 import math
+
+FRAGMENT_EVERY = 2  # fragment coverage runs on every second tick (4 ms); re-acquisition on every tick
+
+
+@njit(cache=True, nogil=True, inline="always")
+def event_uav_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
+                ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots,
+                dist):
+    """:func:`tracker.propagate.event_a` (the same role functions in the same order) that also returns how many
+    blobs the event gathered, so that an unassociated event next to blobs can be offered to their UAVs."""
+    n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
+                 slots, dist)
+    if n == 0:
+        bg[1] += 1.0
+        return UNASSOCIATED, 0, 0
+    tgt = support_target_a(status, target, prm, slots, dist, n)
+    res, k = associate_a(status, prm, slots, dist, n)
+    if res >= 0:
+        mu = prm[I_MIN_UPDATE_US]
+        if mu <= 0.0 or t - t_update[res] >= mu or n_events[res] < 8:
+            predict_a(X, Pc, t_pred, n_events, res, t, prm)
+            update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t,
+                     prm, work)
+            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t,
+                            prm):
+                grid_place_a(X, grid, cell, nxt, prv, head, res)
+    elif res == AMBIGUOUS:
+        for j in range(k):
+            i = slots[j]
+            predict_a(X, Pc, t_pred, n_events, i, t, prm)
+            n_ambiguous[i] += 1
+            grid_place_a(X, grid, cell, nxt, prv, head, i)
+    else:
+        bg[1] += 1.0
+    return res, tgt, n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def offer_gathered_a(X, bstatus, slots, n, b_uav, status, opts, sgate, ring_x, ring_y, ring_t, ring_head, ring_n,
+                     ex, ey, t):
+    """Pushes an unassociated event into the ring of each tracking UAV with a gathered blob ``i`` within
+    ``sqrt(support_gate) max(l_i) + fragment_px`` of it (the gathered blobs: those whose stored centre lies within
+    the coarse gate; each UAV at most once)."""
+    last = -1
+    for a in range(n):
+        i = slots[a]
+        j = b_uav[i]
+        if j < 0 or j == last or bstatus[i] != VALID or status[j] != U_TRACKING:
+            continue
+        r = sgate * max(X[i, 4], X[i, 5]) + opts[j, J_FRAGMENT_PX]
+        dx = ex - X[i, 0]
+        dy = ey - X[i, 1]
+        if dx * dx + dy * dy < r * r:
+            h = (ring_head[j] - 1) % ring_t.shape[1]
+            if not (ring_n[j] > 0 and ring_t[j, h] == t and ring_x[j, h] == ex and ring_y[j, h] == ey):
+                push_a(ring_x, ring_y, ring_t, ring_head, ring_n, j, ex, ey, t)
+            last = j
 
 
 @njit(cache=True, nogil=True)
@@ -77,10 +139,16 @@ def uav_tick(s, prm, u, tau, direction):
             if i >= 0:
                 u.n_alive[j] = n + 1
                 u.extent[j] = sg * max(s.x[i, 4], s.x[i, 5])
-        elif n < u.opts[j, J_MAX_BLOBS]:
+        elif n < u.opts[j, J_MAX_BLOBS] and (tau // UAV_TICK_US) % FRAGMENT_EVERY == 0:
             fragment_step(s, prm, u, j, tau, direction)
-        r = fragment_radius(u, j) if u.status[j] == U_TRACKING else coast_radius(u, j, tau)
+        # a coasting UAV searches a disc; a tracking one takes the events next to its blobs (tracker.uav.gate)
+        r = coast_radius(u, j, tau) if u.status[j] == U_COASTING else 0.0
         set_gate(u, j, s.grid, u.pos[j, 0], u.pos[j, 1], r, tau)
+    n_coast = 0
+    for j in range(u.status.shape[0]):
+        if u.status[j] == U_COASTING:
+            n_coast += 1
+    u.flags[1] = n_coast
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -124,6 +192,10 @@ def process_chunk_uav(s, prm, u, xs, ys, ts, ps, direction, start, assign, label
     urh = u.ring_head
     urn = u.ring_n
     uclock = u.clock
+    ub_uav = u.b_uav
+    uflags = u.flags
+    uopts = u.opts
+    sgate = math.sqrt(prm[I_SUPPORT_GATE])
     cap = status.shape[0]
     rows = smp.blob_id.shape[0]
     for k in range(start, ts.shape[0]):
@@ -152,19 +224,25 @@ def process_chunk_uav(s, prm, u, xs, ys, ts, ps, direction, start, assign, label
             assign[k] = UNASSOCIATED
             label[k] = 0
             target[k] = 0
-            if ucount[event_cell_a(grid, xi, yi)] > 0:
+            if uflags[1] > 0 and ucount[event_cell_a(grid, xi, yi)] > 0:
                 offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, np.float64(xs[k]), np.float64(ys[k]), t)
             continue
         sg = 1.0 if ps[k] > 0 else -1.0
-        res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events, n_ambiguous,
-                           ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm,
-                           np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
+        res, tgt, n_g = event_uav_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+                                    n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid,
+                                    bg, prm, np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
         if res >= 0:
             assign[k] = blob_id[res]
         else:
             assign[k] = res
-            if res == UNASSOCIATED and ucount[event_cell_a(grid, xi, yi)] > 0:
-                offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, np.float64(xs[k]), np.float64(ys[k]), t)
+            if res == UNASSOCIATED:
+                ex = np.float64(xs[k])
+                ey = np.float64(ys[k])
+                if n_g > 0:
+                    offer_gathered_a(X, status, slots, n_g, ub_uav, ustatus, uopts, sgate, urx, ury, urt, urh, urn,
+                                     ex, ey, t)
+                if uflags[1] > 0 and ucount[event_cell_a(grid, xi, yi)] > 0:
+                    offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, ex, ey, t)
         if tgt > 0:
             label[k] = 1
             target[k] = tgt

@@ -29,7 +29,8 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     b_uav      int32[C]        UAV row of each blob slot (-1: none)
     b_auto     int8[C]         1 when the layer spawned the blob
     clock      int64[2]        ``[next tick, ticks so far]`` (internal us; every ``UAV_TICK_US``)
-    flags      int64[2]        ``[0]``: the kernel needs more blob slots (the wrapper grows them and calls again)
+    flags      int64[2]        ``[0]``: the kernel needs more blob slots (the wrapper grows them and calls again);
+                               ``[1]``: UAVs coasting (0: no event needs the gate look-up)
     work       float64[R, 7]   scratch of the cluster search; q float64[11] its search parameters and isolation counts
 """
 

@@ -196,7 +196,7 @@ class UavTracker(BlobTracker):
             u.extent[j] = math.sqrt(p.support_gate) * max(l1, l2)
             u.ring_n[j] = 0
             u.ring_head[j] = 0
-            set_gate(u, j, self.state.grid, float(x), float(y), min(u.extent[j] + o.fragment_px, o.gate_max_px), tau)
+            set_gate(u, j, self.state.grid, float(x), float(y), 0.0, tau)
         return i
 
     # -- propagation ------------------------------------------------------------------------------------
