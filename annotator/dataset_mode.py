@@ -212,7 +212,7 @@ def export_entry(ann, e: Entry) -> dict:
                 meta = {}
         except ValueError:
             meta = {}
-    meta.update(meta_of(getattr(ann, "uav_attributes", [])))
+    meta.update(meta_of(getattr(ann, "uavs", [])))
     write_json(meta_path, meta)
     with ann.lock:
         ann.extra_other["export"] = {"labels": LABELS_NAME, "n_labelled": n_lab, "n_uavs": len(n_uav)}

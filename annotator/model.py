@@ -23,6 +23,7 @@ from dataset.errors import EsuavError
 from tracker.replay import run_seed
 from tracker.schema import check_recording
 from tracker.state import LOST as STATUS_LOST
+from tracker.uav.state import auto_target, is_auto_id
 
 from annotator import project_file, spec as S
 from annotator.jobs import Job, JobRunner
@@ -35,17 +36,29 @@ WINDOW_MIN_US, WINDOW_MAX_US = 100, 2_000_000  # the view window the page offers
 TRAIL_US = 300_000
 
 
-def default_tracker_factory(width: int, height: int, params: dict | None = None) -> Callable[[int], object]:
-    """``direction -> tracker.blobs.BlobTracker`` for this sensor (the shared Numba core)."""
-    from tracker.blobs import BlobTracker
+def default_tracker_factory(width: int, height: int, params: dict | None = None,
+                            uavs: dict | Callable[[], dict] | None = None) -> Callable[[int], object]:
+    """``direction -> tracker`` for this sensor: :func:`tracker.uav.tracker.make_tracker`, the factory
+    ``esuav label`` uses (the shared Numba core with the UAV layer). ``uavs``: ``{target: UavOptions}`` for every
+    UAV, or a function returning it at the time a tracker is made."""
     from tracker.params import BlobParams
+    from tracker.uav.tracker import make_tracker
 
     prm = BlobParams(**(params or {}))
 
     def make(direction: int):
-        return BlobTracker(width=width, height=height, params=prm, direction=direction)
+        opts = uavs() if callable(uavs) else uavs
+        return make_tracker(width=width, height=height, params=prm, direction=direction, uavs=opts, capacity=16)
 
     return make
+
+
+def velocity_from_clicks(first: tuple[int, float, float], second: tuple[int, float, float]) -> tuple[float, float]:
+    """Image velocity (px/s) of a drone clicked at ``(t_us, x, y)`` twice (two clicks some windows apart)."""
+    dt = (int(second[0]) - int(first[0])) * 1e-6
+    if abs(dt) < 1e-3:
+        raise EsuavError("the two clicks of a velocity must be at least 1 ms apart")
+    return (float(second[1]) - float(first[1])) / dt, (float(second[2]) - float(first[2])) / dt
 
 
 @dataclass
@@ -78,19 +91,24 @@ class Annotation:
     Args:
         source: the opened recording.
         project_path: where the project autosaves (None: never saved).
-        make_tracker: ``direction -> tracker`` (default: the Numba BlobTracker with ``params``).
+        make_tracker: ``direction -> tracker`` (default: :func:`default_tracker_factory` with ``params`` and the
+            per-UAV options ``uavs``).
         params: BlobParams overrides stored in the project.
+        uavs: the project's ``"uavs"`` list (per-UAV options of the UAV layer, ``tracker.uav.options``).
         block_us: checkpoint spacing, us.
     """
 
     def __init__(self, source: EventSource, *, project_path: str | os.PathLike | None = None,
                  make_tracker: Callable[[int], object] | None = None, params: dict | None = None,
-                 block_us: int = 200_000) -> None:
+                 block_us: int = 200_000, uavs: list | None = None) -> None:
         self.source = source
         self.sensor = S.Sensor(source.width, source.height, source.t_start_us, source.t_end_us)
         self.project_path = Path(project_path) if project_path is not None else None
         self.params = dict(params or {})
-        self.make_tracker = make_tracker or default_tracker_factory(source.width, source.height, self.params)
+        self.uavs: list[dict] = [dict(e) for e in (uavs or [])]
+        self.make_tracker = make_tracker or default_tracker_factory(source.width, source.height, self.params,
+                                                                    self.uav_options)
+        self._tracker_kind: bool | None = None
         self.lock = threading.RLock()
         self.spec = S.Spec()
         self.log = S.UndoLog()
@@ -106,7 +124,6 @@ class Annotation:
         self.project = None  # the loaded tracker.project.Project (its fields the annotator does not own)
         self._fingerprint: dict | None = None
         self.extra_other: dict = {}  # the project's other ``extra`` entries (review decisions, ...), kept as is
-        self.uav_attributes: list[dict] = []  # the project's ``uavs`` entries (annotator.attributes)
         self._gate = 9.21
         try:
             from tracker.params import BlobParams
@@ -143,6 +160,8 @@ class Annotation:
                                      path=project)
         source = EventSource.open(rec, show_progress=show_progress)
         params = d["project"].params if d is not None else None
+        if d is not None:
+            kw.setdefault("uavs", d["project"].uavs)
         ann = cls(source, project_path=project, params=params, **kw)
         if d is not None:
             ann._resume(d)
@@ -180,7 +199,7 @@ class Annotation:
         from annotator.attributes import check_entries
 
         try:
-            self.uav_attributes = check_entries(d["project"].uavs)
+            self.uavs = check_entries(d["project"].uavs)
         except EsuavError as e:
             raise EsuavError(f"{e}; the project was left untouched", path=self.project_path) from None
         hist = d.get("history") or {}
@@ -236,7 +255,7 @@ class Annotation:
     def uav_entries(self) -> list[dict]:
         """The project's ``uavs`` entries of the UAVs that still have a tracker."""
         used = set(self.spec.target_ids())
-        return [e for e in self.uav_attributes if e.get("target") in used]
+        return [e for e in self.uavs if e.get("target") in used]
 
     def set_uav_attributes(self, target: int, *, cls: str | None = None, tags: list[str] | None = None) -> None:
         """Sets a UAV's class (drone / bird / other) and / or motion tags (``annotator.attributes``); saved."""
@@ -245,9 +264,38 @@ class Annotation:
         with self.lock:
             if int(target) not in self.spec.target_ids():
                 raise EsuavError(f"there is no UAV {target}")
-            self.uav_attributes = with_attributes(self.uav_attributes, int(target), cls=cls, tags=tags)
+            self.uavs = with_attributes(self.uavs, int(target), cls=cls, tags=tags)
             self.save()
         self._notify("edit")
+
+    # -- UAV-level propagation -------------------------------------------------------------------
+    def uav_options(self) -> dict:
+        """``{target: UavOptions}`` for every UAV of the annotation (the defaults where the project names none)."""
+        from tracker.uav.options import uav_options_from_project
+
+        return uav_options_from_project(self.uav_entries(), {t.target for t in self.spec.trackers})
+
+    def set_uav_options(self, target: int, **options) -> None:
+        """Sets UAV-level options of UAV ``target`` (``enabled=False``: its trackers are plain blob trackers);
+        the propagation is recomputed from that UAV's first seed. Raises EsuavError for an unknown option or a
+        value out of range (nothing changes then)."""
+        from tracker.uav.options import UavOptions
+
+        with self.lock:
+            target = int(target)
+            mine = [t for t in self.spec.trackers if t.target == target]
+            if not mine:
+                raise EsuavError(f"UAV {target} has no tracker")
+            old = next((e for e in self.uavs if e.get("target") == target), {"target": target})
+            new = {**old, **options, "target": target}
+            UavOptions.from_dict(new, where=f"UAV {target}")
+            self.uavs = [e for e in self.uavs if e.get("target") != target] + [new]
+            self.forward.invalidate_from(self.forward.tau_of(min(t.t_us for t in mine)))
+            self.backward.invalidate_from(self.backward.tau0)
+            self._push_seeds()
+            self.save()
+            self._notify("edit")
+            self._repropagate()
 
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -282,10 +330,28 @@ class Annotation:
         self._notify("edit")
         self._repropagate()
 
-    def add_seed(self, *, t_us: int, x: float, y: float, target: int | None = None, back: bool = False) -> int:
-        """A new tracker seeded at ``(t_us, x, y)`` (us, px) for UAV ``target`` (None: a new UAV). Returns its id."""
+    def add_seed(self, *, t_us: int, x: float, y: float, target: int | None = None, back: bool = False,
+                 vx: float | None = None, vy: float | None = None) -> int:
+        """A new tracker seeded at ``(t_us, x, y)`` (us, px) for UAV ``target`` (None: a new UAV), optionally
+        with an initial velocity ``(vx, vy)`` px/s. Returns its id."""
         return self._edit(f"seed at ({x:.0f}, {y:.0f})",
-                          lambda s: S.add_seed(s, self.sensor, t_us=t_us, x=x, y=y, target=target, back=back))
+                          lambda s: S.add_seed(s, self.sensor, t_us=t_us, x=x, y=y, target=target, back=back,
+                                               vx=vx, vy=vy))
+
+    def second_click(self, tracker_id: int, *, t_us: int, x: float, y: float) -> tuple[float, float]:
+        """The seed of ``tracker_id`` given again at ``(t_us, x, y)`` (a click some windows later, or the end of a
+        drag): sets its initial velocity to the motion between the two (px/s). Returns that velocity."""
+        from dataclasses import replace
+
+        with self.lock:
+            trk = self.spec.tracker(tracker_id)
+            self.sensor.check_point(int(t_us), float(x), float(y))
+            vx, vy = velocity_from_clicks((trk.t_us, trk.x, trk.y), (t_us, x, y))
+            new = replace(trk, vx=vx, vy=vy)
+            self._edit(f"velocity of tracker {tracker_id}",
+                       lambda s: (replace(s, trackers=tuple(new if t.id == trk.id else t for t in s.trackers)),
+                                  trk.t_us))
+            return vx, vy
 
     def edit(self, what: str, fn) -> object:
         """Applies ``fn(spec) -> (spec, t_affected[, result])`` as one undoable edit (several seeds at once, e.g.
@@ -331,6 +397,13 @@ class Annotation:
     def _push_seeds(self) -> None:
         # the seeds `esuav label` replays (tracker.replay.run_seed: forward over [t_us, end_us), backward over
         # [start_us, t_us))
+        kind = bool(self.spec.trackers) and any(o.enabled for o in self.uav_options().values())
+        if self._tracker_kind is not None and kind != self._tracker_kind:
+            # the replay switches between plain blob trackers and the UAV layer: no checkpoint carries over
+            for engine in (self.forward, self.backward):
+                engine.invalidate_from(engine.tau0)
+                engine.checkpoints.clear()
+        self._tracker_kind = kind
         for engine in (self.forward, self.backward):
             seeds = (run_seed(t, engine.direction) for t in self.spec.trackers)
             engine.set_seeds([s for s in seeds if s is not None])
@@ -351,6 +424,8 @@ class Annotation:
             if back_to_us is not None:
                 back_to_us = max(int(back_to_us), self.source.t_start_us)
                 lo = back_to_us
+                from dataclasses import replace
+
                 trackers = tuple(
                     t if t.t_us <= lo or (t.start_us is not None and t.start_us <= lo) else replace(t, start_us=lo)
                     for t in self.spec.trackers)
@@ -446,13 +521,15 @@ class Annotation:
                 sel = np.nonzero(cat["blob_id"] == bid)[0]
                 sel = sel[np.argsort(cat["t_us"][sel], kind="stable")]
                 j = sel[-1]
-                if int(bid) not in targets:
+                auto = is_auto_id(int(bid))
+                if int(bid) not in targets and not auto:
                     continue
                 last_t = int(cat["t_us"][j])
                 lost = int(cat["status"][j]) == STATUS_LOST or last_t < t_show - 20_000
-                out.append(TrackerMark(int(bid), targets[int(bid)], float(cat["x"][j]), float(cat["y"][j]),
+                out.append(TrackerMark(int(bid), auto_target(int(bid)) if auto else targets[int(bid)],
+                                       float(cat["x"][j]), float(cat["y"][j]),
                                        float(cat["l1"][j]), float(cat["l2"][j]), float(cat["theta"][j]), lost,
-                                       cat["x"][sel].astype(np.float64), cat["y"][sel].astype(np.float64)))
+                                       cat["x"][sel].astype(np.float64), cat["y"][sel].astype(np.float64), auto))
         # dedupe (a blob may show in both directions): keep the forward one
         seen, uniq = set(), []
         for m in out:
@@ -532,6 +609,28 @@ class Annotation:
             rows.append(TrackerRow(t.id, t.target, t.t_us, sp[0] if sp else None, sp[1] if sp else None,
                                    t.end_us, status, counts.get(t.id, 0)))
         return rows
+
+    def auto_rows(self) -> list[TrackerRow]:
+        """The blobs the UAV layer spawned (not in the project: a replay of the seeds makes them), one row each,
+        sorted by UAV then first sample; ``seed_us`` is the time it was spawned, ``status`` "auto"."""
+        spans: dict[int, list] = {}
+        counts: dict[int, int] = {}
+        for eng in (self.forward, self.backward):
+            for b in eng.all_blocks():
+                for bid, n in b.blob_events.items():
+                    if is_auto_id(int(bid)):
+                        counts[bid] = counts.get(bid, 0) + n
+                s = b.samples
+                if not s or s["t_us"].size == 0:
+                    continue
+                auto = is_auto_id(s["blob_id"])
+                for bid in np.unique(s["blob_id"][auto]).tolist():
+                    ts = s["t_us"][s["blob_id"] == bid]
+                    sp = spans.setdefault(bid, [int(ts.min()), int(ts.max())])
+                    sp[0], sp[1] = min(sp[0], int(ts.min())), max(sp[1], int(ts.max()))
+        rows = [TrackerRow(int(bid), auto_target(int(bid)), sp[0], sp[0], sp[1], None, "auto", counts.get(bid, 0))
+                for bid, sp in spans.items()]
+        return sorted(rows, key=lambda r: (r.target, r.first_us, r.id))
 
     def uav_rows(self) -> list[UavRow]:
         """Per-UAV statistics: trackers, labelled events and their time span."""

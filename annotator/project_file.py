@@ -38,7 +38,7 @@ def default_project_path(recording: str | os.PathLike) -> Path:
 
 def _tracker_to_json(t: TrackerSeed) -> list | dict:
     # compact list for the common case; the project's tracker object when it carries more
-    if t.l1 is None and t.l2 is None and not t.extra and not t.other:
+    if t.l1 is None and t.l2 is None and t.vx is None and t.vy is None and not t.extra and not t.other:
         return [t.id, t.target, t.t_us, t.x, t.y, t.end_us, t.start_us]
     return t.to_json()
 

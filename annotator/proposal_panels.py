@@ -175,7 +175,7 @@ class AttributesPanel:
     def _on_uav(self, event) -> None:
         if self.uav.value == "-":
             return
-        cls, tags = attributes_of(self.app.ann.uav_attributes, int(self.uav.value.split()[-1]))
+        cls, tags = attributes_of(self.app.ann.uavs, int(self.uav.value.split()[-1]))
         self.cls.value = cls
         for t, cb in self.tags.items():
             cb.value = t in tags

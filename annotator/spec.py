@@ -66,13 +66,15 @@ def _drop_unused_targets(spec: Spec) -> Spec:
 
 
 def add_seed(spec: Spec, sensor: Sensor, *, t_us: int, x: float, y: float, target: int | None = None,
-             back: bool = False) -> tuple[Spec, int, int]:
-    """Seeds a tracker at ``(t_us, x, y)`` for UAV ``target`` (None: a new UAV). Returns (spec, t_aff, id)."""
+             back: bool = False, vx: float | None = None, vy: float | None = None) -> tuple[Spec, int, int]:
+    """Seeds a tracker at ``(t_us, x, y)`` for UAV ``target`` (None: a new UAV), optionally with an initial
+    velocity ``(vx, vy)`` px/s. Returns (spec, t_aff, id)."""
     t_us = int(t_us)
     sensor.check_point(t_us, float(x), float(y))
     spec, target = _with_target(spec, target)
     tid = spec.next_tracker
-    trk = TrackerSeed(tid, target, t_us, float(x), float(y), None, sensor.t_start_us if back else None)
+    trk = TrackerSeed(tid, target, t_us, float(x), float(y), None, sensor.t_start_us if back else None,
+                      vx=None if vx is None else float(vx), vy=None if vy is None else float(vy))
     spec = replace(spec, trackers=spec.trackers + (trk,), next_tracker=tid + 1)
     return spec, t_us, tid
 

@@ -120,15 +120,21 @@ def test_seed_propagate_review_reseed_export(tmp_path):
             # 4. fix it: R, then a click on the drone where it really is now
             page.keyboard.press("R")
             wait_until(lambda: app.click_does.value == "re-seed selected", 10, "re-seed mode")
+            # the loss is flagged at (or just before) the jump: step (L) to a window whose middle is past it
+            while app.t_us() + app.window_us() // 2 < JUMP_US + 5_000:
+                t_before = app.t_us()
+                page.keyboard.press("L")
+                wait_until(lambda: app.t_us() > t_before, 10, "a step forward")
             t_fix = app.t_us() + app.window_us() // 2
             fx, fy = drone_xy(t_fix)
             click_until(page, app, fx, fy, lambda: len(ann.spec.trackers) == 2, "a re-seed")
             new = ann.spec.trackers[-1]
             assert new.target == trk.target and abs(new.x - fx) < 4 and abs(new.y - fy) < 4, (new, fx, fy)
             assert ann.spec.tracker(trk.id).end_us == new.t_us
+            job0 = ann.jobs.current
             page.keyboard.press("P")
-            wait_until(lambda: ann.forward.k_valid == ann.forward.n_blocks and not ann.jobs.busy(), 120,
-                       "the propagation after the fix")
+            wait_until(lambda: ann.jobs.current is not job0 and ann.jobs.current.state == "done"
+                       and ann.forward.k_valid == ann.forward.n_blocks, 120, "the propagation after the fix")
             page.screenshot(path=str(shots / "4_fixed.png"))
 
             # 5. export from the Export tab
@@ -144,7 +150,7 @@ def test_seed_propagate_review_reseed_export(tmp_path):
         drone = source >= 0
         recall = float(np.mean(lab[after & drone] == trk.target))
         precision = float(np.mean(drone[after & (lab == trk.target)]))
-        assert recall > 0.8 and precision > 0.8, (recall, precision)
+        assert recall > 0.8 and precision > 0.8, (recall, precision, new, first)
         assert len(list(shots.glob("*.png"))) == 5
     finally:
         app.stop()

@@ -8,13 +8,15 @@ Schema (JSON object; only ``recording`` and ``trackers`` are required, every oth
                            (sha256 of the first and of the last MiB of the file)
     params                 {BlobParams field: value}: tracker settings the replay must use
     trackers               [{"id": int >= 0, "target": int >= 1,
-                             "seed": {"t_us": int, "x": px, "y": px},
+                             "seed": {"t_us": int, "x": px, "y": px,
+                                      "vx": px/s, "vy": px/s   (optional: initial velocity, e.g. from two clicks)},
                              "end_us": int | null      (tracker deleted there: handles t < end_us)
                              "start_us": int | null    (also propagate backwards from the seed to start_us)
                              "l1", "l2": px | null     (initial blob scales)
                              "extra": {}}]
     uavs                   [{"target": int (a target of some tracker), "class": "drone" | "bird" | "other",
-                             "tags": [str], ...}]   per-UAV settings and attributes
+                             "tags": [str], UavOptions field: value, ...}]   per-UAV attributes and the options
+                           of the UAV layer (tracker.uav.options; a UAV not listed gets the defaults, the layer on)
     extra                  free dict (annotator state: edits, history, review, ...), kept as is
 
 Keys this toolkit does not know (at the top level, in a tracker, in its ``seed``) are kept in ``other``, and
@@ -68,9 +70,14 @@ class TrackerSeed:
     l2: float | None = None
     extra: dict = field(default_factory=dict, hash=False)
     other: dict = field(default_factory=dict, hash=False)
+    vx: float | None = None  # seed velocity, px/s (a seed given twice); None: at rest / the UAV's velocity
+    vy: float | None = None
 
     def to_json(self) -> dict:
         seed = {"t_us": self.t_us, "x": self.x, "y": self.y, **self.other.get("seed", {})}
+        if self.vx is not None or self.vy is not None:
+            seed["vx"] = float(self.vx or 0.0)
+            seed["vy"] = float(self.vy or 0.0)
         d = {"id": self.id, "target": self.target, "seed": seed, "end_us": self.end_us}
         for k in ("start_us", "l1", "l2"):
             if getattr(self, k) is not None:
@@ -105,6 +112,15 @@ class Project:
             return BlobParams.from_dict(self.params or {})
         except (TypeError, EsuavError) as e:
             raise EsuavError(f"params: {e}", path=self.path) from None
+
+    def uav_options(self) -> dict:
+        """``{target: tracker.uav.options.UavOptions}`` for every target with a seed (validated)."""
+        from tracker.uav.options import uav_options_from_project
+
+        try:
+            return uav_options_from_project(self.uavs, {t.target for t in self.trackers})
+        except EsuavError as e:
+            raise EsuavError(str(e), path=self.path) from None
 
     def to_json(self) -> dict:
         d = {"version": PROJECT_VERSION, "recording": self.recording}

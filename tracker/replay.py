@@ -42,6 +42,8 @@ class RunSeed:
     tau_end: int = NO_END
     l1: float | None = None
     l2: float | None = None
+    vx: float | None = None  # seed velocity, px/s (real time)
+    vy: float | None = None
 
 
 def run_seed(seed: TrackerSeed, direction: int) -> RunSeed | None:
@@ -52,10 +54,11 @@ def run_seed(seed: TrackerSeed, direction: int) -> RunSeed | None:
         if end_us is not None and end_us <= t_us:
             return None
         return RunSeed(seed.id, seed.target, t_us, seed.x, seed.y, NO_END if end_us is None else int(end_us),
-                       seed.l1, seed.l2)
+                       seed.l1, seed.l2, seed.vx, seed.vy)
     if start_us is None or start_us >= t_us:
         return None
-    return RunSeed(seed.id, seed.target, -(t_us - 1), seed.x, seed.y, -(int(start_us) - 1), seed.l1, seed.l2)
+    return RunSeed(seed.id, seed.target, -(t_us - 1), seed.x, seed.y, -(int(start_us) - 1), seed.l1, seed.l2,
+                   seed.vx, seed.vy)
 
 
 def direction_seeds(trackers, direction: int) -> list[RunSeed]:
@@ -81,6 +84,9 @@ class SeededRun:
         self.direction = int(tracker.direction)
         self.seeds = sorted(seeds, key=lambda s: (s.tau, s.id))
         self.next = 0 if tau_now is None else sum(1 for s in self.seeds if s.tau < tau_now)
+        schedule = getattr(tracker, "schedule", None)
+        if schedule is not None:  # the UAV layer (tracker.uav.tracker.UavTracker): UAV ends and cuts
+            schedule(self.seeds, self.next)
 
     @property
     def started(self) -> bool:
@@ -89,9 +95,12 @@ class SeededRun:
 
     def _place(self, s) -> None:
         d = self.direction
+        vel = {}
+        if getattr(s, "vx", None) is not None or getattr(s, "vy", None) is not None:
+            vel = {"vx": s.vx, "vy": s.vy}
         self.tracker.seed(blob_id=s.id, target=s.target, t_us=d * s.tau, x=s.x, y=s.y,
                           end_us=None if s.tau_end >= NO_END else d * s.tau_end,
-                          l1=getattr(s, "l1", None), l2=getattr(s, "l2", None))
+                          l1=getattr(s, "l1", None), l2=getattr(s, "l2", None), **vel)
 
     def place_until(self, tau: int) -> None:
         """Places the seeds with ``tau_s < tau`` (call once no event before ``tau`` remains to be fed)."""

@@ -15,8 +15,9 @@ Two stages, both raising :class:`dataset.errors.EsuavError` with one line that n
 ``start_us`` and ``end_us`` are limits: beyond the recording they act like its edge, so they are only bounded by
 :data:`TIME_LIMIT_US`. Neither stage changes the file: a caller that refuses a project leaves it untouched.
 
-Per-UAV entries (``uavs``): ``target`` must be the target of at least one tracker and appear once; every other
-key is checked by :data:`UAV_FIELDS` when it has a rule there (``class``, ``tags``) and kept as it is otherwise.
+Per-UAV entries (``uavs``): ``target`` must be the target of at least one tracker and appear once; ``class``
+and ``tags`` are checked by :data:`UAV_FIELDS`, the options of the UAV layer by
+:class:`tracker.uav.options.UavOptions` (range-checked there); every other key is kept as it is.
 A module that defines per-UAV options adds its rule to :data:`UAV_FIELDS`: ``name -> check(value)``, where
 ``check`` raises ``EsuavError``, ``TypeError`` or ``ValueError`` on a bad value (a validating ``from_dict``).
 """
@@ -35,7 +36,7 @@ TIME_LIMIT_US = 1 << 53  # |time| bound of every time field, us (285 years; exac
 ID_MAX = (1 << 31) - 1  # tracker ids and targets are stored as int32 in label files
 UAV_CLASSES = ("drone", "bird", "other")
 TRACKER_KEYS = ("id", "target", "seed", "end_us", "start_us", "l1", "l2", "extra")
-SEED_KEYS = ("t_us", "x", "y")
+SEED_KEYS = ("t_us", "x", "y", "vx", "vy")  # the first three required
 TOP_KEYS = ("version", "recording", "recording_fingerprint", "params", "trackers", "uavs", "extra")
 _HEX64 = re.compile(r"[0-9a-f]{64}")
 
@@ -136,7 +137,7 @@ def parse_tracker(t, k: int, path=None) -> TrackerSeed:
         raise EsuavError(f"{where}.target must be >= 1, got {_show(tgt)}", path=path)
     tgt = _int(tgt, f"{where}.target", path, lo=1, hi=ID_MAX)
     seed = _obj(t["seed"], f"{where}.seed", path, optional=False)
-    for key in SEED_KEYS:
+    for key in SEED_KEYS[:3]:  # t_us, x, y (vx, vy are optional)
         if key not in seed:
             raise EsuavError(f"{where}.seed.{key} is missing (a seed needs t_us, x, y)", path=path)
     st = _int(seed["t_us"], f"{where}.seed.t_us", path)
@@ -158,12 +159,13 @@ def parse_tracker(t, k: int, path=None) -> TrackerSeed:
             if v <= 0:
                 raise EsuavError(f"{where}.{key} must be > 0, got {v}", path=path)
         scales.append(v)
+    vel = [None if seed.get(key) is None else _num(seed[key], f"{where}.seed.{key}", path) for key in ("vx", "vy")]
     extra = _obj(t.get("extra"), f"{where}.extra", path)
     other = {key: v for key, v in t.items() if key not in TRACKER_KEYS}
     seed_other = {key: v for key, v in seed.items() if key not in SEED_KEYS}
     if seed_other:
         other["seed"] = seed_other
-    return TrackerSeed(tid, tgt, st, sx, sy, end, start, scales[0], scales[1], extra, other)
+    return TrackerSeed(tid, tgt, st, sx, sy, end, start, scales[0], scales[1], extra, other, vel[0], vel[1])
 
 
 def _fingerprint(fp, path) -> dict | None:
@@ -239,6 +241,7 @@ def parse_project(d, *, path=None) -> Project:
     other = {k: v for k, v in d.items() if k not in TOP_KEYS}
     proj = Project(d["recording"], out, fp, params, extra, path, uavs, other)
     proj.blob_params()  # validates params
+    proj.uav_options()  # validates the per-UAV options of the UAV layer (tracker.uav.options)
     return proj
 
 
