@@ -10,8 +10,9 @@ so that the events of an object that moves with ``v`` pile up at its position at
 and objects moving otherwise stay spread (the motion consistency of the seed paper's MCE, measured on the
 events themselves rather than on ORB orientations). Two passes:
 
-Modes are looked for at the events of the newer half of the window (the drone is where it is now), their
-neighbours among all of the window's events.
+Modes are looked for at the events of the newest ``HALF`` of the window (1.0 by default: all of them; a
+smaller share is faster and measured worse on the tuning scenes), their neighbours among all of the window's
+events.
 
 1. hypothesis ``v0`` (the UAV's velocity), neighbourhood ``2 cluster_px``: the mode is the event with the most
    neighbours (``rule = MAX``), or, among those with at least ``min_events`` neighbours whose own fitted track
@@ -40,6 +41,7 @@ from tracker.uav.options import J_CLUSTER_PX, J_ISO_PX, J_MIN_EVENTS, J_WINDOW_U
 RULE_MAX = 0
 RULE_NEAREST = 1
 RIDGE_S2 = 1e-7
+HALF = 1.0  # modes are looked for at the events of the newest HALF of the window (1.0: all of it)
 
 
 @njit(cache=True, nogil=True)
@@ -69,7 +71,7 @@ def _mode(work, m, r, min_ev, rule, q, restrict, qx, qy, qr, half):
     best = -1
     best_score = -1e300
     for a in range(m):
-        # a blob is where the drone is now: modes are looked for at the newer half of the window's events
+        # modes only at the newest HALF of the window's events (module docstring)
         if work[a, 2] < half:
             continue
         xa = work[a, 4]
@@ -189,7 +191,7 @@ def cluster_search(u, j, tau, vx0, vy0, rule, q):
     q[7] = vx0
     q[8] = vy0
     _compensate(work, m, vx, vy)
-    half = -0.5 * win * 1e-6
+    half = -HALF * win * 1e-6
     a = _mode(work, m, 2.0 * cpx, min_ev, rule, q, False, 0.0, 0.0, 0.0, half)
     if a < 0:
         return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m

@@ -43,7 +43,7 @@ from tracker.uav.stop import auto_blob_rules, end_auto_blobs, uav_alive
 
 import math
 
-FRAGMENT_EVERY = 2  # fragment coverage runs on every second tick (4 ms); re-acquisition on every tick
+FRAGMENT_EVERY = 1  # fragment coverage on every tick (2 ms), like re-acquisition
 
 
 @njit(cache=True, nogil=True, inline="always")
