@@ -154,14 +154,23 @@ class BlobTracker:
             raise EsuavError("events within a chunk are not ordered in the direction of propagation")
         start = 0
         while True:
-            work, slots, dist = self._work
-            start = process_chunk(self.state, self.prm, x, y, t, p, d, start, assign, label, target, self._smp,
-                                  work, slots, dist)
+            start = self._process(x, y, t, p, d, start, assign, label, target)
             if start >= n:
                 break
-            self._smp = grow_samples(self._smp, 2 * self._smp.blob_id.shape[0] + self.capacity)
+            self._make_room()
         self._t_last = int(t[-1])
         return StepResult(assign, label, target)
+
+    def _process(self, x, y, t, p, d, start, assign, label, target) -> int:
+        """Runs the chunk kernel from event ``start``; returns where it stopped (``n`` when done, earlier when a
+        buffer it writes is full: :meth:`_make_room`, then again)."""
+        work, slots, dist = self._work
+        return process_chunk(self.state, self.prm, x, y, t, p, d, start, assign, label, target, self._smp,
+                             work, slots, dist)
+
+    def _make_room(self) -> None:
+        """Grows what made the kernel stop (here: the trajectory-sample buffer)."""
+        self._smp = grow_samples(self._smp, 2 * self._smp.blob_id.shape[0] + self.capacity)
 
     # -- outputs ----------------------------------------------------------------------------------------
     def samples(self, *, clear: bool = False) -> dict[str, np.ndarray]:

@@ -20,12 +20,11 @@ import math
 import numpy as np
 
 from dataset.errors import EsuavError
-from dataset.events import Events
-from tracker.blobs import BlobTracker, StepResult
+from tracker.blobs import BlobTracker
 from tracker.checkpoint import Checkpoint, make_checkpoint
 from tracker.lifecycle import initiate_slot
 from tracker.params import BlobParams
-from tracker.propagate import grow_samples, new_samples
+from tracker.propagate import new_samples
 from tracker.state import CANDIDATE, LOST_REASONS, NO_END, NO_TICK, VALID
 from tracker.uav.gate import set_gate
 from tracker.uav.options import J_ENABLED, N_UOPT, UavOptions
@@ -199,34 +198,18 @@ class UavTracker(BlobTracker):
         return i
 
     # -- propagation ------------------------------------------------------------------------------------
-    def step(self, events: Events) -> StepResult:
-        """As :meth:`BlobTracker.step`, with the UAV layer."""
-        x, y, t, p = Events.from_arrays(*events)
-        n = t.shape[0]
-        assign = np.empty(n, np.int64)
-        label = np.empty(n, np.uint8)
-        target = np.empty(n, np.int32)
-        if n == 0:
-            return StepResult(assign, label, target)
-        d = self.direction
-        if self._t_last is not None and d * int(t[0]) < d * self._t_last:
-            raise EsuavError("events go back in time (in the direction of propagation) across chunks")
-        if n > 1 and bool(np.any(d * np.diff(t) < 0)):
-            raise EsuavError("events within a chunk are not ordered in the direction of propagation")
-        start = 0
-        while True:
-            work, slots, dist = self._work
-            start = process_chunk_uav(self.state, self.prm, self.uav, x, y, t, p, d, start, assign, label, target,
-                                      self._smp, work, slots, dist)
-            if start >= n:
-                break
-            if self.uav.flags[0]:
-                self.uav.flags[0] = 0
-                self._grow(2 * self.capacity)
-            else:
-                self._smp = grow_samples(self._smp, 2 * self._smp.blob_id.shape[0] + self.capacity)
-        self._t_last = int(t[-1])
-        return StepResult(assign, label, target)
+    # :meth:`BlobTracker.step` drives these: the UAV chunk kernel, and room for more blobs when it spawned them all
+    def _process(self, x, y, t, p, d, start, assign, label, target) -> int:
+        work, slots, dist = self._work
+        return process_chunk_uav(self.state, self.prm, self.uav, x, y, t, p, d, start, assign, label, target,
+                                 self._smp, work, slots, dist)
+
+    def _make_room(self) -> None:
+        if self.uav.flags[0]:  # out of blob slots for automatic blobs
+            self.uav.flags[0] = 0
+            self._grow(2 * self.capacity)
+        else:
+            super()._make_room()
 
     # -- outputs ----------------------------------------------------------------------------------------
     def blobs(self, *, include_lost: bool = False) -> dict[str, np.ndarray]:
