@@ -18,7 +18,7 @@ file exists), then these detectors run in this process on it through the same AP
 Each prediction is evaluated with :func:`eval.bench.evaluate.evaluate_pair` (ASUMOT rows on ``label``, the
 frame baseline on its default field, as ``esuav bench`` does). Per family and pooled over all held-out scenes
 (counts summed, as ``esuav bench`` pools): Pd, Acc, event IoU, MOTA, IDF1 and identities per drone (distinct
-UAV identities in the prediction's ``/tracks/uav_tracks`` over the true drones). Then the issue's targets
+UAV identities in the prediction's ``/tracks/uav_tracks`` over the true drones). Then the held-out targets
 (Pd >= 0.9, Acc >= 0.85, IoU >= 0.6, MOTA >= 0.65, IDF1 >= 0.7, <= 1.5 identities per drone; full above every
 ablation and baseline in MOTA) are checked on the pooled rows.
 """

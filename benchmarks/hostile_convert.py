@@ -11,7 +11,7 @@ exit status, wall time, peak RSS (MiB), output size and events/s. Inputs (writte
 Crafted inputs are converted with ``--allow-gaps`` (the tree's default refuses them; the baseline has no
 such option, so it is called without it).
 
-    python benchmarks/hostile_convert.py --baseline /work/main [--real ../shared/data/real]
+    python benchmarks/hostile_convert.py --baseline OTHER_TREE [--real DIR]   # DIR: real recordings, as ESUAV_REAL_DATA
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Per-UAV options of the UAV layer, as stored in a project's optional ``"uavs"`` list (design §2.3)::
+"""Per-UAV options of the UAV layer, as stored in a project's optional ``"uavs"`` list (docs/dev/tracker_api.md)::
 
     "uavs": [{"target": 1, "enabled": true, "max_coast_us": 400000, ...}]
 
