@@ -110,7 +110,8 @@ def test_seed_propagate_review_reseed_export(tmp_path):
             # 3. F jumps to the first review item: view time, 4x zoom on its place, its tracker selected
             first = app.review.queue.open()[0]
             page.keyboard.press("F")
-            wait_until(lambda: app.review.queue.current == first and app.viewport.zoom == 4, 20, "the jump")
+            wait_until(lambda: app.review.queue.current == first and app.viewport.zoom == 4
+                       and app.t_us() <= first.t_us < app.t_us() + app.window_us(), 20, "the jump")
             t_view = app.t_us()
             assert t_view <= first.t_us < t_view + app.window_us()
             assert first.target == trk.target and abs(first.t_us - JUMP_US) <= 100_000, first

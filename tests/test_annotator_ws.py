@@ -108,9 +108,17 @@ def test_two_tabs_click_seed_propagate(tmp_path):
             a, b = Tab(ws1), Tab(ws2)
             await until(lambda: all({"t (ms)", "Propagate forward"} <= set(t.gui) for t in (a, b)),
                         "both tabs to receive the panel")
-            await a.send_camera(pose)
-            await b.send_camera(pose)
-            await until(lambda: len(app.cameras) == 2, "both tabs to count as connected")
+            # a camera message that reaches the server before it has hooked the tab's camera is not counted:
+            # report again until both tabs are (the app's own counter, with the same deadline)
+            end = time.monotonic() + 30.0
+            while len(app.cameras) < 2:
+                assert time.monotonic() < end, "timed out after 30 s waiting for both tabs to count as connected"
+                await a.send_camera(pose)
+                await b.send_camera(pose)
+                try:
+                    await until(lambda: len(app.cameras) == 2, "both tabs to count as connected", timeout=2.0)
+                except AssertionError:
+                    pass
             await a.set("t (ms)", t_ms)
             await until(lambda: app.frame.t_us == t0 + t_ms * 1000, "the frame at the slider's new time")
             await a.click_from(pose.position, cx, cy)
