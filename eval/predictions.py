@@ -41,6 +41,7 @@ from dataset import validate
 from dataset.errors import EsuavError
 from dataset.eventfile import H5_ERRORS, EventFile, _check_stored, _short
 from dataset.events import Events
+from dataset.readers.npz import npy_member_header
 from eval.detection import DEFAULT_THRESHOLD
 
 SCORE_KEYS = ("score", "scores", "pred", "preds", "prediction", "predictions")
@@ -206,12 +207,10 @@ class _ZipColumn:
     def __init__(self, path: str, member: str) -> None:
         self.path, self.member = path, member
         with zipfile.ZipFile(path) as zf, zf.open(member) as fh:
-            self.shape, self.dtype, self._data_at = _npy_member_header(fh, path, member)
-            stored = zf.getinfo(member).file_size - self._data_at
-        claimed = int(np.prod(self.shape, dtype=np.float64)) * self.dtype.itemsize
-        if claimed > stored:
-            raise EsuavError(f"npz member {member!r} claims shape {self.shape} ({claimed} bytes) but holds "
-                             f"{stored} bytes", path=path)
+            self.shape, _, self.dtype, self._data_at = npy_member_header(zf, member, fh, path=path)
+        if len(self.shape) != 1:
+            raise EsuavError(f"npz member {member!r} has shape {self.shape} and dtype {self.dtype}; expected one "
+                             "number per event", path=path)
         self._zf = self._fh = None
         self._pos = 0
 
@@ -240,21 +239,6 @@ class _ZipColumn:
             self._fh.close()
             self._zf.close()
         self._fh = self._zf = None
-
-
-def _npy_member_header(fh, path: str, member: str):
-    try:
-        version = np.lib.format.read_magic(fh)
-        if version == (1, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
-        else:
-            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
-    except (ValueError, SyntaxError, TypeError, EOFError, zlib.error, zipfile.BadZipFile, OverflowError) as e:
-        raise EsuavError(f"npz member {member!r} is not a valid .npy array ({_short(e)})", path=path) from None
-    if dtype.hasobject or len(shape) != 1:
-        raise EsuavError(f"npz member {member!r} has shape {shape} and dtype {dtype}; expected one number per "
-                         "event", path=path)
-    return shape, dtype, fh.tell()
 
 
 # -- boxes -----------------------------------------------------------------------------------------------

@@ -42,7 +42,10 @@ EVUAV_GEOMETRY = (346, 260)
 READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError)
 
 
-def _npy_header(fh, path: str, member: str):
+def npy_member_header(zf: zipfile.ZipFile, member: str, fh, *, path: str):
+    """Reads the ``.npy`` header of ``member`` from its open handle ``fh`` and checks that the member stores
+    every byte its shape claims. Returns ``(shape, fortran_order, dtype, data_offset)``; ``fh`` is left at the
+    first data byte. Raises :class:`EsuavError` with a one-line message naming the member."""
     try:
         version = np.lib.format.read_magic(fh)
         if version == (1, 0):
@@ -54,7 +57,13 @@ def _npy_header(fh, path: str, member: str):
         raise EsuavError(f"npz member {member!r} is not a valid .npy array ({msg})", path=path) from None
     if dtype.hasobject:
         raise EsuavError(f"npz member {member!r} holds Python objects; not supported", path=path)
-    return shape, fortran, dtype
+    data_at = fh.tell()
+    claimed = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    stored = zf.getinfo(member).file_size - data_at
+    if claimed > stored:
+        raise EsuavError(f"npz member {member!r} claims shape {shape} ({claimed} bytes) but holds {stored} bytes",
+                         path=path)
+    return shape, fortran, dtype, data_at
 
 
 class NpzRecording:
@@ -73,12 +82,7 @@ class NpzRecording:
                 headers = {}
                 for key, member in members.items():
                     with zf.open(member) as fh:
-                        headers[key] = _npy_header(fh, self.path, member)
-                        claimed = int(np.prod(headers[key][0], dtype=np.float64)) * headers[key][2].itemsize
-                        stored = zf.getinfo(member).file_size - fh.tell()
-                        if claimed > stored:
-                            raise EsuavError(f"npz member {member!r} claims shape {headers[key][0]} "
-                                             f"({claimed} bytes) but holds {stored} bytes", path=self.path)
+                        headers[key] = npy_member_header(zf, member, fh, path=self.path)[:3]
                 scalars = {}
                 for key in ("width", "height"):
                     if key in members and headers[key][0] in ((), (1,)):
@@ -171,7 +175,7 @@ class NpzRecording:
                     try:
                         for j, role in enumerate(roles):
                             fh = zf.open(self._members[key])
-                            _npy_header(fh, self.path, key)
+                            npy_member_header(zf, self._members[key], fh, path=self.path)
                             _skip(fh, j * shape[0] * dtype.itemsize)
                             handles[role] = (fh, dtype, f"{key}[:, {j}] ({role})")
                         yield from self._stream(handles, shape[0], chunk_size)
@@ -181,7 +185,7 @@ class NpzRecording:
                     return
                 row = shape[1] * dtype.itemsize
                 with zf.open(self._members[key]) as fh:
-                    _npy_header(fh, self.path, key)
+                    npy_member_header(zf, self._members[key], fh, path=self.path)
                     left = shape[0]
                     row0 = 0
                     while left > 0:
@@ -200,7 +204,7 @@ class NpzRecording:
             try:
                 for role, key in cols.items():
                     fh = zf.open(self._members[key])
-                    _npy_header(fh, self.path, key)
+                    npy_member_header(zf, self._members[key], fh, path=self.path)
                     handles[role] = (fh, self._headers[key][2], key)
                 yield from self._stream(handles, self._n, chunk_size)
             finally:
