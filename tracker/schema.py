@@ -17,7 +17,9 @@ Two stages, both raising :class:`dataset.errors.EsuavError` with one line that n
 
 Per-UAV entries (``uavs``): ``target`` must be the target of at least one tracker and appear once; ``class``
 and ``tags`` are checked by :data:`UAV_FIELDS`, the options of the UAV layer by
-:class:`tracker.uav.options.UavOptions` (range-checked there); every other key is kept as it is.
+:class:`tracker.uav.options.UavOptions` (range-checked there), ``auto_edits`` (ends of automatic blobs) by
+:func:`tracker.uav.edits.parse_auto_edits` (and each ``spawn_us`` inside the recording in stage 2); every other
+key is kept as it is.
 A module that defines per-UAV options adds its rule to :data:`UAV_FIELDS`: ``name -> check(value)``, where
 ``check`` raises ``EsuavError``, ``TypeError`` or ``ValueError`` on a bad value (a validating ``from_dict``).
 """
@@ -31,6 +33,7 @@ from typing import Callable
 
 from dataset.errors import EsuavError
 from tracker.project import PROJECT_VERSION, Project, TrackerSeed
+from tracker.uav.edits import parse_auto_edits
 
 TIME_LIMIT_US = 1 << 53  # |time| bound of every time field, us (285 years; exact in a float64 too)
 ID_MAX = (1 << 31) - 1  # tracker ids and targets are stored as int32 in label files
@@ -200,6 +203,11 @@ def parse_uavs(uavs, targets: set[int], path=None) -> list[dict] | None:
         if tgt in seen:
             raise EsuavError(f"{where}.target {tgt} appears twice in uavs", path=path)
         seen.add(tgt)
+        if "auto_edits" in u:  # ends of automatic blobs (tracker.uav.edits)
+            try:
+                parse_auto_edits(u["auto_edits"], where=f"{where}.auto_edits")
+            except EsuavError as e:
+                raise EsuavError(str(e), path=path) from None
         for key, v in u.items():
             check = UAV_FIELDS.get(key)
             if check is None:
@@ -268,8 +276,14 @@ def check_fingerprint(proj: Project, *, fingerprint: dict | None = None, n_event
 
 
 def check_bounds(proj: Project, bounds: RecordingBounds) -> None:
-    """Checks every tracker against the sensor size and the recording's time span."""
+    """Checks every tracker against the sensor size and the recording's time span, and every automatic-blob
+    edit's ``spawn_us`` against the time span."""
     size = max(bounds.width, bounds.height)
+    for k, u in enumerate(proj.uavs or []):
+        for m, e in enumerate(parse_auto_edits(u.get("auto_edits"), where=f"uavs[{k}].auto_edits")):
+            p = bounds.time_problem(e.spawn_us)
+            if p is not None:
+                raise EsuavError(f"uavs[{k}].auto_edits (UAV {u.get('target')}): spawn_us: {p}", path=proj.path)
     for k, t in enumerate(proj.trackers):
         where = f"trackers[{k}] (tracker {t.id})"
         p = bounds.point_problem(t.x, t.y)

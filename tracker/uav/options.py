@@ -76,6 +76,8 @@ class UavOptions:
             events within ``isolation_px`` of its centre must be at least ``isolation_factor`` times their density
             in the ring from ``isolation_px`` to ``2 isolation_px`` (a drone against the sky; not a piece of a
             swaying tree or of a car), px and dimensionless (0: no test).
+        auto_edits: ends of automatic blobs set by the person (:mod:`tracker.uav.edits`), not an option of the
+            algorithm: the entry's ``auto_edits`` list, validated by :meth:`from_dict`.
     """
 
     enabled: bool = True
@@ -100,6 +102,7 @@ class UavOptions:
     density_factor: float = 5.0
     isolation_px: float = 20.0
     isolation_factor: float = 3.0
+    auto_edits: tuple = ()  # the project's ends of this UAV's automatic blobs (tracker.uav.edits.AutoEdit)
 
     # (low, high) bounds of each numeric field; ints must be whole numbers
     _BOUNDS = {
@@ -168,6 +171,13 @@ class UavOptions:
             raise EsuavError(f"{where} must be an object")
         known = {f.name for f in fields(cls)}
         opts = {k: v for k, v in d.items() if k in known and k not in ENTRY_KEYS}
+        if "auto_edits" in opts:
+            from tracker.uav.edits import parse_auto_edits
+
+            try:
+                opts["auto_edits"] = parse_auto_edits(opts["auto_edits"])
+            except EsuavError as e:
+                raise EsuavError(f"{where}: {e}") from None
         try:
             return cls(**opts)
         except EsuavError as e:

@@ -18,7 +18,9 @@ A cluster found by :func:`tracker.uav.cluster.cluster_search` becomes a blob whe
 
 The blob starts VALID at the tick with the cluster's centre, scale ``l`` (its rms radius clipped to
 ``[lambda_min, lambda_init]``), velocity = the cluster's (px/s, the UAV's velocity corrected by the fit), and
-id :func:`tracker.uav.state.auto_id`; it ends at the first cut of the UAV after the tick (or with the UAV).
+id :func:`tracker.uav.state.auto_id`; it ends at the first cut of the UAV after the tick (or with the UAV), or
+earlier where the project ends it (``auto_edits``, :mod:`tracker.uav.edits`; an end at the tick deletes it: it
+takes no event and leaves no sample).
 Slots: the lowest slot not in use (FREE or LOST), which depends on nothing but the sequence of spawns and
 seeds, not on the capacity.
 """
@@ -105,13 +107,19 @@ def clear_to_spawn(s, prm, u, j, tau, cx, cy, l):
 
 @njit(cache=True, nogil=True)
 def auto_end(u, j, tau):
-    """End (internal time, exclusive) of a blob UAV ``j`` spawns at ``tau``: the UAV's next cut (NO_END: none).
-    (When the UAV itself ends, :func:`tracker.uav.stop.uav_alive` ends its automatic blobs at that tick.)"""
+    """End (internal time, exclusive) of a blob UAV ``j`` spawns at ``tau``: the UAV's next cut (NO_END: none),
+    or the project's end for that blob (:mod:`tracker.uav.edits`) when earlier. (When the UAV itself ends,
+    :func:`tracker.uav.stop.uav_alive` ends its automatic blobs at that tick.)"""
+    e = NO_END
     for k in range(u.n_cut[j]):
         c = u.cut_t[j, k]
         if c > tau:
-            return c
-    return NO_END
+            e = c
+            break
+    for k in range(u.n_edit[j]):
+        if u.edit_t[j, k] == tau and u.edit_end[j, k] < e:
+            e = u.edit_end[j, k]
+    return e
 
 
 @njit(cache=True, nogil=True)

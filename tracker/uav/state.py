@@ -24,6 +24,9 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     gate       float64[U, 4]   ``(cx, cy, r, t)``: the gate is the disc of radius r around ``c + vel (t' - t)``
     cut_t      int64[U, K], n_cut int32[U]  explicit ends of the UAV's seeded trackers (sorted internal times):
                                an automatic blob spawned before a cut ends at it
+    edit_t, edit_end int64[U, E], n_edit int32[U]  the project's ends of automatic blobs
+                               (:mod:`tracker.uav.edits`): the blob spawned at internal time ``edit_t`` ends at
+                               ``edit_end`` (``== edit_t``: deleted)
     rect       int32[U, 4]     grid cells ``(cx0, cy0, cx1, cy1)`` counted for the gate (-1: none)
     ucount     int32[G]        how many UAV gates overlap each grid cell (the per-event early test)
     b_uav      int32[C]        UAV row of each blob slot (-1: none)
@@ -108,10 +111,13 @@ class UavState(NamedTuple):
     flags: np.ndarray
     work: np.ndarray
     q: np.ndarray
+    edit_t: np.ndarray
+    edit_end: np.ndarray
+    n_edit: np.ndarray
 
 
 def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int, n_cuts: int = 4,
-                  ring_len: int = RING_LEN) -> UavState:
+                  ring_len: int = RING_LEN, n_edits: int = 1) -> UavState:
     """A state for the UAVs ``targets`` (sorted ids) with packed options ``opts[U, N_UOPT]``, all idle."""
     u = len(targets)
     assert opts.shape == (u, N_UOPT)
@@ -127,7 +133,8 @@ def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int
         n_cut=np.zeros(u, np.int32), rect=np.full((u, 4), -1, np.int32), ucount=np.zeros(int(n_cells), np.int32),
         b_uav=np.full(int(blob_capacity), -1, np.int32), b_auto=np.zeros(int(blob_capacity), np.int8),
         clock=np.array([NO_TICK, 0], np.int64), flags=np.zeros(2, np.int64), work=np.zeros((r, 7)),
-        q=np.zeros(11),
+        q=np.zeros(11), edit_t=np.full((u, max(1, int(n_edits))), NO_END, np.int64),
+        edit_end=np.full((u, max(1, int(n_edits))), NO_END, np.int64), n_edit=np.zeros(u, np.int32),
     )
 
 
@@ -151,3 +158,13 @@ def with_cuts(u: UavState, n_cuts: int) -> UavState:
         return u
     pad = np.full((u.cut_t.shape[0], n_cuts - k), NO_END, np.int64)
     return u._replace(cut_t=np.concatenate([u.cut_t, pad], axis=1))
+
+
+def with_edits(u: UavState, n_edits: int) -> UavState:
+    """A copy of ``u`` with room for ``n_edits`` automatic-blob edits per UAV."""
+    k = u.edit_t.shape[1]
+    if n_edits <= k:
+        return u
+    pad = np.full((u.edit_t.shape[0], n_edits - k), NO_END, np.int64)
+    return u._replace(edit_t=np.concatenate([u.edit_t, pad], axis=1),
+                      edit_end=np.concatenate([u.edit_end, pad], axis=1))

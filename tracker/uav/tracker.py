@@ -31,7 +31,8 @@ from tracker.uav.options import J_ENABLED, N_UOPT, UavOptions
 from tracker.uav.propagate import process_chunk_uav
 from tracker.uav.spawn import auto_end, lowest_inactive
 from tracker.uav.state import (U_COASTING, U_ENDED, U_IDLE, U_TRACKING, UEND_NONE, UEND_REASONS, UavState,
-                               grow_blob_slots, new_uav_state, with_cuts)
+                               grow_blob_slots, new_uav_state, with_cuts, with_edits)
+from tracker.uav.edits import edits_in_processing_time
 
 U_STATUS = {U_IDLE: "idle", U_TRACKING: "tracking", U_COASTING: "coasting", U_ENDED: "ended"}
 
@@ -57,7 +58,7 @@ def _end_after(end: int, tau_end: int) -> int:
 def _add_row(u: UavState, target: int, opts: np.ndarray) -> UavState:
     """A copy of ``u`` with one more (idle) UAV row."""
     one = new_uav_state([target], opts.reshape(1, N_UOPT), blob_capacity=0, n_cells=0, n_cuts=u.cut_t.shape[1],
-                        ring_len=u.ring_x.shape[1])
+                        ring_len=u.ring_x.shape[1], n_edits=u.edit_t.shape[1])
     per_uav = set(UavState._fields) - {"ucount", "b_uav", "b_auto", "clock", "flags", "work", "q"}
     return UavState(*(np.concatenate([a, b]) if name in per_uav else a
                       for name, a, b in zip(UavState._fields, u, one)))
@@ -109,6 +110,7 @@ class UavTracker(BlobTracker):
                     cuts.setdefault(int(s.target), []).append(int(s.tau_end))
         self._cuts = {k: sorted(v) for k, v in cuts.items()}
         self.uav = with_cuts(self.uav, max([len(c) for c in self._cuts.values()] + [1]))
+        self.uav = with_edits(self.uav, max([len(o.auto_edits) for o in self.options.values()] + [1]))
         ends: dict[int, int] = {}
         for s in list(seeds)[:n_placed]:
             ends[int(s.target)] = _end_after(ends.get(int(s.target), NO_TICK), s.tau_end)
@@ -127,6 +129,14 @@ class UavTracker(BlobTracker):
         self.uav.cut_t[j] = NO_END
         self.uav.cut_t[j, :len(c)] = c
         self.uav.n_cut[j] = len(c)
+        # the project's ends of automatic blobs (tracker.uav.edits), read by tracker.uav.spawn.auto_end
+        e = edits_in_processing_time(self.options.get(tg, UavOptions()).auto_edits, self.direction)
+        self.uav = with_edits(self.uav, len(e))
+        self.uav.edit_t[j] = NO_END
+        self.uav.edit_end[j] = NO_END
+        for k, (ts, te) in enumerate(e):
+            self.uav.edit_t[j, k], self.uav.edit_end[j, k] = ts, te
+        self.uav.n_edit[j] = len(e)
 
     # -- blobs ------------------------------------------------------------------------------------------
     def _grow(self, capacity: int) -> None:
