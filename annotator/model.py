@@ -202,6 +202,8 @@ class Annotation:
             self.uavs = check_entries(d["project"].uavs)
         except EsuavError as e:
             raise EsuavError(f"{e}; the project was left untouched", path=self.project_path) from None
+        # the ends of automatic blobs are edits: they live in the spec (undo / redo), not in the entries
+        self.uavs = [{k: v for k, v in e.items() if k != "auto_edits"} for e in self.uavs]
         hist = d.get("history") or {}
         self.log.done = list(hist.get("done", []))
         self.log.undone = list(hist.get("undone", []))
@@ -253,9 +255,18 @@ class Annotation:
                 extra_other=self.extra_other, uavs=self.uav_entries())
 
     def uav_entries(self) -> list[dict]:
-        """The project's ``uavs`` entries of the UAVs that still have a tracker."""
+        """The project's ``uavs`` entries of the UAVs that still have a tracker, with the spec's ends of automatic
+        blobs as ``auto_edits`` (:mod:`tracker.uav.edits`)."""
         used = set(self.spec.target_ids())
-        return [e for e in self.uavs if e.get("target") in used]
+        out = [dict(e) for e in self.uavs if e.get("target") in used]
+        have = {e["target"] for e in out}
+        out += [{"target": t} for t in sorted({t for t, _ in self.spec.auto_edits} - have) if t in used]
+        for e in out:
+            edits = self.spec.auto_edits_of(e["target"])
+            e.pop("auto_edits", None)
+            if edits:
+                e["auto_edits"] = [x.to_json() for x in edits]
+        return out
 
     def set_uav_attributes(self, target: int, *, cls: str | None = None, tags: list[str] | None = None) -> None:
         """Sets a UAV's class (drone / bird / other) and / or motion tags (``annotator.attributes``); saved."""
@@ -286,6 +297,8 @@ class Annotation:
             mine = [t for t in self.spec.trackers if t.target == target]
             if not mine:
                 raise EsuavError(f"UAV {target} has no tracker")
+            if "auto_edits" in options:
+                raise EsuavError("automatic blobs are ended with end_auto_blob / delete_auto_blob (undoable edits)")
             old = next((e for e in self.uavs if e.get("target") == target), {"target": target})
             new = {**old, **options, "target": target}
             UavOptions.from_dict(new, where=f"UAV {target}")
@@ -380,6 +393,55 @@ class Annotation:
     def rename_uav(self, target: int, name: str) -> None:
         self._edit(f"rename UAV {target}", lambda s: S.rename_target(s, target, name))
 
+    # -- automatic blobs (the UAV layer's; named by UAV, direction and spawn tick: tracker.uav.edits) ----------
+    def auto_blob_name(self, blob_id: int) -> tuple[int, int, int]:
+        """``(target, direction, spawn_us)`` of the automatic blob ``blob_id`` of the current propagation: the
+        name an edit of it is stored under. Raises EsuavError when no such blob has been propagated."""
+        from tracker.uav.edits import spawn_us_of
+        from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE
+
+        bid = int(blob_id)
+        if not is_auto_id(bid):
+            raise EsuavError(f"blob {bid} is not an automatic blob")
+        direction = -1 if (bid - AUTO_ID_BASE) & AUTO_BACKWARD else 1
+        eng = self.forward if direction == 1 else self.backward
+        first = None
+        for b in eng.all_blocks():
+            smp = b.samples
+            if smp and smp["t_us"].size:
+                ts = smp["t_us"][smp["blob_id"] == bid]
+                if ts.size:
+                    first = int(ts.min() if direction == 1 else ts.max())
+                    break  # blocks in processing order: the first block with a sample has the first sample
+        if first is None:
+            raise EsuavError(f"there is no automatic blob {bid} in the propagation")
+        return auto_target(bid), direction, spawn_us_of(first, direction)
+
+    def end_auto_blob(self, blob_id: int, t_us: int) -> tuple[int, int, int]:
+        """Ends the automatic blob ``blob_id`` at ``t_us`` (us; its events from then on are not that blob's); an
+        undoable edit stored in its UAV's ``uavs`` entry. Returns the blob's name (:meth:`auto_blob_name`)."""
+        with self.lock:
+            tgt, d, spawn = self.auto_blob_name(blob_id)
+            end = int(t_us)
+            if d * (end - spawn) < 0:  # before it spawned: delete it
+                end = spawn
+            self._edit(f"end automatic blob of UAV {tgt} at {end / 1e3:.1f} ms",
+                       lambda s: S.end_auto_blob(s, tgt, direction=d, spawn_us=spawn, end_us=end))
+            return tgt, d, spawn
+
+    def delete_auto_blob(self, blob_id: int) -> tuple[int, int, int]:
+        """Deletes the automatic blob ``blob_id`` (ends it at its spawn: it takes no event); undoable."""
+        with self.lock:
+            tgt, d, spawn = self.auto_blob_name(blob_id)
+            self._edit(f"delete automatic blob of UAV {tgt} spawned at {spawn / 1e3:.1f} ms",
+                       lambda s: S.end_auto_blob(s, tgt, direction=d, spawn_us=spawn, end_us=spawn))
+            return tgt, d, spawn
+
+    def restore_auto_blob(self, target: int, spawn_us: int, *, direction: int = 1) -> None:
+        """Removes the edit of the automatic blob UAV ``target`` spawns at ``spawn_us``; undoable."""
+        self._edit(f"restore automatic blob of UAV {target} spawned at {spawn_us / 1e3:.1f} ms",
+                   lambda s: S.restore_auto_blob(s, target, direction=direction, spawn_us=spawn_us))
+
     def undo(self) -> str:
         with self.lock:
             what, before, _ = self.log.undo()
@@ -404,9 +466,16 @@ class Annotation:
                 engine.invalidate_from(engine.tau0)
                 engine.checkpoints.clear()
         self._tracker_kind = kind
+        edits = {(t, e.direction, e.spawn_us): e.end_us for t, e in self.spec.auto_edits}
+        old = getattr(self, "_pushed_edits", {})
         for engine in (self.forward, self.backward):
             seeds = (run_seed(t, engine.direction) for t in self.spec.trackers)
             engine.set_seeds([s for s in seeds if s is not None])
+            # an edit of an automatic blob changes the run from that blob's spawn on
+            moved = [k[2] for k in set(edits) | set(old) if k[1] == engine.direction and edits.get(k) != old.get(k)]
+            if moved:
+                engine.invalidate_from(min(engine.tau_of(t) for t in moved))
+        self._pushed_edits = edits
 
     # -- propagation -----------------------------------------------------------------------------
     def propagate(self, *, until_us: int | None = None, back_to_us: int | None = None) -> Job:
@@ -612,7 +681,8 @@ class Annotation:
 
     def auto_rows(self) -> list[TrackerRow]:
         """The blobs the UAV layer spawned (not in the project: a replay of the seeds makes them), one row each,
-        sorted by UAV then first sample; ``seed_us`` is the time it was spawned, ``status`` "auto"."""
+        sorted by UAV then first sample; ``seed_us`` is the tick it was spawned at (its name with the UAV and the
+        direction, :mod:`tracker.uav.edits`), ``end_us`` the end the project sets for it, ``status`` "auto"."""
         spans: dict[int, list] = {}
         counts: dict[int, int] = {}
         for eng in (self.forward, self.backward):
@@ -628,8 +698,16 @@ class Annotation:
                     ts = s["t_us"][s["blob_id"] == bid]
                     sp = spans.setdefault(bid, [int(ts.min()), int(ts.max())])
                     sp[0], sp[1] = min(sp[0], int(ts.min())), max(sp[1], int(ts.max()))
-        rows = [TrackerRow(int(bid), auto_target(int(bid)), sp[0], sp[0], sp[1], None, "auto", counts.get(bid, 0))
-                for bid, sp in spans.items()]
+        from tracker.uav.edits import spawn_us_of
+        from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE
+
+        rows = []
+        for bid, sp in spans.items():
+            d = -1 if (int(bid) - AUTO_ID_BASE) & AUTO_BACKWARD else 1
+            spawn = spawn_us_of(sp[0] if d == 1 else sp[1], d)
+            ed = {(e.direction, e.spawn_us): e.end_us for e in self.spec.auto_edits_of(auto_target(int(bid)))}
+            rows.append(TrackerRow(int(bid), auto_target(int(bid)), spawn, sp[0], sp[1], ed.get((d, spawn)), "auto",
+                                   counts.get(bid, 0)))
         return sorted(rows, key=lambda r: (r.target, r.first_us, r.id))
 
     def uav_rows(self) -> list[UavRow]:

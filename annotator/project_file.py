@@ -26,6 +26,7 @@ from dataset.atomic import write_bytes
 from dataset.errors import EsuavError
 from tracker.project import Project, TrackerSeed, load_project, recording_fingerprint, save_project
 from tracker.schema import RecordingBounds, check_bounds, parse_project, parse_tracker
+from tracker.uav.edits import parse_auto_edits
 
 from annotator.spec import Spec
 
@@ -53,13 +54,31 @@ def _tracker_from_json(v, k: int) -> TrackerSeed:
 
 def spec_to_json(spec: Spec) -> dict:
     """A compact JSON form of a spec (used for the undo log)."""
-    return {"trackers": [_tracker_to_json(t) for t in spec.trackers],
-            "targets": [[k, n] for k, n in spec.targets], "next": [spec.next_tracker, spec.next_target]}
+    out = {"trackers": [_tracker_to_json(t) for t in spec.trackers],
+           "targets": [[k, n] for k, n in spec.targets], "next": [spec.next_tracker, spec.next_target]}
+    if spec.auto_edits:
+        out["auto_edits"] = [[k, e.direction, e.spawn_us, e.end_us] for k, e in spec.auto_edits]
+    return out
 
 
 def spec_from_json(d: dict) -> Spec:
     trackers = tuple(_tracker_from_json(v, k) for k, v in enumerate(d["trackers"]))
-    return Spec(trackers, tuple((int(k), str(n)) for k, n in d["targets"]), int(d["next"][0]), int(d["next"][1]))
+    edits = []
+    for k, v in enumerate(d.get("auto_edits") or []):
+        tgt, direction, spawn, end = v
+        (e,) = parse_auto_edits([{"direction": direction, "spawn_us": spawn, "end_us": end}],
+                                where=f"history auto_edits[{k}]")
+        edits.append((int(tgt), e))
+    return Spec(trackers, tuple((int(k), str(n)) for k, n in d["targets"]), int(d["next"][0]), int(d["next"][1]),
+                tuple(sorted(edits)))
+
+
+def auto_edits_from_uavs(uavs) -> tuple:
+    """The ``auto_edits`` of a project's ``uavs`` entries as a spec's ``((target, AutoEdit), ...)``."""
+    out = []
+    for u in uavs or []:
+        out += [(int(u["target"]), e) for e in parse_auto_edits(u.get("auto_edits"))]
+    return tuple(sorted(out))
 
 
 def spec_from_project(proj: Project) -> Spec:
@@ -71,7 +90,8 @@ def spec_from_project(proj: Project) -> Spec:
     used = {t.target for t in trackers}
     next_tracker = max([int(ann.get("next_tracker", 1))] + [t.id + 1 for t in trackers])
     next_target = max([int(ann.get("next_target", 1))] + [k + 1 for k in names])
-    return Spec(trackers, tuple(sorted((k, n) for k, n in names.items() if k in used)), next_tracker, next_target)
+    return Spec(trackers, tuple(sorted((k, n) for k, n in names.items() if k in used)), next_tracker, next_target,
+                auto_edits_from_uavs(proj.uavs))
 
 
 def load(path: str | os.PathLike) -> dict:

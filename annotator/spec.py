@@ -30,6 +30,12 @@ class Spec:
     targets: tuple[tuple[int, str], ...] = ()  # (uav id, name), sorted by id
     next_tracker: int = 1
     next_target: int = 1
+    # ends of automatic blobs (tracker.uav.edits.AutoEdit) per UAV: ((target, edit), ...), sorted; saved in the
+    # UAV's ``uavs`` entry as ``auto_edits``
+    auto_edits: tuple = ()
+
+    def auto_edits_of(self, target: int) -> tuple:
+        return tuple(e for t, e in self.auto_edits if t == int(target))
 
     def tracker(self, tracker_id: int) -> TrackerSeed:
         for t in self.trackers:
@@ -62,7 +68,8 @@ def _with_target(spec: Spec, target: int | None) -> tuple[Spec, int]:
 
 def _drop_unused_targets(spec: Spec) -> Spec:
     used = {t.target for t in spec.trackers}
-    return replace(spec, targets=tuple((k, n) for k, n in spec.targets if k in used))
+    return replace(spec, targets=tuple((k, n) for k, n in spec.targets if k in used),
+                   auto_edits=tuple((k, e) for k, e in spec.auto_edits if k in used))
 
 
 def add_seed(spec: Spec, sensor: Sensor, *, t_us: int, x: float, y: float, target: int | None = None,
@@ -150,6 +157,30 @@ def rename_target(spec: Spec, target: int, name: str) -> tuple[Spec, int]:
     if target not in spec.target_ids() or not name:
         raise EsuavError(f"cannot rename UAV {target} to {name!r}")
     return replace(spec, targets=tuple((k, name if k == target else n) for k, n in spec.targets)), NO_TIME
+
+
+def end_auto_blob(spec: Spec, target: int, *, direction: int, spawn_us: int, end_us: int) -> tuple[Spec, int]:
+    """Ends the automatic blob UAV ``target`` spawns at ``spawn_us`` in the run of ``direction`` at ``end_us``
+    (``== spawn_us``: deletes it); replaces an earlier edit of that blob (:mod:`tracker.uav.edits`)."""
+    from tracker.uav.edits import parse_auto_edits
+
+    target = int(target)
+    if target not in spec.target_ids():
+        raise EsuavError(f"there is no UAV {target}")
+    (e,) = parse_auto_edits([{"spawn_us": int(spawn_us), "end_us": int(end_us), "direction": int(direction)}],
+                            where="automatic blob edit")
+    rest = tuple((t, x) for t, x in spec.auto_edits if not (t == target and (x.direction, x.spawn_us) ==
+                                                              (e.direction, e.spawn_us)))
+    return replace(spec, auto_edits=tuple(sorted(rest + ((target, e),)))), e.spawn_us
+
+
+def restore_auto_blob(spec: Spec, target: int, *, direction: int, spawn_us: int) -> tuple[Spec, int]:
+    """Removes the edit of that automatic blob (it lives again by the UAV's rules)."""
+    key = (int(target), int(direction), int(spawn_us))
+    rest = tuple((t, x) for t, x in spec.auto_edits if (t, x.direction, x.spawn_us) != key)
+    if len(rest) == len(spec.auto_edits):
+        raise EsuavError(f"UAV {target} has no edit of the automatic blob spawned at {spawn_us} us")
+    return replace(spec, auto_edits=rest), int(spawn_us)
 
 
 def _replace_tracker(spec: Spec, new: TrackerSeed) -> Spec:

@@ -234,7 +234,7 @@ def test_bad_uav_options_exit_2_and_leave_the_project(tmp_path, capsys, uavs, ms
 
 def test_annotator_labels_equal_esuav_label_with_auto_blobs_and_resumes(tmp_path):
     """The annotator's checkpointed propagation (edits resume mid-recording) and ``esuav label`` give the same
-    labels, automatic blobs included."""
+    labels, automatic blobs included, also where the project ends or deletes some of them."""
     from annotator.model import Annotation
     from annotator.source import EventSource
     from tracker.project import load_project
@@ -256,6 +256,16 @@ def test_annotator_labels_equal_esuav_label_with_auto_blobs_and_resumes(tmp_path
     ann.wait(120)
     ann.propagate().wait(120)
     assert ann.forward.k_valid == n_blocks
+    # ending and deleting automatic blobs (tracker.uav.edits) replay too
+    autos = ann.auto_rows()
+    assert len(autos) >= 2
+    ann.end_auto_blob(autos[0].id, autos[0].seed_us + 30_000)
+    ann.wait(120)
+    ann.propagate().wait(120)
+    ann.delete_auto_blob(ann.auto_rows()[-1].id)
+    ann.wait(120)
+    ann.propagate().wait(120)
+    assert sum(len(e.get("auto_edits", [])) for e in ann.uav_entries()) == 2
     ann.save()
     res = replay_labels(load_project(ann.project_path), chunk_size=9_999)
     mine = ann.labels(0, ev.size)
