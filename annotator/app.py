@@ -235,7 +235,9 @@ class AnnotatorApp:
                                           f"{self.duration_ms / 1000:.2f} s")
         with tabs.add_tab("Annotate", viser.Icon.PENCIL):
             self.seed_for = g.add_dropdown("click seeds for", (NEW_UAV,), initial_value=NEW_UAV)
-            self.click_does = g.add_dropdown("click does", ("seed", "re-seed selected", "select"),
+            from annotator.uav_panel import SECOND_CLICK
+
+            self.click_does = g.add_dropdown("click does", ("seed", "re-seed selected", "select", SECOND_CLICK),
                                              initial_value="seed")
             self.sel = g.add_dropdown("selected tracker", ("none",), initial_value="none")
             self.btn_delete = g.add_button("Delete tracker", color="red", icon=viser.Icon.TRASH)
@@ -251,6 +253,9 @@ class AnnotatorApp:
             from annotator.proposal_panels import AttributesPanel
 
             self.attributes = AttributesPanel(self)
+            from annotator.uav_panel import UavLayerPanel
+
+            self.uav_layer = UavLayerPanel(self)  # per-UAV switch, options, automatic blobs
         with tabs.add_tab("Propagate", viser.Icon.PLAYER_PLAY):
             self.range = g.add_multi_slider("range (ms)", min=0, max=self.duration_ms, step=1,
                                             initial_value=(0, self.duration_ms))
@@ -313,6 +318,7 @@ class AnnotatorApp:
             h = g.add_command(label, hotkey=key, modifier=mod)
             h.on_trigger(self._guard(actions[label]))
             self.commands[label] = h
+        self.uav_layer.build_commands()
 
     def _build_review(self) -> None:
         """The Review tab: timeline and review queue (annotator.panels), with their own hotkeys."""
@@ -526,6 +532,9 @@ class AnnotatorApp:
         if mode == "select":
             self._select_nearest(x, y)
             return None
+        if mode == self.uav_layer.SECOND_CLICK:  # the selected seed given again: its velocity
+            self.uav_layer.second_click(x, y, t, event)
+            return None
         if mode == "re-seed selected":
             if self.selected is None:
                 raise EsuavError("select a tracker to re-seed first")
@@ -668,6 +677,7 @@ class AnnotatorApp:
                       f"{u.n_labelled:,} | {ms(u.first_us)}–{ms(u.last_us)} |")
         self.uavs_md.content = "\n".join(ul) if spec.targets else ""
         self.attributes.refresh()
+        self.uav_layer.refresh()
         if hasattr(self, "proposals"):
             self.proposals.show()
         self.status.content = self._status_text()

@@ -397,13 +397,12 @@ class Annotation:
     def auto_blob_name(self, blob_id: int) -> tuple[int, int, int]:
         """``(target, direction, spawn_us)`` of the automatic blob ``blob_id`` of the current propagation: the
         name an edit of it is stored under. Raises EsuavError when no such blob has been propagated."""
-        from tracker.uav.edits import spawn_us_of
-        from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE
+        from tracker.uav.edits import auto_direction, spawn_us_of
 
         bid = int(blob_id)
         if not is_auto_id(bid):
             raise EsuavError(f"blob {bid} is not an automatic blob")
-        direction = -1 if (bid - AUTO_ID_BASE) & AUTO_BACKWARD else 1
+        direction = auto_direction(bid)
         eng = self.forward if direction == 1 else self.backward
         first = None
         for b in eng.all_blocks():
@@ -698,12 +697,11 @@ class Annotation:
                     ts = s["t_us"][s["blob_id"] == bid]
                     sp = spans.setdefault(bid, [int(ts.min()), int(ts.max())])
                     sp[0], sp[1] = min(sp[0], int(ts.min())), max(sp[1], int(ts.max()))
-        from tracker.uav.edits import spawn_us_of
-        from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE
+        from tracker.uav.edits import auto_direction, spawn_us_of
 
         rows = []
         for bid, sp in spans.items():
-            d = -1 if (int(bid) - AUTO_ID_BASE) & AUTO_BACKWARD else 1
+            d = auto_direction(bid)
             spawn = spawn_us_of(sp[0] if d == 1 else sp[1], d)
             ed = {(e.direction, e.spawn_us): e.end_us for e in self.spec.auto_edits_of(auto_target(int(bid)))}
             rows.append(TrackerRow(int(bid), auto_target(int(bid)), spawn, sp[0], sp[1], ed.get((d, spawn)), "auto",

@@ -96,6 +96,13 @@ def parse_auto_edits(v, *, where: str = "auto_edits") -> tuple[AutoEdit, ...]:
     return tuple(sorted(out.values()))
 
 
+def auto_direction(blob_id: int) -> int:
+    """The direction (+1 / -1) of the run that spawned automatic blob ``blob_id`` (:func:`tracker.uav.state.auto_id`)."""
+    from tracker.uav.state import AUTO_BACKWARD, AUTO_ID_BASE
+
+    return -1 if (int(blob_id) - AUTO_ID_BASE) & AUTO_BACKWARD else 1
+
+
 def spawn_us_of(first_sample_us: int, direction: int) -> int:
     """The spawn tick (real time, us) of an automatic blob from its first trajectory sample: the layer spawns at a
     UAV tick right after the millisecond sample of that time (:mod:`tracker.uav.propagate`), so a blob's first
