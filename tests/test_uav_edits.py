@@ -173,3 +173,85 @@ def test_project_with_auto_edits_keeps_the_field(tmp_path):
     proj = project_from_json(d)
     assert proj.uav_options()[1].auto_edits == (AutoEdit(1, 4000, 4000),)
     assert proj.to_json()["uavs"] == d["uavs"]
+
+
+def test_panel_state_and_choices_follow_the_model(tmp_path, fade_ref):
+    """What the UAV layer panel shows (annotator/uav_panel.py), computed from the model: the switch and options,
+    the automatic blobs with their spawn ticks, the deleted ones (restorable) after a delete."""
+    from annotator.model import Annotation
+    from annotator.source import EventSource
+    from annotator.uav_panel import auto_choices, layer_state
+
+    ev, *_, bid, _, spawn = fade_ref
+    rec = tmp_path / "f.h5"
+    write_event_file(rec, ev, width=W, height=H)
+    ann = Annotation(EventSource.open(rec), project_path=tmp_path / "p.json", block_us=100_000)
+    tid = ann.add_seed(t_us=int(ev.t[0]), x=100.0, y=200.0)
+    k = ann.spec.tracker(tid).target
+    assert layer_state(ann, k).enabled and layer_state(ann, k).max_coast_ms == UavOptions().max_coast_us / 1e3
+    ann.propagate().wait(120)
+    (c,) = auto_choices(ann, k, t0_us=0)
+    assert (c.blob_id, c.spawn_us, c.direction, c.end_us) == (bid, spawn, 1, None)
+    assert c.label.startswith(f"spawned {spawn / 1e3:.1f} ms")
+    ann.delete_auto_blob(bid)
+    ann.wait(120)
+    ann.propagate().wait(120)
+    got = {(x.spawn_us, x.blob_id) for x in auto_choices(ann, k)}
+    assert (spawn, None) in got and all(b != bid for _, b in got)
+    assert [x.label for x in auto_choices(ann, k) if x.blob_id is None][0].endswith("deleted")
+    ann.restore_auto_blob(k, spawn)
+    ann.wait(120)
+    ann.propagate().wait(120)
+    assert [(x.blob_id, x.spawn_us) for x in auto_choices(ann, k)] == [(bid, spawn)]
+    ann.set_uav_options(k, enabled=False, max_coast_us=50_000)
+    assert layer_state(ann, k) == type(layer_state(ann, k))(False, 50.0, UavOptions().max_blobs)
+    ann.wait(120)
+    ann.propagate().wait(120)
+    assert auto_choices(ann, k) == []
+    with pytest.raises(EsuavError, match="undoable"):
+        ann.set_uav_options(k, auto_edits=[])
+    ann.close()
+
+
+def test_uav_hotkeys_leave_the_camera_and_the_other_hotkeys_alone():
+    from annotator.app import HOTKEYS, VISER_CAMERA_KEYS
+    from annotator.panels import REVIEW_HOTKEYS
+    from annotator.uav_panel import UAV_HOTKEYS
+
+    mine = {(k.upper(), m) for k, m in UAV_HOTKEYS.values()}
+    others = {(k.upper(), m) for k, m in {**HOTKEYS, **REVIEW_HOTKEYS}.values()}
+    assert not mine & others and not {k for k, m in mine if m is None} & VISER_CAMERA_KEYS
+
+
+def test_backward_auto_blob_delete_replays(tmp_path):
+    """A tracker propagated backward (``start_us``) re-acquires the drone before its fade with a backward automatic
+    blob; deleting it stores ``direction: -1`` and ``esuav label`` replays the annotator's labels."""
+    from annotator.model import Annotation
+    from annotator.source import EventSource
+
+    ev, src = fade_scene()
+    rec = tmp_path / "f.h5"
+    write_event_file(rec, ev, width=W, height=H)
+    pj = tmp_path / "p.json"
+    ann = Annotation(EventSource.open(rec), project_path=pj, block_us=100_000)
+    t = 700_000  # the drone after its fade: (153, 203) px at 450 ms, (60, -30) px/s
+    ann.add_seed(t_us=t, x=153 + 60 * 0.25, y=203 - 30 * 0.25)
+    ann.propagate(back_to_us=int(ev.t[0])).wait(120)
+    back = [r for r in ann.auto_rows() if r.seed_us > r.first_us]
+    assert back and 250_000 < back[0].seed_us <= 300_000  # re-acquired (going back in time) where it faded
+    base = ann.labels(0, ev.size).copy()
+    assert ann.delete_auto_blob(back[0].id) == (1, -1, back[0].seed_us)
+    ann.wait(120)
+    ann.propagate().wait(120)
+    mine = ann.labels(0, ev.size)
+    assert json.loads(pj.read_text())["uavs"] == [
+        {"target": 1, "auto_edits": [{"spawn_us": back[0].seed_us, "end_us": back[0].seed_us, "direction": -1}]}]
+    res = replay_labels(load_project(pj), chunk_size=7_777)
+    assert np.array_equal(res.target, mine)
+    assert not np.any(res.tracks["blob_id"] == back[0].id)
+    assert np.array_equal(mine[ev.t >= back[0].seed_us], base[ev.t >= back[0].seed_us])  # later: unchanged
+    ann.undo()
+    ann.wait(120)
+    ann.propagate().wait(120)
+    assert np.array_equal(ann.labels(0, ev.size), base)
+    ann.close()
