@@ -15,8 +15,10 @@ Schema (JSON object; only ``recording`` and ``trackers`` are required, every oth
                              "l1", "l2": px | null     (initial blob scales)
                              "extra": {}}]
     uavs                   [{"target": int (a target of some tracker), "class": "drone" | "bird" | "other",
-                             "tags": [str], UavOptions field: value, ...}]   per-UAV attributes and the options
+                             "tags": [str], UavOptions field: value, ...,
+                             "auto_edits": [{"spawn_us", "end_us", "direction"}]}]   per-UAV attributes, the options
                            of the UAV layer (tracker.uav.options; a UAV not listed gets the defaults, the layer on)
+                           and the ends of its automatic blobs (tracker.uav.edits)
     extra                  free dict (annotator state: edits, history, review, ...), kept as is
 
 Keys this toolkit does not know (at the top level, in a tracker, in its ``seed``) are kept in ``other``, and
