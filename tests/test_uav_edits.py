@@ -255,3 +255,10 @@ def test_backward_auto_blob_delete_replays(tmp_path):
     ann.propagate().wait(120)
     assert np.array_equal(ann.labels(0, ev.size), base)
     ann.close()
+
+
+def test_uav_options_take_edits_as_project_dicts():
+    o = UavOptions(auto_edits=[{"spawn_us": 6000, "end_us": 8000}, {"spawn_us": 2000, "end_us": 2000}])
+    assert o.auto_edits == (AutoEdit(1, 2000, 2000), AutoEdit(1, 6000, 8000)) and hash(o)
+    with pytest.raises(EsuavError, match="not a UAV tick"):
+        UavOptions(auto_edits=[{"spawn_us": 1, "end_us": 1}])

@@ -117,6 +117,10 @@ class UavOptions:
     _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us", "stale_us")
 
     def __post_init__(self) -> None:
+        from tracker.uav.edits import AutoEdit, parse_auto_edits
+
+        if not (isinstance(self.auto_edits, tuple) and all(isinstance(e, AutoEdit) for e in self.auto_edits)):
+            object.__setattr__(self, "auto_edits", parse_auto_edits(self.auto_edits))
         if not isinstance(self.enabled, bool):
             raise EsuavError(f"UAV option enabled must be true or false, got {self.enabled!r}")
         for name, (lo, hi) in self._BOUNDS.items():
