@@ -89,7 +89,7 @@ def test_bad_auto_edits_exit_2_and_leave_the_project(tmp_path, capsys, edits, ms
     rec = tmp_path / "r.h5"
     write_event_file(rec, ev.slice(0, 2000), width=W, height=H)
     pj = tmp_path / "p.json"
-    d = _project(rec, [{"target": 1, "auto_edits": edits}])
+    d = _project(rec, [{"target": 1, "auto_edits": edits}], t0=int(ev.t[0]))
     pj.write_text(json.dumps(d))
     before = pj.read_bytes()
     out = tmp_path / "out.h5"
