@@ -17,7 +17,8 @@ look-up bisects it in memory (O(log K)) and reads at most a millisecond of times
 the file length. Files of format version 1 (a dense DSEC-style ``/ms_to_idx[k]``, the first event with
 ``t >= ms_t0_us + 1000 k``) and DSEC files are read as before.
 
-The writer streams chunks, compresses with gzip or lzf (readable by plain h5py), writes to a temporary name
+The writer streams chunks, compresses with gzip or lzf (readable by plain h5py; lzf chunks of the event and label
+columns are encoded by :mod:`dataset.lzf`, faster than the filter itself), writes to a temporary name
 beside the target and renames it only when everything is written (:mod:`dataset.atomic`), so a failure never
 leaves a partial file or a temporary.
 """
@@ -36,6 +37,7 @@ from dataset import validate
 from dataset.atomic import PendingFile
 from dataset.errors import EsuavError
 from dataset.events import Events, P_DTYPE, T_DTYPE, X_DTYPE, Y_DTYPE
+from dataset.lzf import ChunkColumn
 from dataset.recording import DEFAULT_CHUNK, RecordingInfo
 
 FORMAT_NAME = "esuav-events"
@@ -147,6 +149,11 @@ class EventFileWriter:
             lab = self._h5.create_group("labels")
             for name in self.label_names:
                 self._dsets[name] = lab.create_dataset(name, (0,), dtype=LABEL_DTYPES[name], **opts)
+        # lzf: the row-aligned columns are encoded here, chunk by chunk (dataset.lzf), and handed to HDF5
+        # already filtered; the lzf filter stays on the datasets for reading
+        self._cols = {}
+        if self.compression == "lzf":
+            self._cols = {name: ChunkColumn(d, hashed=d.dtype.itemsize == 1) for name, d in self._dsets.items()}
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if self._pending is None:
@@ -235,6 +242,10 @@ class EventFileWriter:
                                  + f", longer than the {self.max_gap_us / 1e6:g} s limit (a corrupt clock?)")
 
     def _put(self, name: str, arr: np.ndarray, start: int) -> None:
+        col = self._cols.get(name)
+        if col is not None:
+            col.append(arr)
+            return
         d = self._dsets[name]
         d.resize((start + arr.shape[0],))
         d[start:] = arr
@@ -276,6 +287,8 @@ class EventFileWriter:
 
     def _finish(self) -> None:
         h = self._h5
+        for col in self._cols.values():
+            col.finish()
         self._flush_index()
         h[INDEX_GROUP].attrs["ms_t0_us"] = np.int64(self._ms_t0 or 0)
         h.attrs["width"] = self.width
