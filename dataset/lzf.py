@@ -37,22 +37,37 @@ HASH_BITS = 13  # hash table of 2^13 positions for the hashed kernel
 _UINT = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}  # element views by size
 
 
+SLACK = MAX_LIT + 8  # spare output bytes the kernels may write past the encoding (whole-run copies)
+
+
 def max_encoded(nbytes: int) -> int:
-    """Bytes an encoding of ``nbytes`` input bytes can take at most (all literals, one header per 32)."""
-    return nbytes + (nbytes + MAX_LIT - 1) // MAX_LIT + 1
+    """Output buffer size for ``nbytes`` input bytes: all literals, one header per 32, and :data:`SLACK`."""
+    return nbytes + (nbytes + MAX_LIT - 1) // MAX_LIT + 1 + SLACK
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _literals(src, start, stop, dst, op):
-    """Writes ``src[start:stop]`` as literal runs at ``dst[op]``; returns the new output position."""
-    while start < stop:
-        k = min(stop - start, MAX_LIT)
+    """Writes ``src[start:stop]`` as literal runs at ``dst[op]``; returns the new output position.
+
+    Copies whole 32-byte runs by a fixed-length loop (a variable-length byte loop costs ~7x more); the last
+    run is copied whole too when ``src`` has 32 bytes left, so ``dst`` needs :data:`SLACK` spare bytes.
+    """
+    while stop - start >= MAX_LIT:
+        dst[op] = MAX_LIT - 1
+        for j in range(MAX_LIT):
+            dst[op + 1 + j] = src[start + j]
+        op += MAX_LIT + 1
+        start += MAX_LIT
+    k = stop - start
+    if k > 0:
         dst[op] = k - 1
-        op += 1
-        for j in range(k):
-            dst[op + j] = src[start + j]
-        op += k
-        start += k
+        if start + MAX_LIT <= src.size:
+            for j in range(MAX_LIT):
+                dst[op + 1 + j] = src[start + j]
+        else:
+            for j in range(k):
+                dst[op + 1 + j] = src[start + j]
+        op += k + 1
     return op
 
 
@@ -133,17 +148,30 @@ def _refs(dst, op, length, dist):
     return op
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ref_flat(dst, op, length, dist):
+    """:func:`_ref` with the 2- or 3-byte choice made by arithmetic (no branch), ``length`` 3..264."""
+    off = dist - 1
+    code = length - 2
+    long = code >= 7
+    dst[op] = (min(code, 7) << 5) | (off >> 8)
+    dst[op + 1] = (code - 7) if long else (off & 0xFF)
+    dst[op + 2] = off & 0xFF
+    return op + 2 + long
+
+
 @nb.njit(cache=True, nogil=True)
 def encode_rows(w, raw, n, dst, probe):
     """LZF-encodes the first ``n`` elements of ``w`` (uint8/16/32/64; ``raw`` is the same memory as bytes),
     matching each element only against the one before it, a whole element at a time.
 
     For element ``e`` with ``d = w[e] ^ w[e - 1]`` (little-endian bytes): ``d == 0`` continues (or starts)
-    a back-reference at distance one element; otherwise a running reference also takes the low bytes of
-    ``e`` that are equal (``ctz(d) / 8``) and ends, the bytes up to the highest differing one
-    (``8 - clz(d) / 8`` of them) are literals and the equal bytes above it start the next reference. A
-    reference shorter than 3 bytes stays literal. On a sorted timestamp this is one XOR and a few byte tests
-    per element; a repeated value of any width becomes one long reference.
+    a back-reference at distance one element; otherwise a running reference ends before ``e``, the bytes of
+    ``e`` up to its highest differing one (``hi = (d > 0xFF) + (d > 0xFFFF) + ...``, no loop) are
+    literals and the equal bytes above it start the next reference. A reference shorter than 3 bytes stays
+    literal. On a sorted timestamp this is one XOR, seven compares and two short tokens per distinct
+    element; a repeated value of any width becomes one long reference. ``dst`` needs 8 bytes of slack past
+    :func:`max_encoded` (a literal of up to 8 bytes is copied whole).
 
     ``probe``, the result and ``dst``'s size as in :func:`encode`.
     """
@@ -154,38 +182,37 @@ def encode_rows(w, raw, n, dst, probe):
     mstart = -1  # first byte of the running reference, -1: none
     checked = probe <= 0
     zero = np.uint64(0)
-    low = np.uint64(0xFF)
-    eight = np.uint64(8)
     for e in range(1, n):
         d = np.uint64(w[e]) ^ np.uint64(w[e - 1])
+        base = e * size
         if d == zero:
             if mstart < 0:
-                mstart = e * size
+                mstart = base
             continue
-        base = e * size
         if not checked and base >= probe:
             if op + (base - lit) + (base - lit) // MAX_LIT >= base - (base >> 5):
                 return -1
             checked = True
-        tz = 0  # equal low bytes (d != 0: one differs)
-        r = d
-        while (r & low) == zero:
-            tz += 1
-            r >>= eight
-        if mstart >= 0:
-            end = base + tz
-            if end - mstart >= 3:
+        hi = ((d > np.uint64(0xFF)) + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
+              + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFF))
+              + (d > np.uint64(0xFFFFFFFFFFFFFF)))
+        if (mstart >= 0) & (base - mstart >= 3):  # no short-circuit: one branch, predictable per column
+            k = mstart - lit
+            if 0 < k <= 8 and lit + 8 <= raw.size:  # a short literal: one header, 8 bytes copied whole
+                dst[op] = k - 1
+                for j in range(8):
+                    dst[op + 1 + j] = raw[lit + j]
+                op += k + 1
+            else:
                 op = _literals(raw, lit, mstart, dst, op)
-                op = _refs(dst, op, end - mstart, size)
-                lit = end
-            mstart = -1
-        hi = tz  # the highest differing byte
-        r >>= eight
-        while r != zero:
-            hi += 1
-            r >>= eight
-        if hi + 1 < size:
-            mstart = base + hi + 1
+            length = base - mstart
+            while length > MAX_REF:
+                k = MAX_REF if length - MAX_REF >= 3 else length - 3
+                op = _ref_flat(dst, op, k, size)
+                length -= k
+            op = _ref_flat(dst, op, length, size)
+            lit = base
+        mstart = base + hi + 1 if hi + 1 < size else -1
     if mstart >= 0 and nb_ - mstart >= 3:
         op = _literals(raw, lit, mstart, dst, op)
         op = _refs(dst, op, nb_ - mstart, size)
