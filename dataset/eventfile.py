@@ -29,6 +29,7 @@ import os
 from typing import Iterator, Mapping
 
 import h5py
+import numba as nb
 import numpy as np
 
 from dataset.defaults import DEFAULT_MAX_GAP_US  # noqa: F401  (re-exported)
@@ -113,6 +114,7 @@ class EventFileWriter:
         self._ix_ms: list[np.ndarray] = []  # index entries not yet flushed to the file
         self._ix_first: list[np.ndarray] = []
         self._ix_pending = 0
+        self._ix_buf = (np.empty(0, np.int64), np.empty(0, np.int64))  # index entries of one chunk
         self._tables: dict[str, dict[str, np.ndarray]] = {}
         self._table_attrs: dict[str, dict] = {}
         self._pending: PendingFile | None = None
@@ -153,7 +155,7 @@ class EventFileWriter:
         # already filtered; the lzf filter stays on the datasets for reading
         self._cols = {}
         if self.compression == "lzf":
-            self._cols = {name: ChunkColumn(d, hashed=d.dtype.itemsize == 1) for name, d in self._dsets.items()}
+            self._cols = {name: ChunkColumn(d, bits=d.dtype.itemsize == 1) for name, d in self._dsets.items()}
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if self._pending is None:
@@ -195,15 +197,19 @@ class EventFileWriter:
         if n == 0:
             return
         x, y, t, p = Events.from_arrays(*events)
-        if int(x.max()) >= self.width or int(y.max()) >= self.height:
+        ms_t0 = self._ms_t0 if self._ms_t0 is not None else (int(t[0]) // 1000) * 1000
+        if self._ix_buf[0].size < n:
+            self._ix_buf = (np.empty(n, np.int64), np.empty(n, np.int64))
+        mx, my, mp, back, gap, gap_at, k, ms_end = _scan_chunk(
+            x, y, t, p, ms_t0, -1 if self._ms_last is None else self._ms_last, *self._ix_buf)
+        if mx >= self.width or my >= self.height:
             raise EsuavError(
-                f"event coordinates outside the {self.width}x{self.height} sensor "
-                f"(max x {int(x.max())}, max y {int(y.max())})"
+                f"event coordinates outside the {self.width}x{self.height} sensor (max x {mx}, max y {my})"
             )
-        if int(p.max()) > 1:
+        if mp > 1:
             raise EsuavError("polarity must be 0 or 1")
         # compared, not differenced: a difference of extreme int64 values overflows and hides a step back
-        if (self._t_last is not None and int(t[0]) < self._t_last) or (n > 1 and bool(np.any(t[1:] < t[:-1]))):
+        if (self._t_last is not None and int(t[0]) < self._t_last) or back >= 0:
             raise EsuavError("timestamps decrease; the event file needs non-decreasing t")
         if int(t[0]) < -validate.T_LIMIT_US or int(t[-1]) > validate.T_LIMIT_US:
             raise EsuavError(f"timestamp outside +-2^53 us (t from {int(t[0])} to {int(t[-1])} us)")
@@ -213,17 +219,18 @@ class EventFileWriter:
             if arr.shape != (n,):
                 raise EsuavError(f"label array {name!r} has shape {arr.shape}, expected ({n},)")
             checked[name] = _checked_label(name, arr, self.n)
-        self._gap(t)
+        self._gap(t, gap, gap_at)
         start = self.n
         for name, arr in (("x", x), ("y", y), ("t", t), ("p", p)):
             self._put(name, arr, start)
         for name, arr in checked.items():
             self._put(name, arr, start)
-        self._index(t, start)
+        self._index(ms_t0, k, ms_end, start)
         self.n += n
         self._t_last = int(t[-1])
 
-    def _gap(self, t: np.ndarray) -> None:
+    def _gap(self, t: np.ndarray, gap: int, gap_at: int) -> None:
+        """Keeps the largest gap; ``gap`` is the largest within the chunk, first at ``t[gap_at - 1]``."""
         if self.t_first is None:
             self.t_first = int(t[0])
         best = self.largest_gap[0] if self.largest_gap else -1
@@ -231,9 +238,7 @@ class EventFileWriter:
         if self._t_last is not None:
             cand.append((int(t[0]) - self._t_last, self.n, self._t_last))
         if t.size > 1:
-            d = t[1:] - t[:-1]
-            i = int(np.argmax(d))
-            cand.append((int(d[i]), self.n + i + 1, int(t[i])))
+            cand.append((int(gap), self.n + int(gap_at), int(t[gap_at - 1])))
         for gap, index, t_prev in cand:
             if gap > best:
                 self.largest_gap, best = (gap, index, t_prev), gap
@@ -250,19 +255,15 @@ class EventFileWriter:
         d.resize((start + arr.shape[0],))
         d[start:] = arr
 
-    def _index(self, t: np.ndarray, start: int) -> None:
-        """Adds an entry for each millisecond that starts in this chunk; flushes every ``H5_CHUNK`` entries."""
-        if self._ms_t0 is None:
-            self._ms_t0 = (int(t[0]) // 1000) * 1000
-        ms = (t - self._ms_t0) // 1000
-        new = np.flatnonzero(ms[1:] != ms[:-1]) + 1
-        if self._ms_last is None or int(ms[0]) != self._ms_last:
-            new = np.concatenate([np.zeros(1, np.int64), new])
-        if new.size:
-            self._ix_ms.append(ms[new].astype(np.int64))
-            self._ix_first.append(start + new.astype(np.int64))
-            self._ix_pending += new.size
-        self._ms_last = int(ms[-1])
+    def _index(self, ms_t0: int, k: int, ms_end: int, start: int) -> None:
+        """Keeps the ``k`` index entries :func:`_scan_chunk` found (milliseconds that start in this chunk,
+        counted from ``ms_t0``); flushes every ``H5_CHUNK`` entries."""
+        self._ms_t0 = ms_t0
+        if k:
+            self._ix_ms.append(self._ix_buf[0][:k].copy())
+            self._ix_first.append(start + self._ix_buf[1][:k])
+            self._ix_pending += k
+        self._ms_last = int(ms_end)
         if self._ix_pending >= H5_CHUNK:
             self._flush_index()
 
@@ -307,6 +308,52 @@ class EventFileWriter:
                     tg.create_dataset(col, data=arr, compression=self.compression if arr.size else None)
                 for k, v in self._table_attrs[name].items():
                     tg.attrs[k] = v
+
+
+@nb.njit(cache=True, nogil=True)
+def _scan_chunk(x, y, t, p, ms_t0, ms_last, ix_ms, ix_first):
+    """One pass over a chunk for the writer's checks and its time index.
+
+    Returns ``(max x, max y, max p, first i with t[i] < t[i-1] or -1, largest t[i] - t[i-1], its first i,
+    k, the chunk's last millisecond)``; the index entries (millisecond ``(t - ms_t0) // 1000`` and its first
+    event, relative to the chunk) go to ``ix_ms[:k]``, ``ix_first[:k]``, the first event included when its
+    millisecond is not ``ms_last`` (the one the previous chunk ended in; -1: none). A division only where a
+    millisecond starts: the next boundary is compared, not computed, per event. Differences of unchecked
+    timestamps may wrap; the caller refuses those chunks (range, order) before using them.
+    """
+    n = t.size
+    mx = 0
+    my = 0
+    mp = 0
+    for i in range(n):
+        mx = max(mx, x[i])
+        my = max(my, y[i])
+        mp = max(mp, p[i])
+    back = -1
+    gap = np.int64(-1)
+    gap_at = 0
+    cur = (t[0] - ms_t0) // 1000
+    k = 0
+    if cur != ms_last:
+        ix_ms[0] = cur
+        ix_first[0] = 0
+        k = 1
+    nxt = ms_t0 + 1000 * (cur + 1)
+    for i in range(1, n):
+        a = t[i]
+        b = t[i - 1]
+        if a < b and back < 0:
+            back = i
+        if a - b > gap:
+            gap = a - b
+            gap_at = i
+        if a >= nxt:
+            cur = (a - ms_t0) // 1000
+            ix_ms[k] = cur
+            ix_first[k] = i
+            k += 1
+            nxt = ms_t0 + 1000 * (cur + 1)
+    return int(mx), int(my), int(mp), back, gap, gap_at, k, cur
 
 
 def write_event_file(

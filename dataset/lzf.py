@@ -33,7 +33,6 @@ MAX_LIT = 32  # bytes in one literal run
 MAX_OFF = 8192  # farthest back-reference, bytes
 MAX_REF = 264  # longest back-reference, bytes
 SKIP_FILTER = 1  # chunk filter mask: the first filter (lzf) was not applied, the bytes are stored raw
-HASH_BITS = 13  # hash table of 2^13 positions for the hashed kernel
 _UINT = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}  # element views by size
 
 
@@ -86,56 +85,6 @@ def _ref(dst, op, length, dist):
     return op + 3
 
 
-@nb.njit(cache=True, nogil=True)
-def encode(src, n, dst, stride, htab, hash_bits, probe):
-    """LZF-encodes ``src[:n]`` (uint8) into ``dst`` (uint8, at least :func:`max_encoded` ``(n)`` bytes).
-
-    Matches are looked for ``stride`` bytes back (1..8192), then, when ``hash_bits > 0``, at the last
-    position whose 3 bytes hashed alike (``htab``: int32, ``2**hash_bits`` entries, any contents: a stale
-    entry is checked like any other). Greedy: a match is extended as far as it goes (up to 264 bytes).
-
-    ``probe > 0``: give up (return -1) when the first ``probe`` input bytes have not shrunk by 1/32
-    (a column that does not compress is then not scanned to its end). Returns the encoded length, or -1 when
-    the encoding would not be shorter than ``n`` (store the chunk raw).
-    """
-    ip = 0
-    op = 0
-    lit = 0
-    last = n - 2  # a match needs 3 bytes
-    shift = 32 - hash_bits
-    checked = probe <= 0
-    while ip < last:
-        if not checked and ip >= probe:
-            if op + (ip - lit) + (ip - lit) // MAX_LIT >= ip - (ip >> 5):
-                return -1
-            checked = True
-        ref = ip - stride
-        ok = ref >= 0 and src[ip] == src[ref] and src[ip + 1] == src[ref + 1] and src[ip + 2] == src[ref + 2]
-        if hash_bits > 0:
-            v = (np.int64(src[ip]) << 16) | (np.int64(src[ip + 1]) << 8) | np.int64(src[ip + 2])
-            h = ((v * 2654435761) & 0xFFFFFFFF) >> shift
-            if not ok:
-                ref = htab[h]
-                ok = (0 <= ref < ip and ip - ref <= MAX_OFF and src[ip] == src[ref]
-                      and src[ip + 1] == src[ref + 1] and src[ip + 2] == src[ref + 2])
-            htab[h] = ip
-        if not ok:
-            ip += 1
-            continue
-        length = 3
-        stop = min(MAX_REF, n - ip)
-        while length < stop and src[ip + length] == src[ref + length]:
-            length += 1
-        op = _literals(src, lit, ip, dst, op)
-        op = _ref(dst, op, length, ip - ref)
-        ip += length
-        lit = ip
-    op = _literals(src, lit, n, dst, op)
-    if op >= n:
-        return -1
-    return op
-
-
 @nb.njit(cache=True, nogil=True, inline="always")
 def _refs(dst, op, length, dist):
     """Back-references covering ``length`` (>= 3) bytes at ``dist``, split into tokens of 3..264 bytes."""
@@ -161,47 +110,45 @@ def _ref_flat(dst, op, length, dist):
 
 
 @nb.njit(cache=True, nogil=True)
-def encode_rows(w, raw, n, dst, probe):
+def encode_rows(w, raw, n, dst, pos, his):
     """LZF-encodes the first ``n`` elements of ``w`` (uint8/16/32/64; ``raw`` is the same memory as bytes),
     matching each element only against the one before it, a whole element at a time.
 
-    For element ``e`` with ``d = w[e] ^ w[e - 1]`` (little-endian bytes): ``d == 0`` continues (or starts)
-    a back-reference at distance one element; otherwise a running reference ends before ``e``, the bytes of
-    ``e`` up to its highest differing one (``hi = (d > 0xFF) + (d > 0xFFFF) + ...``, no loop) are
-    literals and the equal bytes above it start the next reference. A reference shorter than 3 bytes stays
-    literal. On a sorted timestamp this is one XOR, seven compares and two short tokens per distinct
-    element; a repeated value of any width becomes one long reference. ``dst`` needs 8 bytes of slack past
-    :func:`max_encoded` (a literal of up to 8 bytes is copied whole).
+    With ``d = w[e] ^ w[e - 1]`` (little-endian bytes), a first pass lists the elements with ``d != 0`` and
+    the index of their highest differing byte ``hi = (d > 0xFF) + (d > 0xFFFF) + ...``, branch-free (the
+    position is always written, the count grows by ``d != 0``). The second pass walks that list only: the
+    bytes of a differing element up to ``hi`` are literals; its bytes above ``hi`` and all the equal
+    elements up to the next differing one are one back-reference at distance one element (split in tokens
+    of at most 264 bytes; one shorter than 3 bytes stays literal). A sorted timestamp costs one XOR and
+    seven compares per element and two short tokens per distinct value; a repeated value of any width is
+    one long reference. ``pos`` (int32, ``n + 1``) and ``his`` (uint8, ``n``) are scratch.
 
-    ``probe``, the result and ``dst``'s size as in :func:`encode`.
+    Returns the encoded length, or -1 when the encoding would not be shorter than the input (store it
+    raw); ``dst`` holds :func:`max_encoded` bytes.
     """
     size = raw.size // w.size if w.size else 1  # bytes per element
     nb_ = n * size
+    zero = np.uint64(0)
+    m = 0
+    for e in range(1, n):  # branch-free compaction of the elements that differ from the one before
+        d = np.uint64(w[e]) ^ np.uint64(w[e - 1])
+        pos[m] = e
+        his[m] = ((d > np.uint64(0xFF)) + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
+                  + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF))
+                  + (d > np.uint64(0xFFFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFFFF)))
+        m += d != zero
+    pos[m] = n  # sentinel: the end
     op = 0
     lit = 0  # first byte not yet written
-    mstart = -1  # first byte of the running reference, -1: none
-    checked = probe <= 0
-    zero = np.uint64(0)
-    for e in range(1, n):
-        d = np.uint64(w[e]) ^ np.uint64(w[e - 1])
-        base = e * size
-        if d == zero:
-            if mstart < 0:
-                mstart = base
-            continue
-        if not checked and base >= probe:
-            if op + (base - lit) + (base - lit) // MAX_LIT >= base - (base >> 5):
-                return -1
-            checked = True
-        hi = ((d > np.uint64(0xFF)) + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
-              + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFF))
-              + (d > np.uint64(0xFFFFFFFFFFFFFF)))
-        if (mstart >= 0) & (base - mstart >= 3):  # no short-circuit: one branch, predictable per column
+    mstart = size  # the bytes from here to the next differing element equal those one element back
+    for j in range(m + 1):
+        base = pos[j] * size
+        if base - mstart >= 3:
             k = mstart - lit
             if 0 < k <= 8 and lit + 8 <= raw.size:  # a short literal: one header, 8 bytes copied whole
                 dst[op] = k - 1
-                for j in range(8):
-                    dst[op + 1 + j] = raw[lit + j]
+                for q in range(8):
+                    dst[op + 1 + q] = raw[lit + q]
                 op += k + 1
             else:
                 op = _literals(raw, lit, mstart, dst, op)
@@ -212,13 +159,66 @@ def encode_rows(w, raw, n, dst, probe):
                 length -= k
             op = _ref_flat(dst, op, length, size)
             lit = base
-        mstart = base + hi + 1 if hi + 1 < size else -1
-    if mstart >= 0 and nb_ - mstart >= 3:
-        op = _literals(raw, lit, mstart, dst, op)
-        op = _refs(dst, op, nb_ - mstart, size)
-        lit = nb_
+        if j < m:
+            mstart = base + his[j] + 1
     op = _literals(raw, lit, nb_, dst, op)
     if op >= nb_:
+        return -1
+    return op
+
+
+BIT_KEY = 10  # bytes in the window of encode_bits (one bit each): a table of 2^10 positions
+
+
+@nb.njit(cache=True, nogil=True)
+def encode_bits(src, n, dst, htab, probe):
+    """LZF-encodes ``src[:n]`` (uint8) for columns of tiny values (polarity, 0/1 labels).
+
+    The look-up key of position ``i`` is the low bits of the :data:`BIT_KEY` bytes from ``i`` on, rolled
+    forward one shift per byte (no hash); ``htab`` (int32, ``2**BIT_KEY`` entries, any contents) holds the
+    last position of each key. On 0/1 bytes a key names the next 10 bytes exactly, so the last position
+    with the same key is a match of at least 10 bytes, usually well within the 8192-byte reach: about 11
+    bytes per 3-byte token on random bits, where 3-byte hashing (liblzf) finds matches of 3-5 bytes.
+    Candidates are checked byte by byte, so any byte values encode correctly. ``probe > 0``: give up (-1)
+    when the first ``probe`` bytes have not shrunk by 1/32; the result and ``dst``'s size as in
+    :func:`encode_rows`.
+    """
+    op = 0
+    lit = 0
+    mask = (1 << BIT_KEY) - 1
+    key = 0
+    for j in range(min(BIT_KEY, n)):
+        key = ((key << 1) | (src[j] & 1)) & mask
+    ip = 0
+    checked = probe <= 0
+    while ip + BIT_KEY < n:
+        if not checked and ip >= probe:
+            if op + (ip - lit) + (ip - lit) // MAX_LIT >= ip - (ip >> 5):
+                return -1
+            checked = True
+        ref = htab[key]
+        htab[key] = ip
+        if (0 <= ref < ip and ip - ref <= MAX_OFF and src[ref] == src[ip] and src[ref + 1] == src[ip + 1]
+                and src[ref + 2] == src[ip + 2]):
+            length = 3
+            stop = min(MAX_REF, n - ip)
+            while length < stop and src[ip + length] == src[ref + length]:
+                length += 1
+            op = _literals(src, lit, ip, dst, op)
+            op = _ref(dst, op, length, ip - ref)
+            end = ip + length
+            while ip < end and ip + BIT_KEY < n:  # roll the key over the match, remembering its positions
+                key = ((key << 1) | (src[ip + BIT_KEY] & 1)) & mask
+                ip += 1
+                if ip < end:
+                    htab[key] = ip
+            ip = end
+            lit = ip
+        else:
+            key = ((key << 1) | (src[ip + BIT_KEY] & 1)) & mask
+            ip += 1
+    op = _literals(src, lit, n, dst, op)
+    if op >= n:
         return -1
     return op
 
@@ -226,12 +226,14 @@ def encode_rows(w, raw, n, dst, probe):
 class ChunkColumn:
     """Writes one 1-D chunked dataset with the lzf filter chunk by chunk, encoding each chunk itself.
 
-    ``append`` copies rows into a one-chunk buffer; every full chunk is encoded (:func:`encode` with the
-    column's stride) and handed to HDF5 already filtered; ``finish`` pads and writes the last partial
-    chunk and sets the dataset's extent to the rows appended. Memory: the buffer and one encoded chunk.
+    ``append`` copies rows into a one-chunk buffer; every full chunk is encoded and handed to HDF5 already
+    filtered (``write_direct_chunk``): by :func:`encode_bits` for ``bits=True`` (one-byte columns of tiny
+    values), else by :func:`encode_rows`, tried first on the chunk's first eighth: a column that does not
+    shrink there (scattered x, y) is stored raw with the filter skipped at the cost of that eighth.
+    ``finish`` pads and writes the last partial chunk. Memory: the buffer, one encoded chunk, the scratch.
     """
 
-    def __init__(self, dset, *, hashed: bool = False) -> None:
+    def __init__(self, dset, *, bits: bool = False) -> None:
         if dset.dtype.itemsize not in _UINT:
             raise ValueError(f"ChunkColumn needs elements of 1, 2, 4 or 8 bytes, not {dset.dtype}")
         if dset.compression != "lzf" or dset.chunks is None or len(dset.chunks) != 1 or dset.id.get_create_plist().get_nfilters() != 1:
@@ -243,10 +245,11 @@ class ChunkColumn:
         self.raw = self.buf.view(np.uint8)
         self.words = self.buf.view(_UINT[self.dtype.itemsize])
         self.out = np.empty(max_encoded(self.raw.size), dtype=np.uint8)
+        self.pos = np.empty(self.rows + 1, dtype=np.int32)
+        self.his = np.empty(self.rows, dtype=np.uint8)
         self.stride = min(self.dtype.itemsize, MAX_OFF)
-        self.hash_bits = HASH_BITS if hashed else 0
-        self.htab = np.zeros(1 << HASH_BITS if hashed else 1, dtype=np.int32)
-        self.probe = 0 if hashed else self.raw.size // 8
+        self.hash_bits = BIT_KEY if bits else 0
+        self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
         self.fill = 0  # rows in the buffer
         self.done = 0  # rows written
         self.chunks = 0  # chunks written
@@ -273,9 +276,13 @@ class ChunkColumn:
 
     def _write(self) -> None:
         if self.hash_bits:
-            size = encode(self.raw, self.raw.size, self.out, self.stride, self.htab, self.hash_bits, self.probe)
+            size = encode_bits(self.raw, self.raw.size, self.out, self.htab, 0)
         else:
-            size = encode_rows(self.words, self.raw, self.rows, self.out, self.probe)
+            size = -1
+            head = max(self.rows // 8, min(self.rows, 64))  # a column that does not shrink: seen in 1/8
+            probe = encode_rows(self.words, self.raw, head, self.out, self.pos, self.his)
+            if 0 <= probe < head * self.dtype.itemsize * 31 // 32:
+                size = encode_rows(self.words, self.raw, self.rows, self.out, self.pos, self.his)
         start = self.done
         # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset,
         # and a chunk written directly does not read back reliably before the file is closed

@@ -11,7 +11,7 @@ from benchmarks.decode import dense_chunks, tiled
 from dataset.errors import EsuavError
 from dataset.eventfile import H5_CHUNK, EventFile, EventFileWriter
 from dataset.events import Events
-from dataset.lzf import SKIP_FILTER, ChunkColumn, encode, encode_rows, max_encoded
+from dataset.lzf import BIT_KEY, SKIP_FILTER, ChunkColumn, encode_bits, encode_rows, max_encoded
 
 
 def lzf_decode(data: bytes) -> bytes:
@@ -38,10 +38,10 @@ def lzf_decode(data: bytes) -> bytes:
     return bytes(out)
 
 
-def write_column(path, arr, pieces, *, hashed=False, chunk=H5_CHUNK):
+def write_column(path, arr, pieces, *, bits=False, chunk=H5_CHUNK):
     with h5py.File(path, "w") as f:
         d = f.create_dataset("c", (0,), dtype=arr.dtype, chunks=(chunk,), maxshape=(None,), compression="lzf")
-        col = ChunkColumn(d, hashed=hashed)
+        col = ChunkColumn(d, bits=bits)
         for s in range(0, arr.size, pieces):
             col.append(arr[s:s + pieces])
         col.finish()
@@ -94,14 +94,14 @@ COLUMNS = {
 
 
 @pytest.mark.parametrize("name", sorted(COLUMNS))
-@pytest.mark.parametrize("hashed", [False, True])
-def test_adversarial_columns_read_back_exactly(tmp_path, name, hashed):
+@pytest.mark.parametrize("bits", [False, True])
+def test_adversarial_columns_read_back_exactly(tmp_path, name, bits):
     rng = np.random.default_rng(5)
     chunk = 4096
     for n in (1, 2, chunk - 1, chunk, chunk + 1, 3 * chunk + 17):
         arr = COLUMNS[name](n, rng)
         path = tmp_path / f"{n}.h5"
-        col = write_column(path, arr, pieces=1000, hashed=hashed, chunk=chunk)
+        col = write_column(path, arr, pieces=1000, bits=bits, chunk=chunk)
         masks = check_column(path, arr, chunk)
         assert col.chunks == len(masks)
 
@@ -118,30 +118,30 @@ def test_incompressible_chunks_are_stored_raw_and_constant_ones_shrink(tmp_path)
     assert col.stored < arr.nbytes / 50  # runs of 264 bytes in 3-byte tokens: 1.1 %
 
 
-@pytest.mark.parametrize("stride", [1, 2, 8, 3])
-def test_byte_kernel_matches_reference_decoder(stride):
-    rng = np.random.default_rng(stride)
-    for i, src in enumerate((rng.integers(0, 3, 20_000).astype(np.uint8), np.zeros(10_000, np.uint8),
-                             np.sort(rng.integers(0, 10**6, 5000)).view(np.uint8),
-                             rng.integers(0, 256, 3000).astype(np.uint8))):
-        src = np.ascontiguousarray(src)
+def test_bit_kernel_matches_reference_decoder():
+    rng = np.random.default_rng(3)
+    for i, src in enumerate((rng.integers(0, 2, 20_000).astype(np.uint8), np.zeros(10_000, np.uint8),
+                             rng.integers(0, 3, 5000).astype(np.uint8), np.arange(0, 200, dtype=np.uint8),
+                             rng.integers(0, 256, 3000).astype(np.uint8), np.ones(11, np.uint8))):
         dst = np.empty(max_encoded(src.size), np.uint8)
-        for bits in (0, 13):
-            m = encode(src, src.size, dst, stride, np.full(1 << 13, 10**6, np.int32), bits, 0)
-            if m < 0:  # did not shrink: not allowed for zeros, nor for three-valued bytes with the hash
-                assert i >= 2 or (i == 0 and bits == 0)
-                continue
-            assert m < src.size
+        # a table holding stale positions (another chunk's): candidates are checked, never trusted
+        m = encode_bits(src, src.size, dst, rng.integers(-5, 30_000, 1 << BIT_KEY).astype(np.int32), 0)
+        if i < 3:  # random bits, zeros, three values: must shrink (random bits to about 0.3)
+            assert 0 < m < (0.35 if i == 0 else 0.9) * src.size
+        if m > 0:
             assert lzf_decode(dst[:m].tobytes()) == src.tobytes()
+        else:
+            assert i >= 3
 
 
-def test_row_kernel_gives_up_early_on_noise():
+def test_row_kernel_on_noise_and_on_a_constant():
     rng = np.random.default_rng(2)
     w = rng.integers(0, 65536, H5_CHUNK).astype(np.uint16)
+    pos, his = np.empty(w.size + 1, np.int32), np.empty(w.size, np.uint8)
     dst = np.empty(max_encoded(w.nbytes), np.uint8)
-    assert encode_rows(w, w.view(np.uint8), w.size, dst, w.nbytes // 8) == -1
+    assert encode_rows(w, w.view(np.uint8), w.size, dst, pos, his) == -1
     w[:] = 7
-    m = encode_rows(w, w.view(np.uint8), w.size, dst, w.nbytes // 8)
+    m = encode_rows(w, w.view(np.uint8), w.size, dst, pos, his)
     assert 0 < m < 3000 and lzf_decode(dst[:m].tobytes()) == w.tobytes()
 
 
