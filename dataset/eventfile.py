@@ -322,16 +322,29 @@ def _scan_chunk(x, y, t, p, ms_t0, ms_last, ix_ms, ix_first):
     timestamps may wrap; the caller refuses those chunks (range, order) before using them.
     """
     n = t.size
-    mx = 0
-    my = 0
-    mp = 0
-    for i in range(n):
+    mx = x[0]
+    my = y[0]
+    mp = p[0]
+    for i in range(n):  # reductions in loops of their own vectorise
         mx = max(mx, x[i])
+    for i in range(n):
         my = max(my, y[i])
+    for i in range(n):
         mp = max(mp, p[i])
-    back = -1
+    down = False
     gap = np.int64(-1)
+    for i in range(1, n):
+        down |= t[i] < t[i - 1]  # compared, not differenced (a difference can wrap)
+        gap = max(gap, t[i] - t[i - 1])
+    back = -1
     gap_at = 0
+    for i in range(1, n):
+        if down and back < 0 and t[i] < t[i - 1]:
+            back = i
+        if gap_at == 0 and t[i] - t[i - 1] == gap:
+            gap_at = i  # the first largest gap
+        if gap_at > 0 and (not down or back >= 0):
+            break
     cur = (t[0] - ms_t0) // 1000
     k = 0
     if cur != ms_last:
@@ -340,15 +353,8 @@ def _scan_chunk(x, y, t, p, ms_t0, ms_last, ix_ms, ix_first):
         k = 1
     nxt = ms_t0 + 1000 * (cur + 1)
     for i in range(1, n):
-        a = t[i]
-        b = t[i - 1]
-        if a < b and back < 0:
-            back = i
-        if a - b > gap:
-            gap = a - b
-            gap_at = i
-        if a >= nxt:
-            cur = (a - ms_t0) // 1000
+        if t[i] >= nxt:
+            cur = (t[i] - ms_t0) // 1000
             ix_ms[k] = cur
             ix_first[k] = i
             k += 1

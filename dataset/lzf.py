@@ -251,6 +251,7 @@ class ChunkColumn:
         self.hash_bits = BIT_KEY if bits else 0
         self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
         self.fill = 0  # rows in the buffer
+        self.extent = int(dset.shape[0])  # the dataset's length (h5py's shape property costs ~30 us a call)
         self.done = 0  # rows written
         self.chunks = 0  # chunks written
         self.stored = 0  # bytes written, encoded or raw
@@ -286,8 +287,9 @@ class ChunkColumn:
         start = self.done
         # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset,
         # and a chunk written directly does not read back reliably before the file is closed
-        if self.dset.shape[0] < start + self.fill:
-            self.dset.resize((start + self.fill,))
+        if self.extent < start + self.fill:
+            self.extent = start + self.fill
+            self.dset.id.set_extent((self.extent,))
         if size < 0:
             self.dset.id.write_direct_chunk((start,), self.raw, SKIP_FILTER)
             self.stored += self.raw.size

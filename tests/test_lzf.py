@@ -206,3 +206,29 @@ def test_failure_after_chunks_were_written_leaves_nothing(tmp_path):
             bad = ev.slice(0, 10)
             w.append(Events(bad.x, bad.y, bad.t, bad.p))  # time goes back: refused
     assert list(tmp_path.iterdir()) == []
+
+
+def test_writer_largest_gap_and_refusals_match_brute_force(tmp_path):
+    rng = np.random.default_rng(8)
+    n = 250_000
+    dt = rng.choice([0, 1, 2, 40], n)
+    dt[[1000, 70_000, 199_999]] = 9000  # three equal largest gaps: the first one is reported
+    ev = Events.from_arrays(rng.integers(0, 1280, n), rng.integers(0, 720, n), 10 + np.cumsum(dt),
+                            rng.integers(0, 2, n))
+    with EventFileWriter(tmp_path / "a.h5", width=1280, height=720) as w:
+        for s in range(0, n, 65_537):
+            w.append(ev.slice(s, s + 65_537))
+    d = np.diff(ev.t)
+    i = int(np.argmax(d))
+    assert w.largest_gap == (int(d[i]), i + 1, int(ev.t[i]))
+    t = ev.t.copy()
+    t[123_456] = t[123_455] - 1  # one step back inside a chunk
+    with pytest.raises(EsuavError, match="timestamps decrease"):
+        with EventFileWriter(tmp_path / "b.h5", width=1280, height=720) as w:
+            w.append(Events.from_arrays(ev.x, ev.y, t, ev.p))
+    with pytest.raises(EsuavError, match="max x 1280"):
+        with EventFileWriter(tmp_path / "c.h5", width=1280, height=720) as w:
+            x = ev.x.copy()
+            x[-1] = 1280
+            w.append(Events.from_arrays(x, ev.y, ev.t, ev.p))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.h5"]
