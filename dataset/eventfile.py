@@ -47,6 +47,8 @@ H5_CHUNK = 1 << 16  # HDF5 chunk length, events
 LABEL_DTYPES = {"label": np.uint8, "target": np.int32, "score": np.float32}
 INDEX_GROUP = "time_index"
 INDEX_IN_MEMORY = 1 << 22  # index entries held in memory (64 MiB); a larger index is bisected on disk
+OWN_LZF = True  # lzf chunks of the row-aligned columns encoded by dataset.lzf; False: by h5py's filter (the
+# baseline of benchmarks/convert.py; the files read the same)
 MAX_H5_CHUNK_BYTES = 64 << 20  # an HDF5 chunk is decompressed whole: refuse chunks larger than this
 # what h5py raises on a corrupt or unexpected structure (a B-tree signature, a wrong object kind, a bad attribute)
 H5_ERRORS = (OSError, KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError, RuntimeError)
@@ -154,7 +156,7 @@ class EventFileWriter:
         # lzf: the row-aligned columns are encoded here, chunk by chunk (dataset.lzf), and handed to HDF5
         # already filtered; the lzf filter stays on the datasets for reading
         self._cols = {}
-        if self.compression == "lzf":
+        if self.compression == "lzf" and OWN_LZF:
             self._cols = {name: ChunkColumn(d, bits=d.dtype.itemsize == 1) for name, d in self._dsets.items()}
 
     def __exit__(self, exc_type, exc, tb) -> None:

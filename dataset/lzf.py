@@ -33,6 +33,7 @@ MAX_LIT = 32  # bytes in one literal run
 MAX_OFF = 8192  # farthest back-reference, bytes
 MAX_REF = 264  # longest back-reference, bytes
 SKIP_FILTER = 1  # chunk filter mask: the first filter (lzf) was not applied, the bytes are stored raw
+PROBE_EVERY = 8  # a column chunk that did not shrink: the next 7 are stored raw untried, the 8th tried again
 _UINT = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}  # element views by size
 
 
@@ -228,8 +229,9 @@ class ChunkColumn:
 
     ``append`` copies rows into a one-chunk buffer; every full chunk is encoded and handed to HDF5 already
     filtered (``write_direct_chunk``): by :func:`encode_bits` for ``bits=True`` (one-byte columns of tiny
-    values), else by :func:`encode_rows`, tried first on the chunk's first eighth: a column that does not
-    shrink there (scattered x, y) is stored raw with the filter skipped at the cost of that eighth.
+    values), else by :func:`encode_rows`, tried first on the chunk's first eighth: a chunk that does not
+    shrink there (scattered x, y) is stored raw with the filter skipped, and so are the next
+    ``PROBE_EVERY - 1`` chunks of the column, untried.
     ``finish`` pads and writes the last partial chunk. Memory: the buffer, one encoded chunk, the scratch.
     """
 
@@ -251,6 +253,7 @@ class ChunkColumn:
         self.hash_bits = BIT_KEY if bits else 0
         self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
         self.fill = 0  # rows in the buffer
+        self.skip = 0  # chunks still to store raw without trying (see PROBE_EVERY)
         self.extent = int(dset.shape[0])  # the dataset's length (h5py's shape property costs ~30 us a call)
         self.done = 0  # rows written
         self.chunks = 0  # chunks written
@@ -264,46 +267,60 @@ class ChunkColumn:
         return self.done + self.fill
 
     def append(self, arr: np.ndarray) -> None:
+        """Appends rows (1-D, the column's dtype); whole chunks of a contiguous ``arr`` are encoded in place."""
         if self.finished:
             raise RuntimeError("ChunkColumn.append after finish")
+        arr = np.ascontiguousarray(arr, dtype=self.dtype)
         i, m = 0, arr.shape[0]
         while i < m:
+            if self.fill == 0 and m - i >= self.rows:
+                self._write(arr[i:i + self.rows], self.rows)
+                i += self.rows
+                continue
             k = min(self.rows - self.fill, m - i)
             self.buf[self.fill:self.fill + k] = arr[i:i + k]
             self.fill += k
             i += k
             if self.fill == self.rows:
-                self._write()
+                self._write(self.buf, self.rows)
+                self.fill = 0
 
-    def _write(self) -> None:
+    def _write(self, rows: np.ndarray, valid: int) -> None:
+        """Encodes one chunk ``rows`` (``self.rows`` long, ``valid`` of them appended) and hands it to HDF5."""
+        raw = rows.view(np.uint8)
+        size = -1
         if self.hash_bits:
-            size = encode_bits(self.raw, self.raw.size, self.out, self.htab, 0)
+            size = encode_bits(raw, raw.size, self.out, self.htab, 0)
+        elif self.skip:  # did not shrink lately: stored raw without trying, tried again every PROBE_EVERY
+            self.skip -= 1
         else:
-            size = -1
+            words = rows.view(_UINT[self.dtype.itemsize])
             head = max(self.rows // 8, min(self.rows, 64))  # a column that does not shrink: seen in 1/8
-            probe = encode_rows(self.words, self.raw, head, self.out, self.pos, self.his)
+            probe = encode_rows(words, raw, head, self.out, self.pos, self.his)
             if 0 <= probe < head * self.dtype.itemsize * 31 // 32:
-                size = encode_rows(self.words, self.raw, self.rows, self.out, self.pos, self.his)
+                size = encode_rows(words, raw, self.rows, self.out, self.pos, self.his)
+            else:
+                self.skip = PROBE_EVERY - 1
         start = self.done
         # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset,
         # and a chunk written directly does not read back reliably before the file is closed
-        if self.extent < start + self.fill:
-            self.extent = start + self.fill
+        if self.extent < start + valid:
+            self.extent = start + valid
             self.dset.id.set_extent((self.extent,))
         if size < 0:
-            self.dset.id.write_direct_chunk((start,), self.raw, SKIP_FILTER)
-            self.stored += self.raw.size
+            self.dset.id.write_direct_chunk((start,), raw, SKIP_FILTER)
+            self.stored += raw.size
             self.raw_chunks += 1
         else:
             self.dset.id.write_direct_chunk((start,), self.out[:size], 0)
             self.stored += size
         self.chunks += 1
-        self.done += self.fill
-        self.fill = 0
+        self.done += valid
 
     def finish(self) -> None:
         """Writes the partial last chunk, padded with its last row; the extent ends at the last row appended."""
         if self.fill and not self.finished:
             self.buf[self.fill:] = self.buf[self.fill - 1]
-            self._write()
+            self._write(self.buf, self.fill)
+            self.fill = 0
         self.finished = True

@@ -100,10 +100,11 @@ def test_adversarial_columns_read_back_exactly(tmp_path, name, bits):
     chunk = 4096
     for n in (1, 2, chunk - 1, chunk, chunk + 1, 3 * chunk + 17):
         arr = COLUMNS[name](n, rng)
-        path = tmp_path / f"{n}.h5"
-        col = write_column(path, arr, pieces=1000, bits=bits, chunk=chunk)
-        masks = check_column(path, arr, chunk)
-        assert col.chunks == len(masks)
+        for pieces in (1000, 2 * chunk + 5):  # through the buffer; whole chunks encoded in place
+            path = tmp_path / f"{n}_{pieces}.h5"
+            col = write_column(path, arr, pieces=pieces, bits=bits, chunk=chunk)
+            masks = check_column(path, arr, chunk)
+            assert col.chunks == len(masks)
 
 
 def test_incompressible_chunks_are_stored_raw_and_constant_ones_shrink(tmp_path):
