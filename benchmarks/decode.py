@@ -18,7 +18,9 @@ same words, read in the same 4 MiB blocks (the cost of reading the bytes, no dec
 ``--whole N``: a sparse sky file of N events (default 100 M) and, each in a fresh process, ``esuav info FILE``
 against ``python -c 'expelliarmus ... read(FILE)'`` computing the same count and time span; wall and CPU
 seconds, best of ``--repeat``. ``--convert``: ``esuav convert`` of the sky file (lzf) into /dev/shm (no disk
-in the figure) and into ``--dir``, pinned to one core with ``ESUAV_DECODE_THREADS=1``, and with 2 cores.
+in the figure) and into ``--dir``, pinned to one core with ``ESUAV_DECODE_THREADS=1``, and with 2 cores; then
+lzf alone on decoded chunks in memory, h5py's filter beside ours (``dataset.lzf``). ``benchmarks/convert.py``
+sets our writer beside h5py's filter end to end.
 
 The machine's load (``/proc/loadavg``) and the share of CPU idle during each section are printed: on a shared
 machine the two-thread figures depend on whether the second core is free.
@@ -338,27 +340,42 @@ def convert_figures(d: Path, files: dict[str, Path], repeat: int) -> None:
 
 
 def lzf_only(src: Path, repeat: int) -> None:
-    """h5py's lzf filter alone on decoded chunks already in memory: the compression floor of convert."""
+    """lzf alone on decoded chunks already in memory, h5py's filter and ours (dataset.lzf through the
+    writer's ChunkColumn), the same x, y, t, p datasets: the compression share of convert."""
     import h5py
+
+    from dataset.lzf import ChunkColumn
 
     chunks = [Events(*(a.copy() for a in c)) for _, c in zip(range(8), open_recording(src).chunks(1 << 20))]
     n = sum(c.size for c in chunks)
     path = Path("/dev/shm") / f".esuav_bench_lzf_{os.getpid()}.h5"
-    best_t = float("inf")
+    best = {"h5py lzf": float("inf"), "ours (dataset.lzf)": float("inf")}
+    size = {}
     for _ in range(repeat):
-        t0 = time.process_time()
-        with h5py.File(path, "w") as f:
-            ds = {k: f.create_dataset(k, (0,), dtype=getattr(chunks[0], k).dtype, chunks=(1 << 16,),
-                                      maxshape=(None,), compression="lzf") for k in "xytp"}
-            s = 0
-            for c in chunks:
-                for k in "xytp":
-                    ds[k].resize((s + c.size,))
-                    ds[k][s:] = getattr(c, k)
-                s += c.size
-        best_t = min(best_t, time.process_time() - t0)
-        path.unlink()
-    print(f"  h5py lzf alone (x, y, t, p of {n} decoded events, in RAM): {n / best_t / 1e6:.1f} Mev/s CPU")
+        for label in best:
+            t0 = time.process_time()
+            with h5py.File(path, "w") as f:
+                ds = {k: f.create_dataset(k, (0,), dtype=getattr(chunks[0], k).dtype, chunks=(1 << 16,),
+                                          maxshape=(None,), compression="lzf") for k in "xytp"}
+                cols = {k: ChunkColumn(d, bits=d.dtype.itemsize == 1) for k, d in ds.items()}
+                s = 0
+                for c in chunks:
+                    for k in "xytp":
+                        if label == "h5py lzf":
+                            ds[k].resize((s + c.size,))
+                            ds[k][s:] = getattr(c, k)
+                        else:
+                            cols[k].append(getattr(c, k))
+                    s += c.size
+                if label != "h5py lzf":
+                    for col in cols.values():
+                        col.finish()
+            best[label] = min(best[label], time.process_time() - t0)
+            size[label] = path.stat().st_size
+            path.unlink()
+    for label, t in best.items():
+        print(f"  {label} alone (x, y, t, p of {n} decoded events, in RAM): {n / t / 1e6:.1f} Mev/s CPU, "
+              f"{size[label] / n:.2f} B/event")
 
 
 def main() -> int:
