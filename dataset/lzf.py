@@ -11,17 +11,31 @@ module produces those chunks itself, faster than liblzf on these columns, becaus
   ``distance`` bytes back, ``len = L + 2`` (3..8) or ``len = 9 + second byte`` (9..264),
   ``distance = o + 1`` (1..8192). The copy may overlap its own output (a run repeats with distance 1).
 
-An encoder is free to choose which matches to emit. liblzf hashes every 3-byte string to find one; the
-kernels here look first at a fixed distance, the column's element size: a sorted ``int64`` timestamp
-repeats its high bytes 8 bytes back, a repeated ``uint16`` row 2 bytes back, so the test is one byte compare
-per position, no hash. ``hash_bits > 0`` adds liblzf's hash look-up when the fixed distance fails (for
-one-byte columns such as polarity, whose repeats are at varying distances).
+An encoder is free to choose which matches to emit. liblzf hashes every 3-byte string to find one (about
+9 Mev/s on an event chunk's four columns); the kernels here look only where these columns repeat:
 
-h5py's filter stores the uncompressed chunk size (bytes) in its ``cd_values[2]`` and decompresses a chunk
-as plain LZF bytes, nothing around them; a chunk that does not shrink is stored raw with the filter's bit
-set in the chunk's filter mask (as HDF5 itself does when an optional filter fails), which every HDF5
-reader honours. A chunk is always the dataset's full chunk length; the last one is padded (HDF5 keeps the
-dataset's extent, so the padding is never read as events).
+* :func:`encode_rows` (x, y, t, target, score): against the element before. A sorted ``int64`` timestamp
+  repeats its high bytes one element back and often its whole value; a repeated row or identity repeats
+  whole. Per element one XOR and a branch-free compare chain, per distinct value two short tokens.
+* :func:`encode_bits` (p, label): against the last position whose next 10 bytes have the same low bits, a
+  key rolled one shift per byte (no hash). On random 0/1 bytes that is a match of at least 10 bytes (about
+  0.28 of the raw size, where liblzf reaches 0.50).
+
+Both stop at the format's limits (32-byte literals, 264-byte references, 8192-byte reach) and check every
+match byte against the input, so any input encodes correctly, whatever its structure; they just compress it
+less when the structure is absent.
+
+h5py's filter records the chunk size in its ``cd_values[2]`` when the dataset is created and decompresses a
+stored chunk as plain LZF bytes, nothing around them (the tests decode our chunks through h5py and through
+an LZF decoder written from the format). A chunk that does not shrink is stored raw with the filter's bit set
+in the chunk's filter mask (as HDF5 itself does when an optional filter fails), which HDF5 readers honour. A
+chunk is always the dataset's full chunk length; the last one is padded with its last row (the dataset's
+extent ends before the padding). The extent is set before a chunk is written and never shrunk: shrinking
+makes HDF5 read the edge chunk back, and a raw chunk written directly (filter mask 1) failed to read back
+before the file was closed (HDF5 2.0.0 through h5py 3.16: "filter returned failure during read"; after
+reopening it reads correctly).
+
+Speed and sizes: ``python benchmarks/convert.py`` (docs/formats.md, "``esuav convert``").
 """
 
 from __future__ import annotations
@@ -302,8 +316,8 @@ class ChunkColumn:
             else:
                 self.skip = PROBE_EVERY - 1
         start = self.done
-        # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset,
-        # and a chunk written directly does not read back reliably before the file is closed
+        # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset
+        # (see the module docstring)
         if self.extent < start + valid:
             self.extent = start + valid
             self.dset.id.set_extent((self.extent,))
