@@ -243,9 +243,9 @@ class ChunkColumn:
 
     ``append`` copies rows into a one-chunk buffer; every full chunk is encoded and handed to HDF5 already
     filtered (``write_direct_chunk``): by :func:`encode_bits` for ``bits=True`` (one-byte columns of tiny
-    values), else by :func:`encode_rows`, tried first on the chunk's first eighth: a chunk that does not
-    shrink there (scattered x, y) is stored raw with the filter skipped, and so are the next
-    ``PROBE_EVERY - 1`` chunks of the column, untried.
+    values), else by :func:`encode_rows`, tried first on the chunk's first eighth unless the column's last
+    chunk shrank: a chunk that does not shrink (scattered x, y) is stored raw with the filter skipped, and so
+    are the next ``PROBE_EVERY - 1`` chunks of the column, untried.
     ``finish`` pads and writes the last partial chunk. Memory: the buffer, one encoded chunk, the scratch.
     """
 
@@ -268,6 +268,7 @@ class ChunkColumn:
         self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
         self.fill = 0  # rows in the buffer
         self.skip = 0  # chunks still to store raw without trying (see PROBE_EVERY)
+        self.shrank = False  # the column's last chunk encoded shorter than raw (the next skips the head try)
         self.extent = int(dset.shape[0])  # the dataset's length (h5py's shape property costs ~30 us a call)
         self.done = 0  # rows written
         self.chunks = 0  # chunks written
@@ -310,10 +311,13 @@ class ChunkColumn:
         else:
             words = rows.view(_UINT[self.dtype.itemsize])
             head = max(self.rows // 8, min(self.rows, 64))  # a column that does not shrink: seen in 1/8
-            probe = encode_rows(words, raw, head, self.out, self.pos, self.his)
-            if 0 <= probe < head * self.dtype.itemsize * 31 // 32:
+            if not self.shrank:  # the column's last chunk did not shrink (or none yet): its head first
+                probe = encode_rows(words, raw, head, self.out, self.pos, self.his)
+                self.shrank = 0 <= probe < head * self.dtype.itemsize * 31 // 32
+            if self.shrank:
                 size = encode_rows(words, raw, self.rows, self.out, self.pos, self.his)
-            else:
+                self.shrank = size >= 0
+            if not self.shrank:
                 self.skip = PROBE_EVERY - 1
         start = self.done
         # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset
