@@ -125,33 +125,29 @@ def _ref_flat(dst, op, length, dist):
 
 
 @nb.njit(cache=True, nogil=True)
-def encode_rows(w, raw, n, dst, pos, his):
+def encode_rows(w, raw, n, dst, pos):
     """LZF-encodes the first ``n`` elements of ``w`` (uint8/16/32/64; ``raw`` is the same memory as bytes),
     matching each element only against the one before it, a whole element at a time.
 
-    With ``d = w[e] ^ w[e - 1]`` (little-endian bytes), a first pass lists the elements with ``d != 0`` and
-    the index of their highest differing byte ``hi = (d > 0xFF) + (d > 0xFFFF) + ...``, branch-free (the
-    position is always written, the count grows by ``d != 0``). The second pass walks that list only: the
-    bytes of a differing element up to ``hi`` are literals; its bytes above ``hi`` and all the equal
+    A first pass lists the elements that differ from the one before, branch-free (the position is always
+    written, the count grows by ``w[e] != w[e - 1]``). The second pass walks that list only: with
+    ``d = w[e] ^ w[e - 1]`` (little-endian bytes) and its highest differing byte
+    ``hi = (d > 0xFF) + (d > 0xFFFF) + ...`` (compares, no loop), the bytes of a differing element up to ``hi``
+    are literals; its bytes above ``hi`` and all the equal
     elements up to the next differing one are one back-reference at distance one element (split in tokens
     of at most 264 bytes; one shorter than 3 bytes stays literal). A sorted timestamp costs one XOR and
     seven compares per element and two short tokens per distinct value; a repeated value of any width is
-    one long reference. ``pos`` (int32, ``n + 1``) and ``his`` (uint8, ``n``) are scratch.
+    one long reference. ``pos`` (int32, ``n + 1``) is scratch.
 
     Returns the encoded length, or -1 when the encoding would not be shorter than the input (store it
     raw); ``dst`` holds :func:`max_encoded` bytes.
     """
     size = raw.size // w.size if w.size else 1  # bytes per element
     nb_ = n * size
-    zero = np.uint64(0)
     m = 0
     for e in range(1, n):  # branch-free compaction of the elements that differ from the one before
-        d = np.uint64(w[e]) ^ np.uint64(w[e - 1])
         pos[m] = e
-        his[m] = ((d > np.uint64(0xFF)) + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
-                  + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF))
-                  + (d > np.uint64(0xFFFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFFFF)))
-        m += d != zero
+        m += w[e] != w[e - 1]
     pos[m] = n  # sentinel: the end
     op = 0
     lit = 0  # first byte not yet written
@@ -175,7 +171,12 @@ def encode_rows(w, raw, n, dst, pos, his):
             op = _ref_flat(dst, op, length, size)
             lit = base
         if j < m:
-            mstart = base + his[j] + 1
+            e = pos[j]
+            d = np.uint64(w[e]) ^ np.uint64(w[e - 1])
+            hi = ((d > np.uint64(0xFF)) + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
+                  + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF))
+                  + (d > np.uint64(0xFFFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFFFF)))
+            mstart = base + hi + 1
     op = _literals(raw, lit, nb_, dst, op)
     if op >= nb_:
         return -1
@@ -262,7 +263,6 @@ class ChunkColumn:
         self.words = self.buf.view(_UINT[self.dtype.itemsize])
         self.out = np.empty(max_encoded(self.raw.size), dtype=np.uint8)
         self.pos = np.empty(self.rows + 1, dtype=np.int32)
-        self.his = np.empty(self.rows, dtype=np.uint8)
         self.stride = min(self.dtype.itemsize, MAX_OFF)
         self.hash_bits = BIT_KEY if bits else 0
         self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
@@ -312,10 +312,10 @@ class ChunkColumn:
             words = rows.view(_UINT[self.dtype.itemsize])
             head = max(self.rows // 8, min(self.rows, 64))  # a column that does not shrink: seen in 1/8
             if not self.shrank:  # the column's last chunk did not shrink (or none yet): its head first
-                probe = encode_rows(words, raw, head, self.out, self.pos, self.his)
+                probe = encode_rows(words, raw, head, self.out, self.pos)
                 self.shrank = 0 <= probe < head * self.dtype.itemsize * 31 // 32
             if self.shrank:
-                size = encode_rows(words, raw, self.rows, self.out, self.pos, self.his)
+                size = encode_rows(words, raw, self.rows, self.out, self.pos)
                 self.shrank = size >= 0
             if not self.shrank:
                 self.skip = PROBE_EVERY - 1

@@ -138,11 +138,11 @@ def test_bit_kernel_matches_reference_decoder():
 def test_row_kernel_on_noise_and_on_a_constant():
     rng = np.random.default_rng(2)
     w = rng.integers(0, 65536, H5_CHUNK).astype(np.uint16)
-    pos, his = np.empty(w.size + 1, np.int32), np.empty(w.size, np.uint8)
+    pos = np.empty(w.size + 1, np.int32)
     dst = np.empty(max_encoded(w.nbytes), np.uint8)
-    assert encode_rows(w, w.view(np.uint8), w.size, dst, pos, his) == -1
+    assert encode_rows(w, w.view(np.uint8), w.size, dst, pos) == -1
     w[:] = 7
-    m = encode_rows(w, w.view(np.uint8), w.size, dst, pos, his)
+    m = encode_rows(w, w.view(np.uint8), w.size, dst, pos)
     assert 0 < m < 3000 and lzf_decode(dst[:m].tobytes()) == w.tobytes()
 
 
