@@ -6,12 +6,12 @@ comparison of two such dumps (for changes that must not change results).
 
 Scenes (made once, reused when the file exists): seed 301 as ``benchmarks/detect.py --rate-scale 2.5 --seed 301``
 makes it (2 s, 3 drones, ``event_rate_scale`` 2.5, about 1 Mev/s), seed 102 as ``benchmarks/ablation.py`` does
-(``esuav synth --seed 102 --duration 4 --drones 3``). Each scene runs through ``run_detect`` (what ``esuav detect``
+(``esuav synth --seed 102 --duration 4 --drones 3``). Each scene runs through ``detect_file`` (what ``esuav detect``
 runs) for the variants full, tiny, no-mcc, no-mce and no-mt. Stored per ``SEED/VARIANT/``: the per-event
 ``label``, ``target``, ``score`` of the written prediction file, every column of its ``uav_tracks`` and ``boxes``
 tables, and every counter of the run's ``DetectorStats`` (``uav_tracks``: the sorted identities).
 
-The verifier runs on one torch thread, as ``esuav detect`` does by default.
+The verifier runs on one BLAS thread, as ``esuav detect`` does by default.
 
 ``compare`` prints one line per key that differs (dtype, shape or bytes) and exits 1 if any does, 0 when every
 array is byte-identical.
@@ -51,10 +51,10 @@ def run_one(scene: Path, pred: Path, variant: str) -> dict:
     import numpy as np
 
     from dataset.eventfile import EventFile
-    from tracker.detector.cli import run_detect
+    from tracker.detector.api import detect_file
     from tracker.detector.config import DetectorConfig
 
-    res = run_detect(scene, pred, DetectorConfig(**VARIANTS[variant]))
+    res = detect_file(scene, pred, DetectorConfig(**VARIANTS[variant]))
     out = {}
     with EventFile(pred) as ef:
         for name in ("label", "target", "score"):
@@ -71,9 +71,6 @@ def run_one(scene: Path, pred: Path, variant: str) -> dict:
 
 def dump(args) -> int:
     import numpy as np
-    import torch
-
-    torch.set_num_threads(1)  # as ``esuav detect`` runs (--threads 1)
 
     folder = Path(args.dir)
     folder.mkdir(parents=True, exist_ok=True)

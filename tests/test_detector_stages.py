@@ -254,3 +254,22 @@ def test_evaluate_fused_consistency_equals_keypoints_then_formula(blur):
                 assert r.consistency == c_ref and r.n_keypoints == theta.size and r.n_active == n_active
                 n_with_kp += theta.size > 0
     assert n_with_kp >= 10
+
+
+def test_sae_image_lut_equals_the_exponential_image():
+    """The branch-free table rendering gives sae_image's pixels and active count: ages 0, the window, one past
+    it, future timestamps, never-written pixels, patches inside and across every border."""
+    from tracker.detector.sae import decay_lut, sae_image_lut
+
+    rng = np.random.default_rng(8)
+    T = np.full((100, 150), NEVER, np.int64)
+    on = rng.random(T.shape) < 0.3
+    T[on] = rng.integers(-500, 31_500, int(on.sum()))   # some pixels in the future of t_now, some too old
+    T[50, 70], T[50, 71], T[50, 72] = 30_000, 0, -1     # age 0, age = window, one past the window
+    lut = decay_lut(100e-6, 30_000)
+    ref, got = np.zeros((64, 64), np.uint8), np.zeros((64, 64), np.uint8)
+    for cx, cy in ((75, 50), (0, 0), (149, 99), (31, 32), (118, 67), (-10, 120), (70, 50)):
+        n_ref = sae_image(T, cx, cy, 30_000, 100e-6, 30_000, 64, ref)
+        assert sae_image_lut(T, cx, cy, 30_000, lut, 64, got) == n_ref
+        np.testing.assert_array_equal(got, ref)
+    assert ref[32, 32] == 255 and ref[32, 33] >= 1 and ref[32, 34] == 0   # the patch at (70, 50)

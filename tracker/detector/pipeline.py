@@ -30,7 +30,7 @@ from dataset.events import Events
 from tracker.blobs import BlobTracker
 from tracker.detector.config import DetectorConfig
 from tracker.detector.initiation import new_spawn_grid, spawn_candidates
-from tracker.detector.kernels import detect_events, time_ordered
+from tracker.detector.kernels import detect_events, new_cell_lookup, time_ordered
 from tracker.detector.mce import MotionConsistencyEstimator
 from tracker.detector.promotion import (apply_verification, due_for_verification, lifecycle_kernel, patch_buffer,
                                         promote_without_verifier, render_blob_patches)
@@ -77,6 +77,8 @@ class Detector:
         params = replace(blob_params or detector_blob_params(), min_update_us=int(cfg.min_update_us))
         self.trk = BlobTracker(width=width, height=height, params=params, capacity=cfg.max_blobs)
         self._work = new_work(self.trk.capacity)   # the core's scratch for the per-event loop
+        self._lut = new_cell_lookup(self.trk.state.grid, width=self.width, height=self.height,
+                                    sae_cell=cfg.mce_cell)   # the per-event loop's early rejection
         self.state = new_detector_state(self.trk.capacity, ring_len=cfg.ring_len, verify_buffer=cfg.verify_buffer)
         self.sae = new_sae(width, height, cell=cfg.mce_cell)
         self.spawn_grid = new_spawn_grid(self.sae)
@@ -119,7 +121,7 @@ class Detector:
         while i0 < n:
             i1 = int(t.searchsorted(self._next_step, side="left"))
             if i1 > i0:
-                detect_events(s, prm, x, y, t, p, i0, i1, work, slots, dist, *self.sae, cfg.mce_cell,
+                detect_events(s, prm, x, y, t, p, i0, i1, work, slots, dist, *self.sae, self._lut,
                               ds.ring_x, ds.ring_y, ds.ring_t, ds.ring_s, ds.ring_head, ds.ring_n,
                               self.uav.ids, self.uav.scores, label, target, score)
             if i1 >= n:

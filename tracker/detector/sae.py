@@ -94,8 +94,9 @@ def sae_image(T, cx, cy, t_now, rho_per_us, window_us, size, out):
 
 @njit(cache=True, nogil=True)
 def decay_lut(rho_per_us, window_us):
-    """uint8[window_us + 1]: the value :func:`sae_image` gives a pixel of age dt us (the same expression)."""
-    lut = np.empty(window_us + 1, np.uint8)
+    """uint8[window_us + 2]: entry dt (0..window_us) is the value :func:`sae_image` gives a pixel of age dt us
+    (the same expression, at least 1); the last entry, 0, is the value of an inactive pixel."""
+    lut = np.zeros(window_us + 2, np.uint8)
     for dt in range(window_us + 1):
         v = int(255.0 * np.exp(-rho_per_us * dt) + 0.5)
         if v < 1:
@@ -104,27 +105,46 @@ def decay_lut(rho_per_us, window_us):
     return lut
 
 
-@njit(cache=True, nogil=True)
-def sae_image_lut(T, cx, cy, t_now, lut, size, out):
-    """:func:`sae_image` with the decay read from ``lut`` (:func:`decay_lut`; window = lut size - 1): the same
-    image, without an exponential per pixel. Returns the number of active pixels."""
+@njit(cache=True, nogil=True, inline="always")
+def _render_lut(T, cx, cy, t_now, lut, size, dst, off):
+    """:func:`sae_image_lut` into ``dst[off:off + size, off:off + size]`` (``dst`` C-contiguous, any integer
+    type). Branch-free per pixel (in clutter the active test is unpredictable): the age taken as unsigned makes
+    ``0 <= dt <= window`` one comparison and the index is clamped onto the table's final 0; a patch inside the
+    sensor skips the border tests."""
     h, w = T.shape
     half = size // 2
-    window_us = lut.shape[0] - 1
+    zero = np.uint64(lut.shape[0] - 1)   # the index of the inactive value 0
     n = 0
+    x0 = cx - half
+    y0 = cy - half
+    if x0 >= 0 and y0 >= 0 and x0 + size <= w and y0 + size <= h:
+        for r in range(size):
+            src = T[y0 + r]
+            o = dst[off + r]
+            for c in range(size):
+                u = min(np.uint64(t_now - src[x0 + c]), zero)
+                n += u != zero
+                o[off + c] = lut[u]
+        return n
     for r in range(size):
-        yy = cy - half + r
+        yy = y0 + r
         inside_y = 0 <= yy < h
+        o = dst[off + r]
         for c in range(size):
-            xx = cx - half + c
-            v = 0
+            xx = x0 + c
+            u = zero
             if inside_y and 0 <= xx < w:
-                dt = t_now - T[yy, xx]
-                if 0 <= dt <= window_us:
-                    v = lut[dt]
-                    n += 1
-            out[r, c] = v
+                u = min(np.uint64(t_now - T[yy, xx]), zero)
+            n += u != zero
+            o[off + c] = lut[u]
     return n
+
+
+@njit(cache=True, nogil=True)
+def sae_image_lut(T, cx, cy, t_now, lut, size, out):
+    """:func:`sae_image` with the decay read from ``lut`` (:func:`decay_lut`; window = lut size - 2): the same
+    image, without an exponential per pixel. Returns the number of active pixels."""
+    return _render_lut(T, cx, cy, t_now, lut, size, out, 0)
 
 
 @njit(cache=True, nogil=True)
@@ -212,7 +232,7 @@ def sae_image_blur(T, cx, cy, t_now, lut, size, kq, pad, hbuf, acc, out, min_act
     Returns the number of active pixels of the unblurred image; below ``min_active`` ``out`` is left as it was
     (the caller has no use for the blur)."""
     r = kq.shape[0] // 2
-    n = sae_image_lut(T, cx, cy, t_now, lut, size, pad[r:r + size, r:r + size])
+    n = _render_lut(T, cx, cy, t_now, lut, size, pad, r)
     if n < min_active:
         return n
     # reflect-101 border (OpenCV's BORDER_DEFAULT): the columns of the image rows, then whole rows
