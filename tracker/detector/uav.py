@@ -123,6 +123,12 @@ class UavLayer:
         phd = self.phd
         dt_s = max(1e-6, (t_b - self._t) * 1e-6)
         self._t = t_b
+        if phd.w.size == 0 and not np.any(s.status == VALID):
+            # idle: no component and no measurement, so steps 1-6 change nothing (no group, no birth, no
+            # extraction, every blob already without identity); only the time-outs of step 7 remain
+            self.blobs = {}
+            self._time_outs(t_b)
+            return
         phd.predict_cv(dt_s, cfg.accel_std)
         valid, p, v, eta = valid_measurements(s.status, s.x, s.t_pred, ds.y_hat, ds.c_score, np.int64(t_b))
         labels, means = self.tracks()
@@ -172,6 +178,12 @@ class UavLayer:
             # stability weight, is a clustering quantity, not a probability
             self.score[uid] = float(min(1.0, ds.y_hat[idx].max()))
             self.blobs[uid] = np.asarray(idx, np.int64)
+        self._time_outs(t_b)
+
+    def _time_outs(self, t_b: int) -> None:
+        """Step 7 at ``t_b`` us: labels without a blob group for ``uav_termination_us`` end, stale re-identification
+        records and unconfirmed births are dropped; ``ids`` / ``scores`` are set from :attr:`blobs`."""
+        cfg = self.cfg
         for lab in list(self.last):  # termination: no blob group for uav_termination_us
             if t_b - self.last[lab] > cfg.uav_termination_us:
                 self._end(lab)
