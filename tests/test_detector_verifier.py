@@ -43,6 +43,30 @@ def test_patch_is_decayed_signed_sum_in_local_frame_normalised():
     np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-7)
 
 
+def test_patch_into_a_used_buffer_equals_a_numpy_accumulation():
+    """Random rings (tight, wide, partly outside the patch, empty) rendered into a buffer full of old values: every
+    pixel equals np.add.at of the decayed polarities, normalised by max|I| (0 everywhere without events)."""
+    rng = np.random.default_rng(12)
+    out = np.zeros((128, 128), np.float32)
+    for spread, n in ((2.0, 300), (40.0, 512), (120.0, 200), (5.0, 0), (5.0, 1)):
+        out[:] = rng.normal(0, 5, out.shape)
+        cx, cy = rng.uniform(100, 500, 2)
+        rx = (cx + rng.normal(0, spread, 512)).astype(np.float32)
+        ry = (cy + rng.normal(0, spread, 512)).astype(np.float32)
+        rt = rng.integers(0, 50_000, 512).astype(np.int64)
+        rs = rng.choice([-1.0, 1.0], 512).astype(np.float32)
+        inside = render_patch(rx, ry, rt, rs, n, float(cx), float(cy), 50_000, 20_000.0, out)
+        u = np.floor(rx[:n].astype(np.float64) - cx + 0.5).astype(int) + 64
+        v = np.floor(ry[:n].astype(np.float64) - cy + 0.5).astype(int) + 64
+        ok = (u >= 0) & (u < 128) & (v >= 0) & (v < 128)
+        ref = np.zeros((128, 128))
+        np.add.at(ref, (v[ok], u[ok]), rs[:n][ok] * np.exp(-(50_000 - rt[:n][ok]) / 20_000.0))
+        if ok.any():
+            ref /= np.abs(ref).max()
+        assert inside == int(ok.sum())
+        np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-6)
+
+
 def test_weights_round_trip_and_bad_file(tmp_path):
     torch.manual_seed(0)
     net = VerifierNet()

@@ -45,13 +45,18 @@ DEFAULT_WEIGHTS = Path(__file__).with_name("weights") / "verifier.npz"
 @njit(cache=True, nogil=True)
 def render_patch(ring_x, ring_y, ring_t, ring_s, n, cx, cy, t_now, tau_us, out):
     """Accumulates ``n`` ring events into ``out`` (float32[128,128], zeroed here) around (cx, cy) px at ``t_now``
-    us with decay time ``tau_us``; normalises by max|I|. Returns the number of events inside the patch."""
+    us with decay time ``tau_us``; normalises by max|I|. Returns the number of events inside the patch.
+
+    The maximum and the division run over the bounding box of the pixels written (every other pixel is 0, which
+    neither raises the maximum nor changes under the division)."""
     size = out.shape[0]
     half = size // 2
-    for r in range(size):
-        for c in range(size):
-            out[r, c] = 0.0
+    out[:, :] = 0.0
     inside = 0
+    r0 = size
+    r1 = -1
+    c0 = size
+    c1 = -1
     for j in range(n):
         dt = t_now - ring_t[j]
         if dt < 0:
@@ -61,16 +66,22 @@ def render_patch(ring_x, ring_y, ring_t, ring_s, n, cx, cy, t_now, tau_us, out):
         if 0 <= u < size and 0 <= v < size:
             out[v, u] += ring_s[j] * np.exp(-dt / tau_us)
             inside += 1
+            r0 = min(r0, v)
+            r1 = max(r1, v)
+            c0 = min(c0, u)
+            c1 = max(c1, u)
     m = 0.0
-    for r in range(size):
-        for c in range(size):
-            a = abs(out[r, c])
+    for r in range(r0, r1 + 1):
+        row = out[r]
+        for c in range(c0, c1 + 1):
+            a = abs(row[c])
             if a > m:
                 m = a
     if m > 0:
-        for r in range(size):
-            for c in range(size):
-                out[r, c] /= m
+        for r in range(r0, r1 + 1):
+            row = out[r]
+            for c in range(c0, c1 + 1):
+                row[c] /= m
     return inside
 
 
