@@ -2,10 +2,11 @@
 ORB, C_k), the rest of initiation, verification (patch rendering + network), the UAV layer (MCC + GM-PHD),
 lifecycle and reporting; CPU seconds of this process (``time.process_time``, one thread) around each call.
 
-    python benchmarks/detect_profile.py [--scene S.h5] [--tiny] [--mce-backend opencv|numba]
+    python benchmarks/detect_profile.py [--scene S.h5] [--tiny] [--mce-backend opencv|numba] [--set FIELD=VALUE ...]
 
 Default scene: ``esuav synth`` seed 401, 1 s, 3 drones, event_rate_scale 1.5 (about 0.6 Mev/s with clutter),
 fed in 1 ms slices after a warm-up detector on the first 200 k events. The timers add a few us per call.
+``--set`` changes fields of ``DetectorConfig`` (numbers or true/false), e.g. ``--set mce_blob_skip_px=24``.
 """
 
 from __future__ import annotations
@@ -24,7 +25,13 @@ def main() -> int:
     ap.add_argument("--scene", default=None)
     ap.add_argument("--tiny", action="store_true")
     ap.add_argument("--mce-backend", default="opencv", choices=["opencv", "numba"])
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="DetectorConfig fields to change")
     args = ap.parse_args()
+    changes = {}
+    for item in args.set:
+        k, _, v = item.partition("=")
+        changes[k] = {"true": True, "false": False}.get(v.lower()) if v.lower() in ("true", "false") else (
+            int(v) if v.lstrip("-").isdigit() else float(v))
     import numpy as np
 
     import tracker.detector.pipeline as pl
@@ -41,7 +48,7 @@ def main() -> int:
     ef = EventFile(args.scene)
     ev = ef.read()
     W, H = ef.info.width, ef.info.height
-    cfg = DetectorConfig(tiny=args.tiny)
+    cfg = DetectorConfig(tiny=args.tiny, **changes)
     spent: dict[str, float] = {}
 
     def timed(name, f):
@@ -81,7 +88,7 @@ def main() -> int:
     total = time.process_time() - c0
     dur = (int(ev.t[-1]) - int(ev.t[0])) * 1e-6
     print(f"{args.scene}: {ev.size / dur / 1e6:.2f} Mev/s input, {dur:.2f} s; {'tiny' if args.tiny else 'full'}, "
-          f"MCE backend {args.mce_backend}: {total:.3f} CPU s (RTF {dur / total:.2f}); {det.stats.mce_calls} MCE "
+          f"MCE backend {args.mce_backend}{''.join(f', {k}={v}' for k, v in changes.items())}: {total:.3f} CPU s (RTF {dur / total:.2f}); {det.stats.mce_calls} MCE "
           f"evaluations, {det.stats.patches} verifier patches, {det.stats.steps} control steps")
     for name, s in sorted(spent.items(), key=lambda kv: -kv[1]):
         print(f"  {name:>28}: {s:6.3f} s  {100 * s / total:5.1f} %")

@@ -49,6 +49,8 @@ class DetectorConfig:
     mce_max_per_step: int = 64     # 1, MCE evaluations per step at most                            [ours]
     mce_cooldown_us: int = 10_000  # us, after an evaluation a cell waits this long for the next    [ours]
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
+    mce_blob_skip_px: float = 0.0  # px, no MCE on a cell whose event lies this close to a live blob (0: the
+                                   #   spawn clearance alone; a speed option, docs/detector.md)  [ours]
     lr_min_points: int = 12        # 1, --no-mce: active SAE pixels the plane fit needs              [ours]
     lr_r2_threshold: float = 0.3   # 1, --no-mce: goodness of fit of the local time plane           [ours]
     max_speed: float = 3000.0      # px/s, clamp of a speed estimated from the SAE plane fit        [ours]

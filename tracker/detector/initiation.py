@@ -6,12 +6,14 @@ Once per control step at time t_b (us), over the cells g of the SAE's ``mce_cell
 
     busy(g)  = cell_n(g) >= mce_min_events  and  quiet_until(g) <= t_b
     order    = busy cells by (last_eval ascending, cell_n descending)       (least recently evaluated first)
-    skip g   if  min_b |xi_g - c_b|^2 < d_clear^2    (c_b: a live blob's centre, or a candidate spawned this step)
+    skip g   if  min_b |xi_g - c_b|^2 < d^2   (c_b: a live blob's centre, d = max(d_clear, d_skip); or a
+             candidate spawned this step, d = d_clear)
     evaluate MCE at xi_g, the cell's latest unassociated event, for at most ``mce_max_per_step`` cells
     spawn    a CANDIDATE at xi_g when the MCE triggers (C_k > tau_c and |K_k| > n_min, :mod:`.mce`)
     after:   quiet_until(g) = t_b + mce_cooldown_us, last_eval(g) = t_b for every evaluated cell; cell_n = 0
 
-(d_clear = ``mce_spawn_clearance`` px; a cell skipped for being near a blob costs no evaluation.) ASUMOT-Tiny
+(d_clear = ``mce_spawn_clearance`` px, d_skip = ``mce_blob_skip_px`` px, 0 by default: a cell a live blob already
+explains; a cell skipped for being near a blob costs no evaluation.) ASUMOT-Tiny
 evaluates on one step in ``tiny_mce_every`` only, at most ``tiny_max_per_step`` cells. The candidate is the
 core's blob (:func:`tracker.lifecycle.initiate_slot`: zero velocity, l1 = l2 = ``lambda_init`` px, rate
 ``rate_init``); its detector state (:class:`tracker.detector.state.DetectorState`) starts from the MCE result:
@@ -125,6 +127,7 @@ def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnG
         act = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
         bx, by = s.x[act, 0], s.x[act, 1]
         clear2 = float(cfg.mce_spawn_clearance ** 2)
+        skip2 = float(max(cfg.mce_spawn_clearance, cfg.mce_blob_skip_px) ** 2)   # live blobs
         order = order_a.tolist()
         ecx, ecy = cell_x[gy, gx], cell_y[gy, gx]
         cxs, cys, cts = ecx.tolist(), ecy.tolist(), cell_t[gy, gx].tolist()
@@ -141,7 +144,7 @@ def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnG
             if len(evaluated) >= cap:
                 break
             if k % chunk == 0 and bx.size:
-                near_blobs(order_a, k, k + chunk, ecx, ecy, bx, by, clear2, near)
+                near_blobs(order_a, k, k + chunk, ecx, ecy, bx, by, skip2, near)
             if near[j]:
                 continue
             ex, ey, et = cxs[j], cys[j], cts[j]
