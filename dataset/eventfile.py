@@ -198,8 +198,7 @@ class EventFileWriter:
             raise EsuavError(f"expected label arrays {self.label_names}, got {tuple(labels)}")
         if n == 0:
             return
-        # by name: `*events` would size a tuple by Events.__len__ (the event count) before unpacking 4 items
-        x, y, t, p = Events.from_arrays(events.x, events.y, events.t, events.p)
+        x, y, t, p = Events.coerce(events)
         ms_t0 = self._ms_t0 if self._ms_t0 is not None else (int(t[0]) // 1000) * 1000
         if self._ix_buf[0].size < n:
             self._ix_buf = (np.empty(n, np.int64), np.empty(n, np.int64))

@@ -50,6 +50,15 @@ class Events(NamedTuple):
             np.ascontiguousarray(p, dtype=P_DTYPE),
         )
 
+    @classmethod
+    def coerce(cls, chunk) -> "Events":
+        """Any 4-sequence ``(x, y, t, p)`` as a contract chunk (copies only when needed).
+
+        Unpacks by assignment: ``from_arrays(*chunk)`` would first build a tuple sized by ``len(chunk)``,
+        which for :class:`Events` is the event count."""
+        x, y, t, p = chunk
+        return cls.from_arrays(x, y, t, p)
+
     def slice(self, start: int, stop: int) -> "Events":
         return Events(self.x[start:stop], self.y[start:stop], self.t[start:stop], self.p[start:stop])
 

@@ -140,7 +140,7 @@ class BlobTracker:
     # -- propagation ------------------------------------------------------------------------------------
     def step(self, events: Events) -> StepResult:
         """Feeds one chunk (time order of the direction) and returns the per-event outputs."""
-        x, y, t, p = Events.from_arrays(*events)
+        x, y, t, p = Events.coerce(events)
         n = t.shape[0]
         assign = np.empty(n, np.int64)
         label = np.empty(n, np.uint8)

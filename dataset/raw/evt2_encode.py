@@ -19,7 +19,7 @@ from dataset.events import Events
 
 
 def _sorted(ev: Events, t_limit: int) -> Events:
-    ev = Events.from_arrays(*ev)
+    ev = Events.coerce(ev)
     if ev.size and (int(ev.t[0]) < 0 or int(ev.t[-1]) >= t_limit or bool(np.any(np.diff(ev.t) < 0))):
         raise EsuavError(f"encoder needs non-decreasing t in [0, {t_limit})")
     return ev

@@ -143,7 +143,7 @@ def _check(ev: Events, state: np.ndarray) -> None:
 
 def encode_chunk(events: Events, state: np.ndarray) -> np.ndarray:
     """Encodes one chunk, continuing from ``state`` (see :func:`new_encoder_state`); returns ``uint16`` words."""
-    ev = Events.from_arrays(*events)
+    ev = Events.coerce(events)
     _check(ev, state)
     n = ev.size
     if n == 0:

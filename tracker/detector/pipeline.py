@@ -99,7 +99,7 @@ class Detector:
     # -- streaming ---------------------------------------------------------------------------------------
     def process(self, events: Events) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Runs a chunk; returns per-event ``label`` uint8, ``target`` int32 and ``score`` float32."""
-        x, y, t, p = Events.from_arrays(*events)
+        x, y, t, p = Events.coerce(events)
         n = t.shape[0]
         label = np.zeros(n, np.uint8)
         target = np.zeros(n, np.int32)
