@@ -47,9 +47,10 @@ from typing import Callable, Protocol
 import numpy as np
 
 from tracker.project import TrackerSeed
+from tracker.uav.state import AUTO_ID_BASE, auto_target
 
 BIN_US = 50_000
-REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "unlabelled-blob")
+REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "rate-rise", "unlabelled-blob")
 
 
 @dataclass(frozen=True)
@@ -138,8 +139,11 @@ class ReviewParams:
     blob_min_pixels: int = 6
     blob_bg_factor: float = 6.0
     merge_us: int = 150_000
+    lost_handover_us: int = 20_000
+    rise_factor: float = 2.0
+    rise_min_excess: float = 60.0
     weights: dict = field(default_factory=lambda: {
-        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "overlap": 0.6, "size-jump": 0.5,
+        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "overlap": 0.6, "size-jump": 0.5,
         "speed-jump": 0.4})
 
 
@@ -171,14 +175,33 @@ def tracker_rows(inp: ReviewInput) -> dict[int, np.ndarray]:
     return {int(bid[g[0]]): g for g in np.split(order, cuts)}
 
 
-def spans(inp: ReviewInput, *, max_gap_us: int = 2_000) -> list[Span]:
-    """Alive stretches of every tracker (samples no more than ``max_gap_us`` apart)."""
+def blob_target(inp: ReviewInput, blob_id: int) -> int:
+    """The UAV of a blob of the replay: a project tracker's target, or the UAV an automatic blob of the UAV
+    layer belongs to (its id encodes it, :func:`tracker.uav.state.auto_target`); 0 for neither."""
+    if blob_id >= AUTO_ID_BASE:
+        return int(auto_target(blob_id))
+    for k in inp.trackers:
+        if k.id == blob_id:
+            return int(k.target)
+    return 0
+
+
+def is_auto(blob_id: int | None) -> bool:
+    """Whether a blob id is an automatic blob of the UAV layer (not a tracker of the project)."""
+    return blob_id is not None and int(blob_id) >= AUTO_ID_BASE
+
+
+def spans(inp: ReviewInput, *, max_gap_us: int = 2_000, auto: bool = False) -> list[Span]:
+    """Alive stretches of every tracker (samples no more than ``max_gap_us`` apart); ``auto``: of the UAV
+    layer's automatic blobs too (``Span.tracker`` is then their blob id)."""
     targets = {k.id: k.target for k in inp.trackers}
     t = np.asarray(inp.tracks.get("t_us", np.empty(0, np.int64)))
     out = []
     for tid, rows in tracker_rows(inp).items():
         if tid not in targets:
-            continue
+            if not (auto and tid >= AUTO_ID_BASE):
+                continue
+            targets[tid] = int(auto_target(tid))
         ts = t[rows]
         cuts = np.flatnonzero(np.diff(ts) > max_gap_us) + 1
         for g in np.split(rows, cuts):
@@ -219,10 +242,18 @@ def detect_lost(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     out = []
     area = float(inp.width * inp.height)
     step = inp.bin_us
-    for sp in spans(inp):
-        if sp.tracker not in info:
-            continue
-        why = end_reason(inp, sp, info[sp.tracker])
+    all_spans = spans(inp, auto=True)
+    for sp in all_spans:
+        if sp.tracker in info:
+            why = end_reason(inp, sp, info[sp.tracker])
+        else:  # an automatic blob: a loss only where the UAV's last blob stops before its seeds' ends
+            if any(o.target == sp.target and o is not sp and o.t0 <= sp.t1 + prm.lost_handover_us and o.t1 > sp.t1
+                   for o in all_spans):
+                continue
+            seeds = [k for k in inp.trackers if k.target == sp.target]
+            if seeds and all(k.end_us is not None and k.end_us <= sp.t1 + 2_000 for k in seeds):
+                continue
+            why = end_reason(inp, sp, TrackerSeed(id=sp.tracker, target=sp.target, t_us=sp.t0, x=0.0, y=0.0))
         if why not in ("lost", "out_of_frame"):
             continue
         j = sp.rows[-1]
@@ -259,8 +290,8 @@ def detect_lost(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
                 best, best_t, best_xy = s, a, (cx, cy)
         if best_t is None:
             continue
-        out.append(Problem(sp.t1, best_xy[0], best_xy[1], sp.target, sp.tracker, "lost",
-                           prm.weights["lost"] * max(best, 0.05)))
+        out.append(Problem(sp.t1, best_xy[0], best_xy[1], sp.target, None if is_auto(sp.tracker) else sp.tracker,
+                           "lost", prm.weights["lost"] * max(best, 0.05)))
     return out
 
 
@@ -268,7 +299,7 @@ def detect_gap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     """Stretches of a UAV's time with no tracker alive between two that are."""
     out = []
     by_uav: dict[int, list[Span]] = {}
-    for sp in spans(inp):
+    for sp in spans(inp, auto=True):
         by_uav.setdefault(sp.target, []).append(sp)
     tr = inp.tracks
     for uav, ss in by_uav.items():
@@ -366,7 +397,8 @@ def detect_overlap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
         return []
     t = np.asarray(tr["t_us"])
     bid = np.asarray(tr["blob_id"])
-    tg = np.array([targets.get(int(b), 0) for b in bid]) if bid.size else np.empty(0, int)
+    tg = np.array([targets.get(int(b), 0) if int(b) < AUTO_ID_BASE else int(auto_target(int(b))) for b in bid]) \
+        if bid.size else np.empty(0, int)
     rad = support_radius(tr["l1"], tr["l2"], inp.support_gate)
     order = np.argsort(t, kind="stable")
     ts = t[order]
@@ -392,7 +424,8 @@ def detect_overlap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
             s = _strength(2.0 * (1.0 - d[a, b] / lim[a, b]) + 0.3)
             for i in (ia, ib):
                 out.append(Problem(now, float(0.5 * (x[a] + x[b])), float(0.5 * (y[a] + y[b])), int(tg[i]),
-                                   int(bid[i]), "overlap", prm.weights["overlap"] * s))
+                                   None if is_auto(int(bid[i])) else int(bid[i]), "overlap",
+                                   prm.weights["overlap"] * s))
     return out
 
 
@@ -400,17 +433,16 @@ def _uav_position(inp: ReviewInput, rows_by_trk: dict[int, np.ndarray], uav: int
     """Position px of a UAV at ``t_us``: its alive tracker sample nearest in time (None: none within 50 ms)."""
     tr = inp.tracks
     best = None
-    for k in inp.trackers:
-        if k.target != uav or k.id not in rows_by_trk:
+    for kid, rows in rows_by_trk.items():
+        if blob_target(inp, kid) != uav:
             continue
-        rows = rows_by_trk[k.id]
         ts = tr["t_us"][rows]
         i = int(np.clip(np.searchsorted(ts, t_us), 0, ts.size - 1))
         for c in (i - 1, i):
             if 0 <= c < ts.size:
                 d = abs(int(ts[c]) - t_us)
                 if best is None or d < best[0]:
-                    best = (d, rows[c], k.id)
+                    best = (d, rows[c], kid)
     if best is None:
         return None
     return best
@@ -421,7 +453,7 @@ def detect_rate_drop(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     rows_by = tracker_rows(inp)
     out = []
     alive_bins: dict[int, np.ndarray] = {}
-    for sp in spans(inp):
+    for sp in spans(inp, auto=True):
         a = np.zeros(inp.n_bins, bool) if sp.target not in alive_bins else alive_bins[sp.target]
         k0 = max(0, (sp.t0 - inp.bin_t0) // inp.bin_us)
         k1 = min(inp.n_bins - 1, (sp.t1 - inp.bin_t0) // inp.bin_us)
@@ -457,6 +489,48 @@ def detect_rate_drop(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     return out
 
 
+def detect_rate_rise(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """A UAV's labelled events jump well above their running level: its blobs took on something else (clutter,
+    a neighbour, a second object next to the drone). Placed at the UAV's newest blob alive then."""
+    tr = inp.tracks
+    out = []
+    by_uav: dict[int, list[Span]] = {}
+    for sp in spans(inp, auto=True):
+        by_uav.setdefault(sp.target, []).append(sp)
+    for uav, ss in by_uav.items():
+        alive = np.zeros(inp.n_bins, bool)
+        for sp in ss:
+            k0 = max(0, (sp.t0 - inp.bin_t0) // inp.bin_us)
+            k1 = min(inp.n_bins - 1, (sp.t1 - inp.bin_t0) // inp.bin_us)
+            alive[k0:k1 + 1] = True
+        c = np.asarray(inp.counts.get(uav, np.zeros(inp.n_bins, np.int64)), np.float64)
+        hist: list[float] = []
+        in_rise = False
+        for k in range(inp.n_bins):
+            t_k = inp.bin_t0 + k * inp.bin_us
+            if not alive[k] or not inp.covered(t_k) or not inp.covered(min(t_k + inp.bin_us - 1, inp.t_end_us)):
+                in_rise = False
+                continue
+            level = float(np.median(hist[-prm.rate_history:])) if len(hist) >= 3 else None
+            if level is not None and c[k] > prm.rise_factor * level and c[k] - level >= prm.rise_min_excess:
+                if not in_rise:
+                    mid = t_k + inp.bin_us // 2
+                    now = [sp for sp in ss if sp.t0 <= t_k + inp.bin_us and sp.t1 >= t_k]
+                    sp = max(now, key=lambda q: (q.t0, q.tracker))
+                    i = int(np.clip(np.searchsorted(tr["t_us"][sp.rows], mid), 0, sp.rows.size - 1))
+                    j = sp.rows[i]
+                    s = _strength(2.0 * math.log(c[k] / (prm.rise_factor * level)) + 0.3)
+                    out.append(Problem(int(t_k), float(tr["x"][j]), float(tr["y"][j]), uav,
+                                       None if is_auto(sp.tracker) else sp.tracker, "rate-rise",
+                                       prm.weights["rate-rise"] * s))
+                    in_rise = True
+            else:
+                in_rise = False
+                if c[k] >= prm.rate_min_level:
+                    hist.append(float(c[k]))
+    return out
+
+
 def _compact_cluster(x: np.ndarray, y: np.ndarray, radius: float):
     """The densest disc of ``radius`` px among the events: (count, distinct pixels, cx, cy)."""
     if x.size == 0:
@@ -486,7 +560,7 @@ def _compact_cluster(x: np.ndarray, y: np.ndarray, radius: float):
 
 def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     tr = inp.tracks
-    sps = spans(inp)
+    sps = spans(inp, auto=True)
     if not sps:
         return []
     out = []
@@ -550,14 +624,14 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
             if prev is not None and a - prev <= prm.merge_us:
                 continue
             s = _strength(math.log(n / prm.blob_min_events) + 0.2)
-            trk = alive[0][4] if len(alive) == 1 else None
+            trk = alive[0][4] if len(alive) == 1 and not is_auto(alive[0][4]) else None
             out.append(Problem(int(a), bx, by, uav, trk, "unlabelled-blob", prm.weights["unlabelled-blob"] * s))
     return out
 
 
 Detector = Callable[[ReviewInput, ReviewParams], list[Problem]]
 DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_speed_jump, detect_overlap,
-                             detect_rate_drop, detect_unlabelled_blob]
+                             detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
 
 
 def rank(problems: list[Problem], *, merge_us: int = 150_000) -> list[Problem]:
