@@ -16,6 +16,21 @@ MATCH_US = 100_000
 DECISIONS = ("reviewed", "dismissed")
 
 
+def bin_edges(src, t0: int, bin_us: int, n_bins: int) -> np.ndarray:
+    """Index of the first event of each bin ``[t0 + k bin_us, ...)`` (``n_bins + 1`` entries, the last
+    ``n_events``): from the file's millisecond index in memory when it has one (bins of whole milliseconds), else
+    one time look-up per bin."""
+    occ = src.file.ms_counts() if hasattr(src.file, "ms_counts") and t0 % 1000 == 0 and bin_us % 1000 == 0 \
+        else None
+    if occ is None:
+        return np.array([src.index_range(t0 + k * bin_us, t0 + k * bin_us)[0] for k in range(n_bins)]
+                        + [src.n_events], np.int64)
+    start_us, per_ms = occ
+    first = np.concatenate([[0], np.cumsum(per_ms, dtype=np.int64)])  # first event of each occupied ms, then n
+    at = np.searchsorted(start_us, t0 + bin_us * np.arange(n_bins, dtype=np.int64), side="left")
+    return np.append(first[at], np.int64(src.n_events)).astype(np.int64)
+
+
 def review_input(ann, *, bin_us: int = BIN_US) -> ReviewInput:
     """What :func:`tracker.review.review` reads, from an :class:`annotator.model.Annotation`'s propagation."""
     src = ann.source
@@ -36,8 +51,6 @@ def review_input(ann, *, bin_us: int = BIN_US) -> ReviewInput:
         tracks = {c: np.empty(0, np.float32 if c not in ("blob_id", "t_us") else np.int64) for c in cols}
     t0 = src.t_start_us - (src.t_start_us % 1000)
     n_bins = max(1, -(-(src.t_end_us + 1 - t0) // bin_us))
-    edges = np.array([src.index_range(t0 + k * bin_us, t0 + k * bin_us)[0] for k in range(n_bins)] + [src.n_events],
-                     np.int64)
     idx_f = [b.lab_idx for b in fwd if b.lab_idx.size]
     tgt_f = [b.lab_tgt for b in fwd if b.lab_idx.size]
     idx_b = [b.lab_idx for b in bwd if b.lab_idx.size]
@@ -51,6 +64,7 @@ def review_input(ann, *, bin_us: int = BIN_US) -> ReviewInput:
         fi, ft = np.concatenate([fi, bi[only]]), np.concatenate([ft, bt[only]])
     counts = {}
     if fi.size:
+        edges = bin_edges(src, t0, bin_us, n_bins)
         k = np.searchsorted(edges, fi, side="right") - 1
         for uav in np.unique(ft).tolist():
             counts[int(uav)] = np.bincount(k[ft == uav], minlength=n_bins)[:n_bins].astype(np.int64)

@@ -198,3 +198,84 @@ def test_slow_steps_say_so_and_quick_ones_do_not():
             release.wait(0.01)
     lines = out.getvalue().splitlines()
     assert lines[0] == "esuav annotate: slow ..." and lines[-1].startswith("esuav annotate: slow: done in ")
+
+
+def _auto_input(counts_uav1: np.ndarray, *, lost_events: bool):
+    """A replay by hand: seeded tracker 1 (UAV 1) alive 0-1 s at x = 100 + 50 t px, an automatic blob of UAV 1
+    (the UAV layer's id) taking over at 1 s until 2 s; the recording runs 3 s. ``lost_events``: unlabelled
+    events keep arriving where the automatic blob was heading after it stops."""
+    from tracker.project import TrackerSeed
+    from tracker.review import ReviewInput
+    from tracker.uav.state import auto_id
+
+    auto = auto_id(1, 0, 1)
+    t1 = np.arange(0, 1_000_000, 1000)
+    t2 = np.arange(1_000_000, 2_000_000, 1000)
+    t = np.concatenate([t1, t2])
+    x = 100 + 50 * t * 1e-6
+    tracks = {"blob_id": np.concatenate([np.full(t1.size, 1), np.full(t2.size, auto)]).astype(np.int64),
+              "t_us": t.astype(np.int64), "x": x, "y": np.full(t.size, 300.0), "vx": np.full(t.size, 50.0),
+              "vy": np.zeros(t.size), "l1": np.full(t.size, 2.0), "l2": np.full(t.size, 2.0)}
+    rng = np.random.default_rng(0)
+
+    def window(a, b):
+        n_bg = 50
+        ex, ey = rng.uniform(0, W, n_bg), rng.uniform(0, H, n_bg)
+        if lost_events and a >= 2_000_000:
+            cx = 100 + 50 * (0.5 * (a + b)) * 1e-6
+            ex = np.concatenate([ex, cx + rng.normal(0, 1.5, 40)])
+            ey = np.concatenate([ey, 300 + rng.normal(0, 1.5, 40)])
+        return ex.astype(np.uint16), ey.astype(np.uint16), np.zeros(ex.size, np.int32)
+
+    return ReviewInput(W, H, 0, 2_999_999, [(0, 3_000_000)], [TrackerSeed(id=1, target=1, t_us=0, x=100.0, y=300.0)],
+                       tracks, 0, 50_000, {1: counts_uav1}, window), auto
+
+
+def test_review_follows_the_uav_layer_automatic_blobs():
+    """An automatic blob that takes over from the seeded tracker is the UAV still tracked (no gap, no loss
+    while it lives); the UAV's loss is where its last blob stops with events still arriving ahead of it; a jump of
+    the UAV's labelled events over twice their running level is a rate-rise at the automatic blob."""
+    counts = np.full(60, 100, np.int64)
+    counts[30:34] = 400  # 1.5-1.7 s: the UAV's blobs take on something else
+    counts[40:] = 0  # the blobs end at 2 s
+    inp, auto = _auto_input(counts, lost_events=True)
+    found = review(inp)
+    reasons = {(p.reason, p.t_us // 50_000) for p in found}
+    assert not any(r == "gap" for r, _ in reasons), found
+    assert not [p for p in found if p.reason == "lost" and p.t_us < 1_900_000], found
+    lost = [p for p in found if p.reason == "lost"]
+    assert len(lost) == 1 and abs(lost[0].t_us - 1_999_000) <= 2_000 and lost[0].tracker is None, found
+    assert abs(lost[0].x - (100 + 50 * 2.0)) < 15 and abs(lost[0].y - 300) < 5
+    rise = [p for p in found if p.reason == "rate-rise"]
+    assert [p.t_us for p in rise] == [1_500_000], found
+    assert rise[0].tracker is None and abs(rise[0].x - (100 + 50 * 1.525)) < 1.0  # the automatic blob then
+    # without events ahead of it, the end of the last blob is no loss
+    inp2, _ = _auto_input(counts, lost_events=False)
+    assert not [p for p in review(inp2) if p.reason == "lost"]
+
+
+def test_bin_edges_from_the_millisecond_index_equal_time_lookups(tmp_path):
+    from dataset.events import Events
+
+    from annotator.review import bin_edges
+    from annotator.source import EventSource
+
+    rng = np.random.default_rng(2)
+    t = np.sort(np.concatenate([rng.integers(3_000, 400_000, 5000), rng.integers(700_000, 1_234_567, 5000),
+                                np.full(30, 650_000)]))  # a 300 ms gap and 30 events in one microsecond
+    ev = Events.from_arrays(rng.integers(0, W, t.size), rng.integers(0, H, t.size), t, rng.integers(0, 2, t.size))
+    rec = tmp_path / "gaps.h5"
+    write_event_file(rec, ev, width=W, height=H)
+    src = EventSource.open(rec)
+    try:
+        t0 = src.t_start_us - src.t_start_us % 1000
+        n_bins = -(-(src.t_end_us + 1 - t0) // 50_000)
+        want = np.array([src.index_range(t0 + k * 50_000, t0 + k * 50_000)[0] for k in range(n_bins)]
+                        + [src.n_events])
+        assert src.file.ms_counts() is not None
+        assert np.array_equal(bin_edges(src, t0, 50_000, n_bins), want)
+        # the independent count: events per bin from the timestamps themselves
+        assert np.array_equal(np.diff(bin_edges(src, t0, 50_000, n_bins)),
+                              np.bincount((t - t0) // 50_000, minlength=n_bins))
+    finally:
+        src.close()

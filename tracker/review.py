@@ -526,8 +526,8 @@ def detect_rate_rise(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
                     in_rise = True
             else:
                 in_rise = False
-                if c[k] >= prm.rate_min_level:
-                    hist.append(float(c[k]))
+            if c[k] >= prm.rate_min_level:  # a lasting rise becomes the running level
+                hist.append(float(c[k]))
     return out
 
 
