@@ -512,6 +512,9 @@ class AnnotatorApp:
         self._guard(self._click)(event)
 
     def _click(self, event) -> None:
+        o, d = np.asarray(event.ray_origin, float), np.asarray(event.ray_direction, float)
+        if abs(d[2]) > 1e-9 and (o + (-o[2] / d[2]) * d)[1] > self.H:
+            return  # under the sensor image: the timeline strip, which has its own callback (annotator.panels)
         p = self.pixel_of_ray(event.ray_origin, event.ray_direction)
         if p is None:
             raise EsuavError("the click missed the image")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import threading
 import traceback
 
+import numpy as np
 
 from dataset.errors import EsuavError
 
@@ -53,6 +54,13 @@ class ReviewPanel:
             self.current_md = g.add_markdown("")
             self.jump = g.add_button_group("selected tracker", ("start", "end / loss", "◀ seed", "seed ▶"))
             self.list_md = g.add_markdown("")
+        # the clickable timeline: a strip of the UAVs' lanes in the 3D scene right under the sensor image
+        y_top, y_bot, sw = TL.strip_geometry(app.W, app.H)
+        self.strip_clicks = 0
+        self.strip = app.server.scene.add_image(
+            "/timeline_strip", self._draw_strip(), render_width=sw, render_height=y_bot - y_top, format="png",
+            position=(sw / 2, (y_top + y_bot) / 2, 0.0), cast_shadow=False, receive_shadow=False)
+        self.strip.on_click(app._guard(self._on_strip_click))
         self.nav.on_click(app._guard(self._on_nav))
         self.jump.on_click(app._guard(self._on_jump))
         actions = {
@@ -130,11 +138,36 @@ class ReviewPanel:
                        problems=self.queue.open() if hasattr(self, "queue") else (), selected=self.app.selected,
                        proposals=self.app.proposals.props.visible() if hasattr(self.app, "proposals") else ())
 
+    def _draw_strip(self):
+        src = self.ann.source
+        return TL.strip(self.lanes, t0_us=src.t_start_us, t1_us=src.t_end_us, cursor_us=self.app.t_us(),
+                        window_us=self.app.window_us(), problems=self.queue.open() if hasattr(self, "queue") else ())
+
     def _redraw_timeline(self) -> None:
         try:
             self.timeline.image = self._draw()
+            if hasattr(self, "strip"):
+                self.strip.image = self._draw_strip()
         except Exception:
             traceback.print_exc()
+
+    def strip_time_of_ray(self, origin, direction) -> int | None:
+        """The time (us) a click ray points at on the strip (None: it misses the strip)."""
+        o, d = np.asarray(origin, float), np.asarray(direction, float)
+        if abs(d[2]) < 1e-9 or -o[2] / d[2] <= 0:
+            return None
+        u, v = (o + (-o[2] / d[2]) * d)[:2]
+        y_top, y_bot, sw = TL.strip_geometry(self.app.W, self.app.H)
+        if not (0.0 <= u <= sw and y_top - 1.0 <= v <= y_bot + 1.0):
+            return None
+        src = self.ann.source
+        return TL.strip_time(u, width=sw, t0_us=src.t_start_us, t1_us=src.t_end_us)
+
+    def _on_strip_click(self, event) -> None:
+        t = self.strip_time_of_ray(event.ray_origin, event.ray_direction)
+        if t is not None:
+            self.show_time(t)
+        self.strip_clicks += 1
 
     # -- actions ---------------------------------------------------------------------------------
     def _on_nav(self, event) -> None:

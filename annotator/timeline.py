@@ -136,6 +136,57 @@ def draw(ls: list[Lane], *, t0_us: int, t1_us: int, width: int = 560, cursor_us:
     return img
 
 
+# -- the strip under the sensor image: a clickable timeline in the 3D scene ----------------------------------
+STRIP_FRAC = 0.034  # strip height as a share of the sensor height: it fits in the start camera's bottom margin
+STRIP_GAP_FRAC = 0.004  # gap between the sensor image and the strip, share of the sensor height
+
+
+def strip_geometry(width: int, height: int) -> tuple[float, float, float]:
+    """Where the strip lies on the image plane (world units = sensor px): ``(y_top, y_bottom, width)``; it
+    spans ``x`` in ``[0, width]`` right under the sensor image (``y`` in ``[0, height]``)."""
+    top = height * (1.0 + STRIP_GAP_FRAC)
+    return top, top + height * STRIP_FRAC, float(width)
+
+
+def strip(ls: list[Lane], *, t0_us: int, t1_us: int, width: int = 1280, height: int = 24,
+          cursor_us: int | None = None, window_us: int = 0, problems=()) -> np.ndarray:
+    """The strip image (RGB uint8, ``height x width``): one row per UAV over the whole recording (its alive
+    spans in its colour, losses red), open problems as yellow ticks at the top, the view window in cyan.
+    Column ``c`` shows the time :func:`strip_time` gives for ``x = (c + 0.5) / width`` of the strip."""
+    img = np.empty((height, width, 3), np.uint8)
+    img[...] = BG
+    uavs = [ln for ln in ls if ln.tracker is None]
+    span = max(1, t1_us - t0_us)
+
+    def col(t):
+        return int(min(width - 1, max(0, (t - t0_us) * width // span)))
+
+    top = 4
+    row_h = max(1, (height - top - 1) // max(1, len(uavs)))
+    for i, ln in enumerate(uavs):
+        y0 = top + i * row_h
+        rgb = uav_colour(ln.uav)
+        for a, b in ln.spans:
+            img[y0:y0 + max(1, row_h - 1), col(a):max(col(a) + 1, col(b))] = rgb
+        for t, why in ln.ends:
+            if why != "ended":
+                img[y0:y0 + row_h, col(t)] = (255, 40, 40)
+    for p in problems:
+        c = col(p.t_us)
+        img[:top, max(0, c - 1):c + 2] = (255, 230, 0)
+    if cursor_us is not None:
+        a, b = col(cursor_us), col(cursor_us + max(0, window_us))
+        img[:, a:max(a + 1, b + 1)] = (0, 200, 255)
+    img[-1, :] = (90, 90, 90)
+    return img
+
+
+def strip_time(u: float, *, width: float, t0_us: int, t1_us: int) -> int:
+    """The time (us) at ``x = u`` on the strip (world units, ``[0, width]``; clamped to the recording)."""
+    f = min(max(float(u) / max(float(width), 1e-9), 0.0), 1.0)
+    return int(round(t0_us + f * (t1_us - t0_us)))
+
+
 # -- jumps ----------------------------------------------------------------------------------------------------
 def _lane(ls: list[Lane], tracker: int) -> Lane | None:
     return next((ln for ln in ls if ln.tracker == tracker), None)
