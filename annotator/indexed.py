@@ -1,8 +1,9 @@
 """The view as an indexed-colour image: one byte per pixel into a fixed palette, sent as a palette PNG.
 
-The same picture as :mod:`annotator.render` (background, ON light grey, OFF blue, labelled events in their UAV's
-colour painted last; every sensor pixel a ``zoom x scale`` block, so single-pixel events stay sharp), with the
-tracker overlay drawn in palette colours without anti-aliasing. A 1280x720 frame is 0.9 MB of indices instead
+The events are painted by :func:`annotator.render.render_indexed` (the kernel the RGB view shares: background, ON
+light grey, OFF blue, labelled events in their UAV's colour painted last; every sensor pixel a ``zoom x scale``
+block, so single-pixel events stay sharp), with the tracker overlay drawn in palette colours without
+anti-aliasing. A 1280x720 frame is 0.9 MB of indices instead
 of 2.7 MB of RGB, and a PNG of colour type 3 (palette) at zlib level 1 encodes in a few milliseconds: the
 encoder is :func:`encode_png_indexed` (PNG 1.2: IHDR, PLTE, one IDAT of filter-0 rows, IEND).
 """
@@ -13,64 +14,13 @@ import struct
 import zlib
 
 import numpy as np
-from numba import njit
 
-from annotator.render import BACKGROUND, OFF_RGB, ON_RGB, UAV_PALETTE, TrackerMark, Viewport
-
-I_BG, I_ON, I_OFF = 0, 1, 2
-I_UAV = 3  # UAV k (>= 1) is index I_UAV + (k - 1) % 12
-I_TRAIL = I_UAV + len(UAV_PALETTE)  # dimmed UAV colours for the trails
-PALETTE = np.concatenate([np.array([BACKGROUND, ON_RGB, OFF_RGB], np.uint8), UAV_PALETTE,
-                          (UAV_PALETTE.astype(np.float64) * 0.6).astype(np.uint8)]).astype(np.uint8)
+from annotator.render import (I_BG, I_OFF, I_ON, I_TRAIL, I_UAV, PALETTE, UAV_PALETTE,  # noqa: F401 (re-exported)
+                              TrackerMark, Viewport, render_indexed, splat_indexed)
 
 
 def uav_index(target: int) -> int:
     return I_UAV + (int(target) - 1) % len(UAV_PALETTE)
-
-
-@njit(cache=True, nogil=True)
-def splat_indexed(img, x, y, p, target, npal, x0, y0, zoom):
-    """Paints events into ``img`` (H x W uint8 palette indices): polarity first, labelled events on top."""
-    h, w = img.shape[0], img.shape[1]
-    n = x.shape[0]
-    for rnd in range(2):
-        for i in range(n):
-            tg = target[i]
-            if (rnd == 0) == (tg > 0):
-                continue
-            u0 = (np.int64(x[i]) - x0) * zoom
-            v0 = (np.int64(y[i]) - y0) * zoom
-            if u0 < 0 or v0 < 0 or u0 >= w or v0 >= h:
-                continue
-            if tg > 0:
-                c = 3 + (tg - 1) % npal
-            elif p[i] > 0:
-                c = 1
-            else:
-                c = 2
-            for dv in range(zoom):
-                vv = v0 + dv
-                if vv >= h:
-                    break
-                for du in range(zoom):
-                    uu = u0 + du
-                    if uu >= w:
-                        break
-                    img[vv, uu] = c
-
-
-def render_indexed(x, y, p, target, *, width: int, height: int, viewport: Viewport = Viewport(),
-                   out: np.ndarray | None = None) -> np.ndarray:
-    """The event image as palette indices (``scale * height x scale * width`` uint8); sensor size in px."""
-    vp = viewport.clamp(width, height)
-    shape = (height * vp.scale, width * vp.scale)
-    img = out if out is not None and out.shape == shape else np.empty(shape, np.uint8)
-    img.fill(I_BG)
-    if target is None:
-        target = np.zeros(len(x), np.int32)
-    splat_indexed(img, np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(p),
-                  np.ascontiguousarray(target, dtype=np.int32), len(UAV_PALETTE), vp.x0, vp.y0, vp.px)
-    return img
 
 
 def draw_trackers_indexed(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,

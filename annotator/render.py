@@ -1,6 +1,6 @@
 """The view: the events of a time window drawn as an image at sensor resolution, with the trackers on top.
 
-Each event paints its pixel: ON events light grey, OFF events blue, events labelled for a UAV in that UAV's
+Each event paints its pixel (one kernel, :func:`splat_indexed`, into palette indices; the RGB view is their colours): ON events light grey, OFF events blue, events labelled for a UAV in that UAV's
 colour (painted last, so background activity never hides a drone). A zoom ``z`` shows the sub-rectangle
 ``[x0, x0 + W / z) x [y0, y0 + H / z)`` with every sensor pixel as a ``z x z`` block (nearest neighbour), so
 1 px drones stay visible. Trackers are drawn as their support ellipse (``d^2 = (w1/l1)^2 + (w2/l2)^2 <= gate``,
@@ -65,12 +65,19 @@ class Viewport:
                (np.asarray(y, np.float64) - self.y0 + 0.5) * self.px - 0.5
 
 
+# the palette of the view: one byte per pixel (annotator.indexed sends these indices as a palette PNG)
+I_BG, I_ON, I_OFF = 0, 1, 2
+I_UAV = 3  # UAV k (>= 1) is index I_UAV + (k - 1) % 12
+I_TRAIL = I_UAV + len(UAV_PALETTE)  # dimmed UAV colours for the trails
+PALETTE = np.concatenate([np.array([BACKGROUND, ON_RGB, OFF_RGB], np.uint8), UAV_PALETTE,
+                          (UAV_PALETTE.astype(np.float64) * 0.6).astype(np.uint8)]).astype(np.uint8)
+
+
 @njit(cache=True, nogil=True)
-def splat_events(img, x, y, p, target, palette, on_rgb, off_rgb, x0, y0, zoom):
-    """Paints events into ``img`` (H x W x 3 uint8): polarity colours first, labelled events on top."""
+def splat_indexed(img, x, y, p, target, npal, x0, y0, zoom):
+    """Paints events into ``img`` (H x W uint8 palette indices): polarity first, labelled events on top."""
     h, w = img.shape[0], img.shape[1]
     n = x.shape[0]
-    npal = palette.shape[0]
     for rnd in range(2):
         for i in range(n):
             tg = target[i]
@@ -81,12 +88,11 @@ def splat_events(img, x, y, p, target, palette, on_rgb, off_rgb, x0, y0, zoom):
             if u0 < 0 or v0 < 0 or u0 >= w or v0 >= h:
                 continue
             if tg > 0:
-                k = (tg - 1) % npal
-                r, g, b = palette[k, 0], palette[k, 1], palette[k, 2]
+                c = 3 + (tg - 1) % npal
             elif p[i] > 0:
-                r, g, b = on_rgb[0], on_rgb[1], on_rgb[2]
+                c = 1
             else:
-                r, g, b = off_rgb[0], off_rgb[1], off_rgb[2]
+                c = 2
             for dv in range(zoom):
                 vv = v0 + dv
                 if vv >= h:
@@ -95,40 +101,33 @@ def splat_events(img, x, y, p, target, palette, on_rgb, off_rgb, x0, y0, zoom):
                     uu = u0 + du
                     if uu >= w:
                         break
-                    img[vv, uu, 0] = r
-                    img[vv, uu, 1] = g
-                    img[vv, uu, 2] = b
+                    img[vv, uu] = c
 
 
-_BG_CACHE: dict[tuple, np.ndarray] = {}
-
-
-def _background(shape: tuple) -> np.ndarray:
-    bg = _BG_CACHE.get(shape)
-    if bg is None:
-        bg = np.empty(shape, np.uint8)
-        bg[...] = BACKGROUND
-        _BG_CACHE.clear()
-        _BG_CACHE[shape] = bg
-    return bg
-
-
-_ON = np.array(ON_RGB, np.uint8)
-_OFF = np.array(OFF_RGB, np.uint8)
+def render_indexed(x, y, p, target, *, width: int, height: int, viewport: Viewport = Viewport(),
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """The event image as :data:`PALETTE` indices (``scale * height x scale * width`` uint8); sensor size in
+    px; ``target`` int32 per event, 0 = none."""
+    vp = viewport.clamp(width, height)
+    shape = (height * vp.scale, width * vp.scale)
+    img = out if out is not None and out.shape == shape else np.empty(shape, np.uint8)
+    img.fill(I_BG)
+    if target is None:
+        target = np.zeros(len(x), np.int32)
+    splat_indexed(img, np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(p),
+                  np.ascontiguousarray(target, dtype=np.int32), len(UAV_PALETTE), vp.x0, vp.y0, vp.px)
+    return img
 
 
 def render_events(x, y, p, target, *, width: int, height: int, viewport: Viewport = Viewport(),
                   out: np.ndarray | None = None) -> np.ndarray:
-    """The event image (``scale * height x scale * width x 3`` uint8) of one window; ``target`` int32 per
-    event, 0 = none; ``width, height`` are the sensor's, px."""
-    vp = viewport.clamp(width, height)
-    shape = (height * vp.scale, width * vp.scale, 3)
+    """The event image (``scale * height x scale * width x 3`` uint8) of one window: the colours of
+    :func:`render_indexed`'s indices (one painting kernel for both views); ``target`` int32 per event, 0 = none;
+    ``width, height`` are the sensor's, px."""
+    idx = render_indexed(x, y, p, target, width=width, height=height, viewport=viewport)
+    shape = idx.shape + (3,)
     img = out if out is not None and out.shape == shape else np.empty(shape, np.uint8)
-    np.copyto(img, _background(shape))
-    if target is None:
-        target = np.zeros(len(x), np.int32)
-    splat_events(img, np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(p),
-                 np.ascontiguousarray(target, dtype=np.int32), UAV_PALETTE, _ON, _OFF, vp.x0, vp.y0, vp.px)
+    np.take(PALETTE, idx, axis=0, out=img)
     return img
 
 

@@ -50,7 +50,8 @@ from tracker.project import TrackerSeed
 from tracker.uav.state import AUTO_ID_BASE, auto_target
 
 BIN_US = 50_000
-REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "rate-rise", "unlabelled-blob")
+REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "rate-rise", "size-growth",
+           "unlabelled-blob")
 
 
 @dataclass(frozen=True)
@@ -140,10 +141,14 @@ class ReviewParams:
     blob_bg_factor: float = 6.0
     merge_us: int = 150_000
     lost_handover_us: int = 20_000
+    speed_from_positions: bool = False
+    grow_factor: float = float("inf")
+    grow_window_us: int = 1_000_000
+    grow_min_px: float = 4.0
     rise_factor: float = 2.0
     rise_min_excess: float = 60.0
     weights: dict = field(default_factory=lambda: {
-        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "overlap": 0.6, "size-jump": 0.5,
+        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "overlap": 0.6, "size-jump": 0.5,
         "speed-jump": 0.4})
 
 
@@ -365,14 +370,61 @@ def detect_size_jump(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     return out
 
 
+def detect_size_growth(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """A blob's support radius grows slowly past ``grow_factor`` times its smallest value of the last
+    ``grow_window_us`` (and by at least ``grow_min_px``): it is taking in a neighbour or clutter."""
+    tr = inp.tracks
+    out = []
+    if not math.isfinite(prm.grow_factor):
+        return out
+    for sp in spans(inp, auto=True):
+        rows = sp.rows[::5]
+        if rows.size < 4:
+            continue
+        t = np.asarray(tr["t_us"][rows])
+        r = support_radius(tr["l1"][rows], tr["l2"][rows], inp.support_gate)
+        lo = np.searchsorted(t, t - prm.grow_window_us)
+        # running minimum over the window (a plain loop over the 5-ms samples: spans are short)
+        rmin = np.array([r[a:i + 1].min() for i, a in enumerate(lo)])
+        flag = (r > prm.grow_factor * rmin) & (r - rmin >= prm.grow_min_px) & (t - t[0] >= prm.grow_window_us // 4)
+        for k in _first_of_runs(flag):
+            j = rows[k]
+            s = _strength(2.0 * math.log(r[k] / (prm.grow_factor * rmin[k])) + 0.3)
+            out.append(Problem(int(t[k]), float(tr["x"][j]), float(tr["y"][j]), sp.target,
+                               None if is_auto(sp.tracker) else sp.tracker, "size-growth",
+                               prm.weights["size-growth"] * s))
+    return out
+
+
+def _displacement_speeds(t: np.ndarray, x: np.ndarray, y: np.ndarray, half_us: int, every: int = 5):
+    """At every ``every``-th sample ``i``: the mean velocity (px/s) over ``[t_i - half, t_i]`` and over
+    ``[t_i, t_i + half]`` from the positions at the ends (samples at least 0.6 half apart on each side)."""
+    if t.size < 4:
+        return np.empty(0, np.int64), np.empty((0, 2)), np.empty((0, 2))
+    idx = np.arange(0, t.size, every)
+    lo = np.searchsorted(t, t[idx] - half_us)
+    hi = np.minimum(np.searchsorted(t, t[idx] + half_us, side="right") - 1, t.size - 1)
+    dt0 = (t[idx] - t[lo]) * 1e-6
+    dt1 = (t[hi] - t[idx]) * 1e-6
+    ok = (dt0 >= 0.6 * half_us * 1e-6) & (dt1 >= 0.6 * half_us * 1e-6)
+    idx, lo, hi, dt0, dt1 = idx[ok], lo[ok], hi[ok], dt0[ok], dt1[ok]
+    v0 = np.stack([(x[idx] - x[lo]) / dt0, (y[idx] - y[lo]) / dt0], axis=1)
+    v1 = np.stack([(x[hi] - x[idx]) / dt1, (y[hi] - y[idx]) / dt1], axis=1)
+    return idx, v0, v1
+
+
 def detect_speed_jump(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     tr = inp.tracks
     out = []
     for sp in spans(inp):
         rows = sp.rows
         t = tr["t_us"][rows]
-        v = np.stack([np.asarray(tr["vx"][rows], np.float64), np.asarray(tr["vy"][rows], np.float64)], axis=1)
-        idx, v0, v1 = _medians(t, v, prm.jump_half_us)
+        if prm.speed_from_positions:  # the blob's own displacement over the half windows (not the filter's v)
+            idx, v0, v1 = _displacement_speeds(t, np.asarray(tr["x"][rows], np.float64),
+                                               np.asarray(tr["y"][rows], np.float64), prm.jump_half_us)
+        else:
+            v = np.stack([np.asarray(tr["vx"][rows], np.float64), np.asarray(tr["vy"][rows], np.float64)], axis=1)
+            idx, v0, v1 = _medians(t, v, prm.jump_half_us)
         if idx.size == 0:
             continue
         dv = np.hypot(*(v1 - v0).T)
@@ -630,8 +682,8 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
 
 
 Detector = Callable[[ReviewInput, ReviewParams], list[Problem]]
-DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_speed_jump, detect_overlap,
-                             detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
+DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_size_growth, detect_speed_jump,
+                             detect_overlap, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
 
 
 def rank(problems: list[Problem], *, merge_us: int = 150_000) -> list[Problem]:
