@@ -1,4 +1,4 @@
-"""End to end in headless Chromium: seed a drone by a click, propagate (P), jump to the first review item (F),
+"""End to end in headless Chromium: move the view by a click on the timeline strip, seed a drone by a click, propagate (P), jump to the first review item (F),
 fix it with a re-seed (R + click) and export; every step waits on state the app or the page exposes (a tracker
 count, the review queue's refresh counter, the job state, a file), never on a fixed sleep. Screenshots go to a
 temporary folder.
@@ -90,6 +90,24 @@ def test_seed_propagate_review_reseed_export(tmp_path):
             wait_until(lambda: len(app.server.get_clients()) > 0 and app.cameras, what="the page to connect")
             page.wait_for_selector("canvas")
 
+            # 0. the timeline strip under the sensor image takes clicks: its middle is the middle of the recording
+            from annotator import timeline as TL
+
+            y_top, y_bot, sw = TL.strip_geometry(W, H)
+            src = ann.source
+            want = TL.strip_time(0.5 * sw, width=sw, t0_us=src.t_start_us, t1_us=src.t_end_us)
+            n0 = app.review.strip_clicks
+            end = time.monotonic() + 60
+            while app.review.strip_clicks == n0:  # the first clicks may land before the scene is ready
+                assert time.monotonic() < end, "clicking the strip never reached its callback"
+                page.mouse.click(*screen_of(app, 0.5 * sw - 0.5, 0.5 * (y_top + y_bot) - 0.5))
+                t_try = time.monotonic() + 3
+                while app.review.strip_clicks == n0 and time.monotonic() < t_try:
+                    time.sleep(0.05)
+            wait_until(lambda: app.t_us() <= want < app.t_us() + app.window_us(), 10, "the view at the strip's time")
+            assert not ann.spec.trackers  # the click under the image seeded nothing
+            page.screenshot(path=str(shots / "0_strip_click.png"))
+
             # 1. seed the drone with a click at 200 ms
             app.t_slider.value = 200
             t_seed = ann.source.t_start_us + 200_000 + app.window_us() // 2
@@ -152,7 +170,7 @@ def test_seed_propagate_review_reseed_export(tmp_path):
         recall = float(np.mean(lab[after & drone] == trk.target))
         precision = float(np.mean(drone[after & (lab == trk.target)]))
         assert recall > 0.8 and precision > 0.8, (recall, precision, new, first)
-        assert len(list(shots.glob("*.png"))) == 5
+        assert len(list(shots.glob("*.png"))) == 6
     finally:
         app.stop()
         ann.close()

@@ -51,7 +51,7 @@ from tracker.uav.state import AUTO_ID_BASE, auto_target
 
 BIN_US = 50_000
 REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "rate-rise", "size-growth",
-           "unlabelled-blob")
+           "split", "unlabelled-blob")
 
 
 @dataclass(frozen=True)
@@ -143,12 +143,14 @@ class ReviewParams:
     lost_handover_us: int = 20_000
     speed_from_positions: bool = False
     grow_factor: float = float("inf")
+    split_px: float = float("inf")
+    split_every_us: int = 5_000
     grow_window_us: int = 1_000_000
     grow_min_px: float = 4.0
     rise_factor: float = 2.0
     rise_min_excess: float = 60.0
     weights: dict = field(default_factory=lambda: {
-        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "overlap": 0.6, "size-jump": 0.5,
+        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "split": 0.6, "overlap": 0.6, "size-jump": 0.5,
         "speed-jump": 0.4})
 
 
@@ -481,6 +483,54 @@ def detect_overlap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     return out
 
 
+def detect_split(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """Two blobs of one UAV alive at once with their supports more than ``split_px`` apart,
+    ``|p_a - p_b| - R_a - R_b > split_px``: one of them follows something else (placed at the newer one)."""
+    tr = inp.tracks
+    if not math.isfinite(prm.split_px) or tr.get("t_us") is None or tr["t_us"].size == 0:
+        return []
+    t = np.asarray(tr["t_us"])
+    bid = np.asarray(tr["blob_id"])
+    targets = {k.id: k.target for k in inp.trackers}
+    tg = np.array([targets.get(int(b), 0) if int(b) < AUTO_ID_BASE else int(auto_target(int(b))) for b in bid])
+    rad = support_radius(tr["l1"], tr["l2"], inp.support_gate)
+    first_t: dict[int, int] = {}
+    for b in np.unique(bid).tolist():
+        first_t[int(b)] = int(t[bid == b].min())
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    keep = np.flatnonzero(np.diff(ts, prepend=ts[0] - 1) != 0)  # first row of each time
+    step = max(1, int(prm.split_every_us // 1000))
+    groups = np.split(order, keep[1:])
+    out = []
+    last: dict[int, int] = {}
+    for g in groups[::step]:
+        if g.size < 2:
+            continue
+        for uav in np.unique(tg[g]).tolist():
+            if uav <= 0:
+                continue
+            m = g[tg[g] == uav]
+            if m.size < 2:
+                continue
+            x = np.asarray(tr["x"][m], np.float64)
+            y = np.asarray(tr["y"][m], np.float64)
+            gap = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :]) - rad[m][:, None] - rad[m][None, :]
+            a, b = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            if gap[a, b] <= prm.split_px:
+                continue
+            now = int(t[m[0]])
+            prev = last.get(uav)
+            last[uav] = now
+            if prev is not None and now - prev <= prm.merge_us:
+                continue
+            i = m[a] if first_t[int(bid[m[a]])] >= first_t[int(bid[m[b]])] else m[b]
+            s = _strength(math.log(gap[a, b] / prm.split_px) + 0.3)
+            out.append(Problem(now, float(tr["x"][i]), float(tr["y"][i]), int(uav),
+                               None if is_auto(int(bid[i])) else int(bid[i]), "split", prm.weights["split"] * s))
+    return out
+
+
 def _uav_position(inp: ReviewInput, rows_by_trk: dict[int, np.ndarray], uav: int, t_us: int):
     """Position px of a UAV at ``t_us``: its alive tracker sample nearest in time (None: none within 50 ms)."""
     tr = inp.tracks
@@ -683,7 +733,7 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
 
 Detector = Callable[[ReviewInput, ReviewParams], list[Problem]]
 DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_size_growth, detect_speed_jump,
-                             detect_overlap, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
+                             detect_overlap, detect_split, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
 
 
 def rank(problems: list[Problem], *, merge_us: int = 150_000) -> list[Problem]:
