@@ -141,9 +141,9 @@ class ReviewParams:
     blob_bg_factor: float = 6.0
     merge_us: int = 150_000
     lost_handover_us: int = 20_000
-    speed_from_positions: bool = False
+    speed_from_positions: bool = True
     grow_factor: float = float("inf")
-    split_px: float = float("inf")
+    split_px: float = 30.0
     split_every_us: int = 5_000
     grow_window_us: int = 1_000_000
     grow_min_px: float = 4.0
