@@ -279,3 +279,29 @@ def test_bin_edges_from_the_millisecond_index_equal_time_lookups(tmp_path):
                               np.bincount((t - t0) // 50_000, minlength=n_bins))
     finally:
         src.close()
+
+
+def test_split_flags_two_far_blobs_of_one_uav_at_the_newer_one():
+    """Seeded tracker 1 of UAV 1 flies at y = 300; an automatic blob of UAV 1 appears at 0.5 s 20 px away (a
+    fragment: no split) and one at 1.2 s 80 px away (supports 80 - 2 x 3 sqrt(9.21) = 62 px apart: a split)."""
+    from tracker.project import TrackerSeed
+    from tracker.review import ReviewInput, detect_split
+    from tracker.uav.state import auto_id
+
+    t = np.arange(0, 2_000_000, 1000)
+    rows = [(np.full(t.size, 1), t, 100 + 50 * t * 1e-6, np.full(t.size, 300.0))]
+    near = t[(t >= 500_000) & (t < 900_000)]
+    rows.append((np.full(near.size, auto_id(1, 0, 1)), near, 120 + 50 * near * 1e-6, np.full(near.size, 300.0)))
+    far = t[t >= 1_200_000]
+    rows.append((np.full(far.size, auto_id(1, 1, 1)), far, 100 + 50 * far * 1e-6, np.full(far.size, 380.0)))
+    bid, tt, x, y = (np.concatenate(c) for c in zip(*rows))
+    n = bid.size
+    tracks = {"blob_id": bid.astype(np.int64), "t_us": tt.astype(np.int64), "x": x, "y": y, "vx": np.full(n, 50.0),
+              "vy": np.zeros(n), "l1": np.full(n, 1.0), "l2": np.full(n, 1.0)}
+    empty = lambda a, b: (np.empty(0, np.uint16), np.empty(0, np.uint16), np.empty(0, np.int32))  # noqa: E731
+    inp = ReviewInput(W, H, 0, 1_999_999, [(0, 2_000_000)], [TrackerSeed(id=1, target=1, t_us=0, x=100.0, y=300.0)],
+                      tracks, 0, 50_000, {1: np.full(40, 100)}, empty)
+    out = detect_split(inp, ReviewParams())
+    assert [(p.t_us, p.reason, p.target, p.tracker) for p in out] == [(1_200_000, "split", 1, None)], out
+    assert abs(out[0].x - (100 + 50 * 1.2)) < 1e-6 and out[0].y == 380.0
+    assert [p for p in review(inp) if p.reason == "split"][0].t_us == 1_200_000
