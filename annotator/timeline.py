@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker.review import ReviewInput, end_reason, spans
+from tracker.review import ReviewInput, end_reason, is_auto, spans
 
 from annotator.render import uav_colour
 
@@ -51,10 +51,15 @@ def lanes(inp: ReviewInput) -> list[Lane]:
         ln = by_trk[k.id]
         if k.end_us is not None and not any(w == "ended" for _, w in ln.ends):
             ln.ends.append((k.end_us, "ended"))
+    auto: dict[int, list[tuple[int, int]]] = {}  # the UAV layer's automatic blobs count for their UAV's lane
+    for sp in spans(inp, auto=True):
+        if is_auto(sp.tracker):
+            auto.setdefault(sp.target, []).append((sp.t0, sp.t1))
     out = []
     for uav in sorted({k.target for k in inp.trackers}):
         trk = [by_trk[k.id] for k in sorted(inp.trackers, key=lambda k: k.id) if k.target == uav]
-        u = Lane(uav, None, _union([s for ln in trk for s in ln.spans]), sorted(t for ln in trk for t in ln.seeds),
+        u = Lane(uav, None, _union([s for ln in trk for s in ln.spans] + auto.get(uav, [])),
+                 sorted(t for ln in trk for t in ln.seeds),
                  sorted(e for ln in trk for e in ln.ends))
         out.append(u)
         out.extend(trk)

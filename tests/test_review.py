@@ -249,6 +249,10 @@ def test_review_follows_the_uav_layer_automatic_blobs():
     rise = [p for p in found if p.reason == "rate-rise"]
     assert [p.t_us for p in rise] == [1_500_000], found
     assert rise[0].tracker is None and abs(rise[0].x - (100 + 50 * 1.525)) < 1.0  # the automatic blob then
+    # the UAV's timeline lane runs on through the automatic blob; the tracker's lane ends with the tracker
+    ls = TL.lanes(inp)
+    assert [(ln.uav, ln.tracker) for ln in ls] == [(1, None), (1, 1)]
+    assert ls[0].spans == [(0, 1_999_000)] and ls[1].spans == [(0, 999_000)]
     # without events ahead of it, the end of the last blob is no loss
     inp2, _ = _auto_input(counts, lost_events=False)
     assert not [p for p in review(inp2) if p.reason == "lost"]

@@ -14,18 +14,33 @@ reasons: each is a strength in [0, 1] (how far the signal is past its threshold,
 Notation: ``r(l) = sqrt(support_gate) * l`` px is a blob's support radius along a principal axis of scale ``l``;
 ``R_k = max(r(l1), r(l2))`` of tracker ``k``. Times are us, positions px, velocities px/s.
 
+A UAV's blobs are its project trackers and the automatic blobs the UAV layer spawned for it (ids from
+:func:`tracker.uav.state.auto_id`, UAV from :func:`tracker.uav.state.auto_target`; docs/tracker.md, "UAV
+layer"): the UAV-level reasons (gap, loss of the last blob, rate, unlabelled blobs, overlap, split) read both;
+a problem at an automatic blob names no tracker (``tracker`` None).
+
 * ``lost``: a tracker stops (its last sample at ``t_L``) before its end, before the end of what was
   propagated and more than ``border_px`` + R inside the sensor, and in the ``lost_look_us`` after ``t_L``
   unlabelled events keep arriving within ``max(lost_radius_px, 2 R)`` of where it was heading,
   ``p(t_L) + v (t - t_L)`` (speed capped at ``lost_max_speed``): ``n_near >= lost_min_events`` and
   ``n_near >= lost_bg_factor * n_bg`` (``n_bg`` = the count that density of unlabelled events over the whole
   sensor would put in that disc). A loss at the border is reported only with the same evidence.
-* ``gap``: consecutive alive spans of one UAV (any of its trackers) more than ``gap_us`` apart.
+  An automatic blob's end is a loss only when no other blob of its UAV is alive within ``lost_handover_us``
+  after it and its UAV's seeds have not all ended.
+* ``gap``: consecutive alive spans of one UAV (any of its blobs) more than ``gap_us`` apart.
 * ``size-jump``: the support area ``l1 l2`` of a tracker changes by a factor over ``size_factor`` between the
   medians of the ``jump_half_us`` before and after ``t`` (the first time of each such stretch).
-* ``speed-jump``: ``|v_after - v_before| > max(speed_jump_abs, speed_jump_rel |v_before|)`` with the same
-  medians.
+* ``size-growth`` (off unless ``grow_factor`` is finite): ``R(t) > grow_factor min R`` over the last
+  ``grow_window_us`` and ``R(t) - min R >= grow_min_px``.
+* ``speed-jump``: ``|v_after - v_before| > max(speed_jump_abs, speed_jump_rel |v_before|)``; with
+  ``speed_from_positions`` the velocities are the blob's displacement over ``[t - h, t]`` and ``[t, t + h]``
+  (``h = jump_half_us``) divided by the time, else medians of the filter's velocity as for the size.
 * ``overlap``: the support discs of trackers of two UAVs intersect: ``|p_a - p_b| < R_a + R_b``.
+* ``split``: two blobs of one UAV alive at the same millisecond (tested every ``split_every_us``) with
+  ``|p_a - p_b| - R_a - R_b > split_px``; placed at the newer blob.
+* ``rate-rise``: while a UAV has a blob alive, its labelled events in a bin exceed ``rise_factor`` times the
+  median of its last ``rate_history`` bins (every bin with ``rate_min_level`` events counts, so a lasting rise
+  becomes the level) and the level by ``rise_min_excess``; placed at the UAV's newest blob.
 * ``rate-drop``: while a UAV has a tracker alive, its labelled events in a bin fall below ``rate_drop`` times
   its running level (the median of its last ``rate_history`` bins that held at least ``rate_min_level``
   events); one problem per drop, at its first bin.
