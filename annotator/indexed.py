@@ -16,7 +16,7 @@ import zlib
 import numpy as np
 
 from annotator.render import (I_BG, I_OFF, I_ON, I_TRAIL, I_UAV, PALETTE, UAV_PALETTE,  # noqa: F401 (re-exported)
-                              TrackerMark, Viewport, render_indexed, splat_indexed)
+                              TrackerMark, Viewport, draw_marks, render_indexed, splat_indexed)
 
 
 def uav_index(target: int) -> int:
@@ -25,29 +25,12 @@ def uav_index(target: int) -> int:
 
 def draw_trackers_indexed(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,
                           selected: int | None = None) -> np.ndarray:
-    """Ellipses, ids and trails in palette colours (OpenCV, 8-connected lines) onto ``img`` in place."""
+    """The overlay of :func:`annotator.render.draw_marks` in palette colours (8-connected lines, no
+    anti-aliasing) onto the index image ``img`` in place."""
     import cv2
 
-    h, w = img.shape[:2]
-    vp = viewport.clamp(w // max(1, viewport.scale), h // max(1, viewport.scale))
-    sg = float(np.sqrt(gate))
-    for m in marks:
-        col = uav_index(m.target)
-        if m.trail_x.size >= 2:
-            u, v = vp.to_image(m.trail_x, m.trail_y)
-            pts = np.stack([u, v], axis=1).round().astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(img, [pts], False, col - I_UAV + I_TRAIL, 1, cv2.LINE_8)
-        u, v = vp.to_image(m.x, m.y)
-        if not (np.isfinite(u) and np.isfinite(v)):
-            continue
-        c = (int(round(float(u))), int(round(float(v))))
-        ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px))))
-        cv2.ellipse(img, c, ax, float(np.degrees(m.theta)), 0, 360, col, 2 if m.id == selected else 1, cv2.LINE_8)
-        if m.lost:
-            cv2.drawMarker(img, c, col, cv2.MARKER_TILTED_CROSS, 8, 1, cv2.LINE_8)
-        label = f"{m.id}" if not m.lost else f"{m.id} lost"
-        cv2.putText(img, label, (int(u + ax[0] + 3), int(v - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1, cv2.LINE_8)
-    return img
+    return draw_marks(img, marks, viewport=viewport, gate=gate, selected=selected, colour=uav_index,
+                      trail_colour=lambda t: uav_index(t) - I_UAV + I_TRAIL, line=cv2.LINE_8)
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:

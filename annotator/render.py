@@ -149,42 +149,71 @@ class TrackerMark:
     auto: bool = False
 
 
-def draw_trackers(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,
-                  selected: int | None = None) -> np.ndarray:
-    """Draws ellipses, ids and trails onto ``img`` in place (OpenCV, anti-aliased)."""
+def draw_marks(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float, selected: int | None,
+               colour, trail_colour, line) -> np.ndarray:
+    """The tracker overlay onto ``img`` in place (OpenCV), for both views: support ellipses (semi-axes
+    ``sqrt(gate) l`` px), ids, trails, a cross on lost ones; automatic blobs dotted, without trail or id.
+    ``colour(target)`` / ``trail_colour(target)``: what to draw with (RGB tuple or palette index); ``line``: the
+    OpenCV line type."""
     import cv2
 
     h, w = img.shape[:2]
     vp = viewport.clamp(w // max(1, viewport.scale), h // max(1, viewport.scale))
     sg = float(np.sqrt(gate))
     for m in marks:
-        col = uav_colour(m.target)
+        col = colour(m.target)
+        u, v = vp.to_image(m.x, m.y)
+        finite = bool(np.isfinite(u) and np.isfinite(v))
+        ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px)))) if finite else (1, 1)
+        c = (int(round(float(u))), int(round(float(v)))) if finite else (0, 0)
         if m.auto:
-            u, v = vp.to_image(m.x, m.y)
-            if not (np.isfinite(u) and np.isfinite(v)) or m.lost:
+            if not finite or m.lost:
                 continue
-            ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px))))
-            c = (int(round(float(u))), int(round(float(v))))
             for a0 in range(0, 360, 40):  # dotted: short arcs
-                cv2.ellipse(img, c, ax, float(np.degrees(m.theta)), a0, a0 + 20, col, 1, cv2.LINE_AA)
+                cv2.ellipse(img, c, ax, float(np.degrees(m.theta)), a0, a0 + 20, col, 1, line)
             continue
         if m.trail_x.size >= 2:
-            u, v = vp.to_image(m.trail_x, m.trail_y)
-            pts = np.stack([u, v], axis=1).round().astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(img, [pts], False, tuple(int(c * 0.6) for c in col), 1, cv2.LINE_AA)
-        u, v = vp.to_image(m.x, m.y)
-        if not (np.isfinite(u) and np.isfinite(v)):
+            tu, tv = vp.to_image(m.trail_x, m.trail_y)
+            pts = np.stack([tu, tv], axis=1).round().astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [pts], False, trail_colour(m.target), 1, line)
+        if not finite:
             continue
-        ax = (max(1, int(round(sg * m.l1 * vp.px))), max(1, int(round(sg * m.l2 * vp.px))))
-        thick = 2 if m.id == selected else 1
-        cv2.ellipse(img, (int(round(float(u))), int(round(float(v)))), ax, float(np.degrees(m.theta)), 0, 360,
-                    col, thick, cv2.LINE_AA)
+        cv2.ellipse(img, c, ax, float(np.degrees(m.theta)), 0, 360, col, 2 if m.id == selected else 1, line)
         if m.lost:
-            cv2.drawMarker(img, (int(round(float(u))), int(round(float(v)))), col, cv2.MARKER_TILTED_CROSS, 8, 1)
+            cv2.drawMarker(img, c, col, cv2.MARKER_TILTED_CROSS, 8, 1, line)
         label = f"{m.id}" if not m.lost else f"{m.id} lost"
-        cv2.putText(img, label, (int(u + ax[0] + 3), int(v - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1,
-                    cv2.LINE_AA)
+        _put_text(img, label, (int(u + ax[0] + 3), int(v - 3)), col, line)
     return img
+
+
+def _put_text(img: np.ndarray, text: str, org: tuple[int, int], col, line) -> None:
+    """``cv2.putText`` (Hershey simplex, 0.45); on an index image (2-D) through a mask, because OpenCV blends
+    the glyphs' edges, which in palette indices would paint other colours of the palette."""
+    import cv2
+
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+    if img.ndim == 3:
+        cv2.putText(img, text, org, font, scale, col, 1, line)
+        return
+    (tw, th), base = cv2.getTextSize(text, font, scale, 1)
+    mask = np.zeros((th + base + 4, tw + 4), np.uint8)
+    cv2.putText(mask, text, (2, th + 2), font, scale, 255, 1, line)
+    x0, y0 = org[0] - 2, org[1] - th - 2
+    h, w = img.shape
+    a0, b0 = max(0, y0), max(0, x0)
+    a1, b1 = min(h, y0 + mask.shape[0]), min(w, x0 + mask.shape[1])
+    if a1 > a0 and b1 > b0:
+        roi = img[a0:a1, b0:b1]
+        roi[mask[a0 - y0:a1 - y0, b0 - x0:b1 - x0] >= 128] = col
+
+
+def draw_trackers(img: np.ndarray, marks: list[TrackerMark], *, viewport: Viewport, gate: float = 9.21,
+                  selected: int | None = None) -> np.ndarray:
+    """Draws ellipses, ids and trails onto the RGB ``img`` in place (OpenCV, anti-aliased; :func:`draw_marks`)."""
+    import cv2
+
+    return draw_marks(img, marks, viewport=viewport, gate=gate, selected=selected, colour=uav_colour,
+                      trail_colour=lambda t: tuple(int(c * 0.6) for c in uav_colour(t)), line=cv2.LINE_AA)
 
 
 def encode_png(img: np.ndarray, level: int = 1) -> bytes:

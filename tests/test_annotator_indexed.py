@@ -50,3 +50,32 @@ def test_indexed_view_equals_rgb_view_and_png_round_trips():
     assert np.count_nonzero(idx) == 1 and tuple(PALETTE[idx[5, 7]]) == tuple(render_events(
         np.array([7], np.uint16), np.array([5], np.uint16), np.array([1], np.uint8), np.array([2], np.int32),
         width=16, height=12)[5, 7])
+
+
+def test_overlay_is_one_geometry_in_both_views_and_automatic_blobs_are_dotted():
+    from annotator.indexed import I_UAV, draw_trackers_indexed, uav_index
+    from annotator.render import TrackerMark, draw_trackers
+    from tracker.uav.state import auto_id
+
+    none = np.empty(0)
+    seeded = TrackerMark(7, 1, 60.0, 50.0, 3.0, 3.0, 0.0, False, none, none)
+    auto = TrackerMark(auto_id(2, 0, 1), 2, 200.0, 120.0, 3.0, 3.0, 0.0, False, none, none, auto=True)
+    w, h = 320, 200
+    idx = np.zeros((h, w), np.uint8)
+    draw_trackers_indexed(idx, [seeded, auto], viewport=Viewport())
+    rgb = np.zeros((h, w, 3), np.uint8)
+    draw_trackers(rgb, [seeded, auto], viewport=Viewport())
+    r = 3.0 * np.sqrt(9.21)  # support radius, px
+    for m in (seeded, auto):
+        mine = idx == uav_index(m.target)
+        yy, xx = np.nonzero(mine)
+        d = np.hypot(xx - m.x, yy - m.y)
+        ring = np.abs(d - r) <= 1.5
+        # the same ellipse in the RGB view (anti-aliased: within a pixel of the palette one)
+        drawn = rgb.any(axis=2)
+        assert all(drawn[max(0, y - 1):y + 2, max(0, x - 1):x + 2].any() for y, x in zip(yy[ring], xx[ring]))
+        if m.auto:  # dotted (arcs of 20 of every 40 degrees), no id label beside it
+            assert ring.all() and 0.3 * 2 * np.pi * r < ring.sum() < 0.65 * 2 * np.pi * r, ring.sum()
+        else:  # a full ellipse and the id to its right
+            assert ring.sum() >= 0.8 * 2 * np.pi * r and (xx > m.x + r + 2).any()
+    assert set(np.unique(idx).tolist()) <= {0, uav_index(1), uav_index(2)} and I_UAV > 0
