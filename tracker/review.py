@@ -39,7 +39,7 @@ a problem at an automatic blob names no tracker (``tracker`` None).
 * ``split``: two blobs of one UAV alive at the same millisecond (tested every ``split_every_us``) with
   ``|p_a - p_b| - R_a - R_b > split_px``; placed at the newer blob.
 * ``rate-rise``: while a UAV has a blob alive, its labelled events in a bin exceed ``rise_factor`` times the
-  median of its last ``rate_history`` bins (every bin with ``rate_min_level`` events counts, so a lasting rise
+  median of its last ``rise_history`` bins (every bin with ``rate_min_level`` events counts, so a lasting rise
   becomes the level) and the level by ``rise_min_excess``; placed at the UAV's newest blob.
 * ``rate-drop``: while a UAV has a tracker alive, its labelled events in a bin fall below ``rate_drop`` times
   its running level (the median of its last ``rate_history`` bins that held at least ``rate_min_level``
@@ -163,6 +163,7 @@ class ReviewParams:
     grow_window_us: int = 1_000_000
     grow_min_px: float = 4.0
     rise_factor: float = 2.0
+    rise_history: int = 10
     rise_min_excess: float = 60.0
     weights: dict = field(default_factory=lambda: {
         "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "split": 0.6, "overlap": 0.6, "size-jump": 0.5,
@@ -628,7 +629,7 @@ def detect_rate_rise(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
             if not alive[k] or not inp.covered(t_k) or not inp.covered(min(t_k + inp.bin_us - 1, inp.t_end_us)):
                 in_rise = False
                 continue
-            level = float(np.median(hist[-prm.rate_history:])) if len(hist) >= 3 else None
+            level = float(np.median(hist[-prm.rise_history:])) if len(hist) >= 3 else None
             if level is not None and c[k] > prm.rise_factor * level and c[k] - level >= prm.rise_min_excess:
                 if not in_rise:
                     mid = t_k + inp.bin_us // 2
