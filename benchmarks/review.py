@@ -20,8 +20,8 @@ consecutive failing visible bins; invisible bins in between do not break a run).
 * episode recall: share of episodes with a problem in them (or one bin before);
 * precision: share of problems within one bin of a failing bin of their UAV's drone.
 
-Targets: recall >= 0.9 at precision >= 0.3. The detector thresholds were chosen on scene seeds 101 and 102;
-report on other seeds. Prints the time the queue took beside the propagation's (same run).
+Targets: recall >= 0.9 at precision >= 0.3. The reasons and their thresholds were chosen on scene seeds
+101-116; report on other seeds (201-208, 301-304 in docs/annotator.md). Prints the time the queue took beside the propagation's (same run).
 """
 
 from __future__ import annotations
