@@ -14,18 +14,33 @@ reasons: each is a strength in [0, 1] (how far the signal is past its threshold,
 Notation: ``r(l) = sqrt(support_gate) * l`` px is a blob's support radius along a principal axis of scale ``l``;
 ``R_k = max(r(l1), r(l2))`` of tracker ``k``. Times are us, positions px, velocities px/s.
 
+A UAV's blobs are its project trackers and the automatic blobs the UAV layer spawned for it (ids from
+:func:`tracker.uav.state.auto_id`, UAV from :func:`tracker.uav.state.auto_target`; docs/tracker.md, "UAV
+layer"): the UAV-level reasons (gap, loss of the last blob, rate, unlabelled blobs, overlap, split) read both;
+a problem at an automatic blob names no tracker (``tracker`` None).
+
 * ``lost``: a tracker stops (its last sample at ``t_L``) before its end, before the end of what was
   propagated and more than ``border_px`` + R inside the sensor, and in the ``lost_look_us`` after ``t_L``
   unlabelled events keep arriving within ``max(lost_radius_px, 2 R)`` of where it was heading,
   ``p(t_L) + v (t - t_L)`` (speed capped at ``lost_max_speed``): ``n_near >= lost_min_events`` and
   ``n_near >= lost_bg_factor * n_bg`` (``n_bg`` = the count that density of unlabelled events over the whole
   sensor would put in that disc). A loss at the border is reported only with the same evidence.
-* ``gap``: consecutive alive spans of one UAV (any of its trackers) more than ``gap_us`` apart.
+  An automatic blob's end is a loss only when no other blob of its UAV is alive within ``lost_handover_us``
+  after it and its UAV's seeds have not all ended.
+* ``gap``: consecutive alive spans of one UAV (any of its blobs) more than ``gap_us`` apart.
 * ``size-jump``: the support area ``l1 l2`` of a tracker changes by a factor over ``size_factor`` between the
   medians of the ``jump_half_us`` before and after ``t`` (the first time of each such stretch).
-* ``speed-jump``: ``|v_after - v_before| > max(speed_jump_abs, speed_jump_rel |v_before|)`` with the same
-  medians.
+* ``size-growth`` (off unless ``grow_factor`` is finite): ``R(t) > grow_factor min R`` over the last
+  ``grow_window_us`` and ``R(t) - min R >= grow_min_px``.
+* ``speed-jump``: ``|v_after - v_before| > max(speed_jump_abs, speed_jump_rel |v_before|)``; with
+  ``speed_from_positions`` the velocities are the blob's displacement over ``[t - h, t]`` and ``[t, t + h]``
+  (``h = jump_half_us``) divided by the time, else medians of the filter's velocity as for the size.
 * ``overlap``: the support discs of trackers of two UAVs intersect: ``|p_a - p_b| < R_a + R_b``.
+* ``split``: two blobs of one UAV alive at the same millisecond (tested every ``split_every_us``) with
+  ``|p_a - p_b| - R_a - R_b > split_px``; placed at the newer blob.
+* ``rate-rise``: while a UAV has a blob alive, its labelled events in a bin exceed ``rise_factor`` times the
+  median of its last ``rise_history`` bins (every bin with ``rate_min_level`` events counts, so a lasting rise
+  becomes the level) and the level by ``rise_min_excess``; placed at the UAV's newest blob.
 * ``rate-drop``: while a UAV has a tracker alive, its labelled events in a bin fall below ``rate_drop`` times
   its running level (the median of its last ``rate_history`` bins that held at least ``rate_min_level``
   events); one problem per drop, at its first bin.
@@ -47,9 +62,11 @@ from typing import Callable, Protocol
 import numpy as np
 
 from tracker.project import TrackerSeed
+from tracker.uav.state import AUTO_ID_BASE, auto_target
 
 BIN_US = 50_000
-REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "unlabelled-blob")
+REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "rate-rise", "size-growth",
+           "split", "unlabelled-blob")
 
 
 @dataclass(frozen=True)
@@ -138,8 +155,18 @@ class ReviewParams:
     blob_min_pixels: int = 6
     blob_bg_factor: float = 6.0
     merge_us: int = 150_000
+    lost_handover_us: int = 20_000
+    speed_from_positions: bool = True
+    grow_factor: float = float("inf")
+    split_px: float = 30.0
+    split_every_us: int = 5_000
+    grow_window_us: int = 1_000_000
+    grow_min_px: float = 4.0
+    rise_factor: float = 2.0
+    rise_history: int = 10
+    rise_min_excess: float = 60.0
     weights: dict = field(default_factory=lambda: {
-        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "overlap": 0.6, "size-jump": 0.5,
+        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "split": 0.6, "overlap": 0.6, "size-jump": 0.5,
         "speed-jump": 0.4})
 
 
@@ -171,14 +198,33 @@ def tracker_rows(inp: ReviewInput) -> dict[int, np.ndarray]:
     return {int(bid[g[0]]): g for g in np.split(order, cuts)}
 
 
-def spans(inp: ReviewInput, *, max_gap_us: int = 2_000) -> list[Span]:
-    """Alive stretches of every tracker (samples no more than ``max_gap_us`` apart)."""
+def blob_target(inp: ReviewInput, blob_id: int) -> int:
+    """The UAV of a blob of the replay: a project tracker's target, or the UAV an automatic blob of the UAV
+    layer belongs to (its id encodes it, :func:`tracker.uav.state.auto_target`); 0 for neither."""
+    if blob_id >= AUTO_ID_BASE:
+        return int(auto_target(blob_id))
+    for k in inp.trackers:
+        if k.id == blob_id:
+            return int(k.target)
+    return 0
+
+
+def is_auto(blob_id: int | None) -> bool:
+    """Whether a blob id is an automatic blob of the UAV layer (not a tracker of the project)."""
+    return blob_id is not None and int(blob_id) >= AUTO_ID_BASE
+
+
+def spans(inp: ReviewInput, *, max_gap_us: int = 2_000, auto: bool = False) -> list[Span]:
+    """Alive stretches of every tracker (samples no more than ``max_gap_us`` apart); ``auto``: of the UAV
+    layer's automatic blobs too (``Span.tracker`` is then their blob id)."""
     targets = {k.id: k.target for k in inp.trackers}
     t = np.asarray(inp.tracks.get("t_us", np.empty(0, np.int64)))
     out = []
     for tid, rows in tracker_rows(inp).items():
         if tid not in targets:
-            continue
+            if not (auto and tid >= AUTO_ID_BASE):
+                continue
+            targets[tid] = int(auto_target(tid))
         ts = t[rows]
         cuts = np.flatnonzero(np.diff(ts) > max_gap_us) + 1
         for g in np.split(rows, cuts):
@@ -219,10 +265,18 @@ def detect_lost(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     out = []
     area = float(inp.width * inp.height)
     step = inp.bin_us
-    for sp in spans(inp):
-        if sp.tracker not in info:
-            continue
-        why = end_reason(inp, sp, info[sp.tracker])
+    all_spans = spans(inp, auto=True)
+    for sp in all_spans:
+        if sp.tracker in info:
+            why = end_reason(inp, sp, info[sp.tracker])
+        else:  # an automatic blob: a loss only where the UAV's last blob stops before its seeds' ends
+            if any(o.target == sp.target and o is not sp and o.t0 <= sp.t1 + prm.lost_handover_us and o.t1 > sp.t1
+                   for o in all_spans):
+                continue
+            seeds = [k for k in inp.trackers if k.target == sp.target]
+            if seeds and all(k.end_us is not None and k.end_us <= sp.t1 + 2_000 for k in seeds):
+                continue
+            why = end_reason(inp, sp, TrackerSeed(id=sp.tracker, target=sp.target, t_us=sp.t0, x=0.0, y=0.0))
         if why not in ("lost", "out_of_frame"):
             continue
         j = sp.rows[-1]
@@ -259,8 +313,8 @@ def detect_lost(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
                 best, best_t, best_xy = s, a, (cx, cy)
         if best_t is None:
             continue
-        out.append(Problem(sp.t1, best_xy[0], best_xy[1], sp.target, sp.tracker, "lost",
-                           prm.weights["lost"] * max(best, 0.05)))
+        out.append(Problem(sp.t1, best_xy[0], best_xy[1], sp.target, None if is_auto(sp.tracker) else sp.tracker,
+                           "lost", prm.weights["lost"] * max(best, 0.05)))
     return out
 
 
@@ -268,7 +322,7 @@ def detect_gap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     """Stretches of a UAV's time with no tracker alive between two that are."""
     out = []
     by_uav: dict[int, list[Span]] = {}
-    for sp in spans(inp):
+    for sp in spans(inp, auto=True):
         by_uav.setdefault(sp.target, []).append(sp)
     tr = inp.tracks
     for uav, ss in by_uav.items():
@@ -334,14 +388,61 @@ def detect_size_jump(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     return out
 
 
+def detect_size_growth(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """A blob's support radius grows slowly past ``grow_factor`` times its smallest value of the last
+    ``grow_window_us`` (and by at least ``grow_min_px``): it is taking in a neighbour or clutter."""
+    tr = inp.tracks
+    out = []
+    if not math.isfinite(prm.grow_factor):
+        return out
+    for sp in spans(inp, auto=True):
+        rows = sp.rows[::5]
+        if rows.size < 4:
+            continue
+        t = np.asarray(tr["t_us"][rows])
+        r = support_radius(tr["l1"][rows], tr["l2"][rows], inp.support_gate)
+        lo = np.searchsorted(t, t - prm.grow_window_us)
+        # running minimum over the window (a plain loop over the 5-ms samples: spans are short)
+        rmin = np.array([r[a:i + 1].min() for i, a in enumerate(lo)])
+        flag = (r > prm.grow_factor * rmin) & (r - rmin >= prm.grow_min_px) & (t - t[0] >= prm.grow_window_us // 4)
+        for k in _first_of_runs(flag):
+            j = rows[k]
+            s = _strength(2.0 * math.log(r[k] / (prm.grow_factor * rmin[k])) + 0.3)
+            out.append(Problem(int(t[k]), float(tr["x"][j]), float(tr["y"][j]), sp.target,
+                               None if is_auto(sp.tracker) else sp.tracker, "size-growth",
+                               prm.weights["size-growth"] * s))
+    return out
+
+
+def _displacement_speeds(t: np.ndarray, x: np.ndarray, y: np.ndarray, half_us: int, every: int = 5):
+    """At every ``every``-th sample ``i``: the mean velocity (px/s) over ``[t_i - half, t_i]`` and over
+    ``[t_i, t_i + half]`` from the positions at the ends (samples at least 0.6 half apart on each side)."""
+    if t.size < 4:
+        return np.empty(0, np.int64), np.empty((0, 2)), np.empty((0, 2))
+    idx = np.arange(0, t.size, every)
+    lo = np.searchsorted(t, t[idx] - half_us)
+    hi = np.minimum(np.searchsorted(t, t[idx] + half_us, side="right") - 1, t.size - 1)
+    dt0 = (t[idx] - t[lo]) * 1e-6
+    dt1 = (t[hi] - t[idx]) * 1e-6
+    ok = (dt0 >= 0.6 * half_us * 1e-6) & (dt1 >= 0.6 * half_us * 1e-6)
+    idx, lo, hi, dt0, dt1 = idx[ok], lo[ok], hi[ok], dt0[ok], dt1[ok]
+    v0 = np.stack([(x[idx] - x[lo]) / dt0, (y[idx] - y[lo]) / dt0], axis=1)
+    v1 = np.stack([(x[hi] - x[idx]) / dt1, (y[hi] - y[idx]) / dt1], axis=1)
+    return idx, v0, v1
+
+
 def detect_speed_jump(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     tr = inp.tracks
     out = []
     for sp in spans(inp):
         rows = sp.rows
         t = tr["t_us"][rows]
-        v = np.stack([np.asarray(tr["vx"][rows], np.float64), np.asarray(tr["vy"][rows], np.float64)], axis=1)
-        idx, v0, v1 = _medians(t, v, prm.jump_half_us)
+        if prm.speed_from_positions:  # the blob's own displacement over the half windows (not the filter's v)
+            idx, v0, v1 = _displacement_speeds(t, np.asarray(tr["x"][rows], np.float64),
+                                               np.asarray(tr["y"][rows], np.float64), prm.jump_half_us)
+        else:
+            v = np.stack([np.asarray(tr["vx"][rows], np.float64), np.asarray(tr["vy"][rows], np.float64)], axis=1)
+            idx, v0, v1 = _medians(t, v, prm.jump_half_us)
         if idx.size == 0:
             continue
         dv = np.hypot(*(v1 - v0).T)
@@ -366,7 +467,8 @@ def detect_overlap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
         return []
     t = np.asarray(tr["t_us"])
     bid = np.asarray(tr["blob_id"])
-    tg = np.array([targets.get(int(b), 0) for b in bid]) if bid.size else np.empty(0, int)
+    tg = np.array([targets.get(int(b), 0) if int(b) < AUTO_ID_BASE else int(auto_target(int(b))) for b in bid]) \
+        if bid.size else np.empty(0, int)
     rad = support_radius(tr["l1"], tr["l2"], inp.support_gate)
     order = np.argsort(t, kind="stable")
     ts = t[order]
@@ -392,7 +494,56 @@ def detect_overlap(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
             s = _strength(2.0 * (1.0 - d[a, b] / lim[a, b]) + 0.3)
             for i in (ia, ib):
                 out.append(Problem(now, float(0.5 * (x[a] + x[b])), float(0.5 * (y[a] + y[b])), int(tg[i]),
-                                   int(bid[i]), "overlap", prm.weights["overlap"] * s))
+                                   None if is_auto(int(bid[i])) else int(bid[i]), "overlap",
+                                   prm.weights["overlap"] * s))
+    return out
+
+
+def detect_split(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """Two blobs of one UAV alive at once with their supports more than ``split_px`` apart,
+    ``|p_a - p_b| - R_a - R_b > split_px``: one of them follows something else (placed at the newer one)."""
+    tr = inp.tracks
+    if not math.isfinite(prm.split_px) or tr.get("t_us") is None or tr["t_us"].size == 0:
+        return []
+    t = np.asarray(tr["t_us"])
+    bid = np.asarray(tr["blob_id"])
+    targets = {k.id: k.target for k in inp.trackers}
+    tg = np.array([targets.get(int(b), 0) if int(b) < AUTO_ID_BASE else int(auto_target(int(b))) for b in bid])
+    rad = support_radius(tr["l1"], tr["l2"], inp.support_gate)
+    first_t: dict[int, int] = {}
+    for b in np.unique(bid).tolist():
+        first_t[int(b)] = int(t[bid == b].min())
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    keep = np.flatnonzero(np.diff(ts, prepend=ts[0] - 1) != 0)  # first row of each time
+    step = max(1, int(prm.split_every_us // 1000))
+    groups = np.split(order, keep[1:])
+    out = []
+    last: dict[int, int] = {}
+    for g in groups[::step]:
+        if g.size < 2:
+            continue
+        for uav in np.unique(tg[g]).tolist():
+            if uav <= 0:
+                continue
+            m = g[tg[g] == uav]
+            if m.size < 2:
+                continue
+            x = np.asarray(tr["x"][m], np.float64)
+            y = np.asarray(tr["y"][m], np.float64)
+            gap = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :]) - rad[m][:, None] - rad[m][None, :]
+            a, b = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            if gap[a, b] <= prm.split_px:
+                continue
+            now = int(t[m[0]])
+            prev = last.get(uav)
+            last[uav] = now
+            if prev is not None and now - prev <= prm.merge_us:
+                continue
+            i = m[a] if first_t[int(bid[m[a]])] >= first_t[int(bid[m[b]])] else m[b]
+            s = _strength(math.log(gap[a, b] / prm.split_px) + 0.3)
+            out.append(Problem(now, float(tr["x"][i]), float(tr["y"][i]), int(uav),
+                               None if is_auto(int(bid[i])) else int(bid[i]), "split", prm.weights["split"] * s))
     return out
 
 
@@ -400,17 +551,16 @@ def _uav_position(inp: ReviewInput, rows_by_trk: dict[int, np.ndarray], uav: int
     """Position px of a UAV at ``t_us``: its alive tracker sample nearest in time (None: none within 50 ms)."""
     tr = inp.tracks
     best = None
-    for k in inp.trackers:
-        if k.target != uav or k.id not in rows_by_trk:
+    for kid, rows in rows_by_trk.items():
+        if blob_target(inp, kid) != uav:
             continue
-        rows = rows_by_trk[k.id]
         ts = tr["t_us"][rows]
         i = int(np.clip(np.searchsorted(ts, t_us), 0, ts.size - 1))
         for c in (i - 1, i):
             if 0 <= c < ts.size:
                 d = abs(int(ts[c]) - t_us)
                 if best is None or d < best[0]:
-                    best = (d, rows[c], k.id)
+                    best = (d, rows[c], kid)
     if best is None:
         return None
     return best
@@ -421,7 +571,7 @@ def detect_rate_drop(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     rows_by = tracker_rows(inp)
     out = []
     alive_bins: dict[int, np.ndarray] = {}
-    for sp in spans(inp):
+    for sp in spans(inp, auto=True):
         a = np.zeros(inp.n_bins, bool) if sp.target not in alive_bins else alive_bins[sp.target]
         k0 = max(0, (sp.t0 - inp.bin_t0) // inp.bin_us)
         k1 = min(inp.n_bins - 1, (sp.t1 - inp.bin_t0) // inp.bin_us)
@@ -457,6 +607,48 @@ def detect_rate_drop(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     return out
 
 
+def detect_rate_rise(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """A UAV's labelled events jump well above their running level: its blobs took on something else (clutter,
+    a neighbour, a second object next to the drone). Placed at the UAV's newest blob alive then."""
+    tr = inp.tracks
+    out = []
+    by_uav: dict[int, list[Span]] = {}
+    for sp in spans(inp, auto=True):
+        by_uav.setdefault(sp.target, []).append(sp)
+    for uav, ss in by_uav.items():
+        alive = np.zeros(inp.n_bins, bool)
+        for sp in ss:
+            k0 = max(0, (sp.t0 - inp.bin_t0) // inp.bin_us)
+            k1 = min(inp.n_bins - 1, (sp.t1 - inp.bin_t0) // inp.bin_us)
+            alive[k0:k1 + 1] = True
+        c = np.asarray(inp.counts.get(uav, np.zeros(inp.n_bins, np.int64)), np.float64)
+        hist: list[float] = []
+        in_rise = False
+        for k in range(inp.n_bins):
+            t_k = inp.bin_t0 + k * inp.bin_us
+            if not alive[k] or not inp.covered(t_k) or not inp.covered(min(t_k + inp.bin_us - 1, inp.t_end_us)):
+                in_rise = False
+                continue
+            level = float(np.median(hist[-prm.rise_history:])) if len(hist) >= 3 else None
+            if level is not None and c[k] > prm.rise_factor * level and c[k] - level >= prm.rise_min_excess:
+                if not in_rise:
+                    mid = t_k + inp.bin_us // 2
+                    now = [sp for sp in ss if sp.t0 <= t_k + inp.bin_us and sp.t1 >= t_k]
+                    sp = max(now, key=lambda q: (q.t0, q.tracker))
+                    i = int(np.clip(np.searchsorted(tr["t_us"][sp.rows], mid), 0, sp.rows.size - 1))
+                    j = sp.rows[i]
+                    s = _strength(2.0 * math.log(c[k] / (prm.rise_factor * level)) + 0.3)
+                    out.append(Problem(int(t_k), float(tr["x"][j]), float(tr["y"][j]), uav,
+                                       None if is_auto(sp.tracker) else sp.tracker, "rate-rise",
+                                       prm.weights["rate-rise"] * s))
+                    in_rise = True
+            else:
+                in_rise = False
+            if c[k] >= prm.rate_min_level:  # a lasting rise becomes the running level
+                hist.append(float(c[k]))
+    return out
+
+
 def _compact_cluster(x: np.ndarray, y: np.ndarray, radius: float):
     """The densest disc of ``radius`` px among the events: (count, distinct pixels, cx, cy)."""
     if x.size == 0:
@@ -486,7 +678,7 @@ def _compact_cluster(x: np.ndarray, y: np.ndarray, radius: float):
 
 def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     tr = inp.tracks
-    sps = spans(inp)
+    sps = spans(inp, auto=True)
     if not sps:
         return []
     out = []
@@ -550,14 +742,14 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
             if prev is not None and a - prev <= prm.merge_us:
                 continue
             s = _strength(math.log(n / prm.blob_min_events) + 0.2)
-            trk = alive[0][4] if len(alive) == 1 else None
+            trk = alive[0][4] if len(alive) == 1 and not is_auto(alive[0][4]) else None
             out.append(Problem(int(a), bx, by, uav, trk, "unlabelled-blob", prm.weights["unlabelled-blob"] * s))
     return out
 
 
 Detector = Callable[[ReviewInput, ReviewParams], list[Problem]]
-DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_speed_jump, detect_overlap,
-                             detect_rate_drop, detect_unlabelled_blob]
+DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_size_growth, detect_speed_jump,
+                             detect_overlap, detect_split, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
 
 
 def rank(problems: list[Problem], *, merge_us: int = 150_000) -> list[Problem]:
