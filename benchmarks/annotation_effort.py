@@ -7,8 +7,8 @@ Scenes: 1280x720, ``--duration`` s (default 10), ``--drones`` drones, clutter on
 * ``dash``: the same, and a quarter of the flights between waypoints are dashes at 2,000-20,000 px/s
   (log-uniform).
 
-Parameters were tuned on the ``--tune`` seeds; the figures to report are those of the ``--report`` seeds,
-used for nothing else. Scenes are generated once and cached (``--cache``).
+Parameters were tuned on the ``--set tune`` seeds; the figures to report are those of the ``--set report`` seeds
+and of the ``--set fresh`` seeds (a second held-out set), used for nothing else. Scenes are generated once and cached (``--cache``).
 
     python benchmarks/annotation_effort.py                 # report seeds
     python benchmarks/annotation_effort.py --set tune      # tuning seeds
@@ -39,7 +39,8 @@ KINDS = {
     "dash": {"drone_speed_px_s": (40.0, 1500.0), "dash_prob": 0.25, "dash_speed_px_s": (2000.0, 20000.0)},
 }
 SETS = {"tune": [("capped", 11), ("capped", 12), ("dash", 21), ("dash", 22)],
-        "report": [("capped", 31), ("capped", 32), ("capped", 33), ("dash", 41), ("dash", 42), ("dash", 43)]}
+        "report": [("capped", 31), ("capped", 32), ("capped", 33), ("dash", 41), ("dash", 42), ("dash", 43)],
+        "fresh": [("capped", 51), ("capped", 52), ("capped", 53), ("dash", 61), ("dash", 62), ("dash", 63)]}
 
 
 def scene(kind: str, seed: int, duration_s: float, drones: int, cache: str):

@@ -4,7 +4,7 @@ Per event (internal time ``t = direction * t_us``, non-decreasing within and acr
 
 1. trajectory ticks: for every millisecond ``tau <= t`` not yet sampled, the lifecycle check
    (:mod:`tracker.lifecycle`) and one sample per active blob of its state predicted to ``tau``;
-2. :func:`tracker.associate.gather` the blobs near the event, the label from
+2. (:func:`event_step_a`, the step the UAV kernel shares) :func:`tracker.associate.gather` the blobs near the event, the label from
    :func:`tracker.support.support_target`, the decision from :func:`tracker.associate.associate`;
 3. one gate: predict + EKF update of that blob, lifecycle check, grid move; several: predict only;
 4. outputs ``assign[k]`` (blob id, ``UNASSOCIATED`` or ``AMBIGUOUS``), ``label[k]``, ``target[k]``.
@@ -126,10 +126,16 @@ def take_samples(s, tau, prm, smp, direction):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
-            ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist):
-    """:func:`process_event` on the unpacked state arrays (inlined into :func:`process_chunk`; at most 30
+def event_step_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
+                 ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots,
+                 dist):
+    """The per-event step on the unpacked state arrays, shared by the plain chunk kernel (:func:`process_chunk`)
+    and the UAV chunk kernel (``tracker.uav.propagate.process_chunk_uav``); inlined into both (at most 30
     arguments: CPython compiles a longer call as ``f(*args)``, which Numba cannot inline).
+
+    Returns ``(result, target, n_gathered)``: the slot it updated (>= 0), ``AMBIGUOUS`` or ``UNASSOCIATED``; the
+    target of the annotated support holding it (0 = none); how many blobs :func:`tracker.associate.gather_a`
+    found near it (the UAV layer offers an unassociated event next to blobs to their UAVs).
 
     With ``prm[I_MIN_UPDATE_US]`` > 0 (the detector's throttle) a blob that has 8 events takes an EKF update at
     most once per that much event time; an event that gates to it in between is still assigned to it.
@@ -138,7 +144,7 @@ def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_e
                  slots, dist)
     if n == 0:
         bg[1] += 1.0
-        return UNASSOCIATED, 0
+        return UNASSOCIATED, 0, 0
     tgt = support_target_a(status, target, prm, slots, dist, n)
     res, k = associate_a(status, prm, slots, dist, n)
     if res >= 0:
@@ -158,6 +164,16 @@ def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_e
             grid_place_a(X, grid, cell, nxt, prv, head, i)
     else:
         bg[1] += 1.0
+    return res, tgt, n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def event_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
+            ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist):
+    """:func:`event_step_a` returning ``(result, target)`` (the detector's loop, :func:`process_event`)."""
+    res, tgt, _ = event_step_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events,
+                               n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg,
+                               prm, ex, ey, sg, t, work, slots, dist)
     return res, tgt
 
 
@@ -234,9 +250,9 @@ def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, targe
             target[k] = 0
             continue
         sg = 1.0 if ps[k] > 0 else -1.0
-        res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events, n_ambiguous,
-                           ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm,
-                           np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
+        res, tgt, _ = event_step_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+                                   n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid,
+                                   bg, prm, np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
         if res >= 0:
             assign[k] = blob_id[res]
         else:

@@ -1,8 +1,8 @@
 """The chunk kernel with the UAV layer: the blob kernel of :mod:`tracker.propagate` plus a UAV tick on a fixed
 clock of event time.
 
-Per event, exactly as :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, gather, support
-label, association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none
+Per event, the step of :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, then the one shared
+per-event function :func:`tracker.propagate.event_step_a`: gather, support label, association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none
 gated) is offered to the UAV gates (:mod:`tracker.uav.gate`).
 
 UAV ticks run at the internal times ``tau = k UAV_TICK_US`` (whole multiples, us), right after the trajectory
@@ -23,14 +23,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tracker.associate import associate_a, blob_near_a, gather_a, grid_place_a
-from tracker.lifecycle import check_blob_a
-from tracker.params import I_MIN_UPDATE_US, I_SUPPORT_GATE
-from tracker.predict import predict_a
-from tracker.propagate import take_samples
-from tracker.state import AMBIGUOUS, NO_TICK, TICK_US, UNASSOCIATED, VALID
-from tracker.support import support_target_a
-from tracker.update import update_a
+from tracker.associate import blob_near_a
+from tracker.params import I_SUPPORT_GATE
+from tracker.propagate import event_step_a, take_samples
+from tracker.state import NO_TICK, TICK_US, UNASSOCIATED, VALID
 from tracker.uav.options import J_FRAGMENT_PX
 from tracker.uav.fragments import fragment_step
 from tracker.uav.gate import event_cell_a, offer_a, push_a, set_gate
@@ -44,39 +40,6 @@ from tracker.uav.stop import auto_blob_rules, end_auto_blobs, uav_alive
 import math
 
 FRAGMENT_EVERY = 1  # fragment coverage on every tick (2 ms), like re-acquisition
-
-
-@njit(cache=True, nogil=True, inline="always")
-def event_uav_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
-                ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots,
-                dist):
-    """:func:`tracker.propagate.event_a` (the same role functions in the same order) that also returns how many
-    blobs the event gathered, so that an unassociated event next to blobs can be offered to their UAVs."""
-    n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
-                 slots, dist)
-    if n == 0:
-        bg[1] += 1.0
-        return UNASSOCIATED, 0, 0
-    tgt = support_target_a(status, target, prm, slots, dist, n)
-    res, k = associate_a(status, prm, slots, dist, n)
-    if res >= 0:
-        mu = prm[I_MIN_UPDATE_US]
-        if mu <= 0.0 or t - t_update[res] >= mu or n_events[res] < 8:
-            predict_a(X, Pc, t_pred, n_events, res, t, prm)
-            update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t,
-                     prm, work)
-            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t,
-                            prm):
-                grid_place_a(X, grid, cell, nxt, prv, head, res)
-    elif res == AMBIGUOUS:
-        for j in range(k):
-            i = slots[j]
-            predict_a(X, Pc, t_pred, n_events, i, t, prm)
-            n_ambiguous[i] += 1
-            grid_place_a(X, grid, cell, nxt, prv, head, i)
-    else:
-        bg[1] += 1.0
-    return res, tgt, n
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -228,8 +191,8 @@ def process_chunk_uav(s, prm, u, xs, ys, ts, ps, direction, start, assign, label
                 offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, np.float64(xs[k]), np.float64(ys[k]), t)
             continue
         sg = 1.0 if ps[k] > 0 else -1.0
-        res, tgt, n_g = event_uav_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
-                                    n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid,
+        res, tgt, n_g = event_step_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+                                     n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid,
                                     bg, prm, np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
         if res >= 0:
             assign[k] = blob_id[res]
