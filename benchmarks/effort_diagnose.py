@@ -38,6 +38,28 @@ from tracker.uav.state import auto_target, is_auto_id  # noqa: E402
 from tracker.uav.tracker import make_tracker  # noqa: E402
 
 
+def fp_breakdown(ann: SimulatedAnnotator, make) -> dict[str, int]:
+    """Replays the annotator's final seeds (``tracker.replay.SeededRun``) and splits the false-positive labels
+    (background events labelled with a UAV) by the blob that took the event: ``auto`` (an automatic blob),
+    ``seeded``, ``support`` (inside a support, taken by no blob: ambiguous or outside every gate)."""
+    from tracker.project import TrackerSeed
+    from tracker.replay import SeededRun, run_seed
+
+    seeds = [run_seed(TrackerSeed(t["id"], t["target"], t["t_us"], t["x"], t["y"], t["end_us"]), 1)
+             for t in ann.trackers]
+    run = SeededRun(make(1), [x for x in seeds if x is not None])
+    out = collections.Counter()
+    step = 1 << 18
+    for a in range(0, ann.ev.size, step):
+        r = run.feed(ann.ev.slice(a, min(a + step, ann.ev.size)))
+        lab = np.asarray(r.label).astype(bool) & (ann.gt[a:a + step] == 0)
+        asg = np.asarray(r.assign)[lab]
+        out["auto"] += int(np.count_nonzero(is_auto_id(asg) & (asg > 0)))
+        out["seeded"] += int(np.count_nonzero((asg > 0) & ~is_auto_id(asg)))
+        out["support"] += int(np.count_nonzero(asg <= 0))
+    return dict(out)
+
+
 class DiagnosingAnnotator(SimulatedAnnotator):
     def __init__(self, *a, **k):
         super().__init__(*a, **k)
@@ -135,14 +157,18 @@ def main() -> None:
         ev, gt, gd, w, h = scene(kind, seed, 10.0, 2, args.cache)
         drones = [int(d) for d in np.unique(gt[gt > 0])]
         uavs = {d: UavOptions(enabled=(args.mode == "uav")) for d in drones}
+        def make(dr, w=w, h=h, uavs=uavs):
+            return make_tracker(width=w, height=h, params=BlobParams(), direction=dr, uavs=uavs)
+
         ann = DiagnosingAnnotator(ev, gt, gd, width=w, height=h, policy=EffortPolicy(), rng_seed=seed,
-                                  make_tracker=lambda dr: make_tracker(width=w, height=h, params=BlobParams(),
-                                                                      direction=dr, uavs=uavs))
+                                  make_tracker=make)
         res = ann.run()
         cnt = collections.Counter(x["cause"] for x in ann.diag)
         total.update(cnt)
+        fp = fp_breakdown(ann, make)
         print(f"{kind}:{seed} {args.mode}: {res.corrections} corrections, {res.per_drone_second:.3f}/drone-s, "
-              f"IoU {res.iou:.3f}, FP {res.fp_rate:.2e}: {dict(cnt.most_common())}", flush=True)
+              f"IoU {res.iou:.3f}, FP {res.fp_rate:.2e} (false-positive labels by taker {fp}): "
+              f"{dict(cnt.most_common())}", flush=True)
         if args.verbose:
             for x in ann.diag:
                 print(f"   d{x['drone']} {x['t_ms']:8.0f} ms {x['kind']:>6} {x['cause']:<18} rec {x['rec']:.2f} "

@@ -9,6 +9,7 @@ with the UAV layer on (``tracker.uav.tracker.UavTracker``, the blobs' targets 1-
 the automatic blobs it spawned.
 
     python benchmarks/track.py                # speed table
+    python benchmarks/track.py --uav-options fragment_min_speed_px_s=0   # UAV rows with other options
     python benchmarks/track.py --gate-sweep   # IoU/Pd vs support_gate on synthetic drone scenes (dataset.synth)
 """
 
@@ -27,6 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from tracker.blobs import BlobTracker  # noqa: E402
 from tracker.params import BlobParams  # noqa: E402
+from tracker.uav.options import UavOptions  # noqa: E402
 from tracker.uav.state import is_auto_id  # noqa: E402
 from tracker.uav.tracker import UavTracker  # noqa: E402
 from tracker.testing import GaussBlob, blob_scene, event_iou, seeds_from_parts  # noqa: E402
@@ -57,9 +59,12 @@ def _scene(k: int, duration_s: float, seed: int = 0):
     return ev, src, blobs
 
 
-def _propagate(ev, blobs, uav=False):
-    cls = UavTracker if uav else BlobTracker
-    trk = cls(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)))
+def _propagate(ev, blobs, uav=False, uav_options=None):
+    if uav:
+        opts = {t: UavOptions(**(uav_options or {})) for t in (1, 2, 3, 4)}
+        trk = UavTracker(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)), uavs=opts)
+    else:
+        trk = BlobTracker(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)))
     for i, b in enumerate(blobs):
         trk.seed(blob_id=i + 1, target=b.target, t_us=0, x=b.x0, y=b.y0, l1=3.0, l2=3.0)
     tracemalloc.start()
@@ -77,12 +82,13 @@ def _propagate(ev, blobs, uav=False):
     return dt, peak, n_upd, trk
 
 
-def speed(duration_s: float, repeats: int) -> None:
+def speed(duration_s: float, repeats: int, uav_options: dict | None = None) -> None:
     warm, _, wb = _scene(4, 0.05)
     _propagate(warm, wb)
-    _propagate(warm, wb, uav=True)
+    _propagate(warm, wb, uav=True, uav_options=uav_options)
     _read_floor(warm.x, warm.y, warm.t, warm.p)
-    print(f"scene {W}x{H}, ~1e6 ev/s, {duration_s:g} s, chunks of {CHUNK} events, one core, best of {repeats}")
+    print(f"scene {W}x{H}, ~1e6 ev/s, {duration_s:g} s, chunks of {CHUNK} events, one core, best of {repeats}"
+          + (f"; UAV options {uav_options}" if uav_options else ""))
     print(f"{'blobs':>6} {'events':>9} {'Mev/s':>8} {'ns/ev':>7} {'updates':>8} {'peak MiB':>9} "
           f"{'floor Mev/s':>12} {'0-blob Mev/s':>13} {'alive':>6} {'UAV Mev/s':>10} {'UAV peak':>9} "
           f"{'auto ev':>8} {'auto blobs':>10}")
@@ -97,7 +103,7 @@ def speed(duration_s: float, repeats: int) -> None:
             best_zero = min(best_zero, dz)
             d, peak, n_upd, trk = _propagate(ev, blobs)
             best = min(best, d)
-            du, peak_u, _, trk_u = _propagate(ev, blobs, uav=True)
+            du, peak_u, _, trk_u = _propagate(ev, blobs, uav=True, uav_options=uav_options)
             best_uav = min(best_uav, du)
         alive = len(trk.blobs()["blob_id"])
         n = ev.size
@@ -139,12 +145,17 @@ def main() -> None:
     ap.add_argument("--gate-sweep", action="store_true")
     ap.add_argument("--scenes", default="1,2", help="synthetic scene seeds for --gate-sweep")
     ap.add_argument("--gates", default="4,6,9.21,11.83,13.82,18.4")
+    ap.add_argument("--uav-options", default="", help="UavOptions of the UAV rows, e.g. fragment_min_speed_px_s=0")
     args = ap.parse_args()
+    uav_options = {}
+    for kv in filter(None, args.uav_options.split(",")):
+        k, v = kv.split("=")
+        uav_options[k] = type(getattr(UavOptions(), k))(float(v))
     if args.gate_sweep:
         gate_sweep([int(s) for s in args.scenes.split(",")], [float(g) for g in args.gates.split(",")],
                    args.duration)
     else:
-        speed(args.duration, args.repeats)
+        speed(args.duration, args.repeats, uav_options)
 
 
 if __name__ == "__main__":

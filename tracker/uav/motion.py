@@ -12,6 +12,10 @@ stopped receiving events fades out of the aggregate. The extent is the largest d
 of a blob's support, ``|p_i - p| + sqrt(support_gate) max(l1_i, l2_i)`` (px). The aggregate is taken only while
 at least one blob took an event within ``stale_us``; otherwise the UAV coasts: ``p <- p + v (tau - t_pos)``,
 velocity kept.
+
+While tracking, the velocity is also smoothed, ``v_s <- v_s + (UAV_TICK_US / SPEED_TAU_US) (v - v_s)`` per tick
+(an exponential average over ``SPEED_TAU_US``): the speed that tells a moving drone from a hovering one
+(fragment coverage, :mod:`tracker.uav.fragments`), without the jitter of the blobs' velocity estimates.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from numba import njit
 from tracker.params import I_RATE_TAU_US, I_SUPPORT_GATE
 from tracker.state import VALID
 from tracker.uav.options import J_STALE_US
+from tracker.uav.state import UAV_TICK_US
 
 
 @njit(cache=True, nogil=True)
@@ -73,6 +78,17 @@ def aggregate(s, prm, u, j, tau):
             ext = d
     u.extent[j] = ext
     return n, n_recent
+
+
+SPEED_TAU_US = 50_000
+
+
+@njit(cache=True, nogil=True)
+def smooth(u, j):
+    """One tick of the smoothed velocity ``v_s`` of UAV ``j`` (module docstring)."""
+    a = UAV_TICK_US / SPEED_TAU_US
+    u.vel_s[j, 0] += a * (u.vel[j, 0] - u.vel_s[j, 0])
+    u.vel_s[j, 1] += a * (u.vel[j, 1] - u.vel_s[j, 1])
 
 
 @njit(cache=True, nogil=True)

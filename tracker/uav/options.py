@@ -38,7 +38,10 @@ J_COHESION_PX = 18
 J_ISO_PX = 19
 J_ISO_FACTOR = 20
 J_AUTO_MAX_L = 21
-N_UOPT = 22
+J_FRAGMENT_MIN_SPEED = 22
+J_REENTRY_US = 23
+J_REENTRY_PX = 24
+N_UOPT = 25
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +53,9 @@ class UavOptions:
         stale_us: the UAV has lost its drone (coasts and searches) when none of its blobs took an event for this
             long, us (its blobs live on by their own lifecycle and may take it back).
         max_coast_us: longest time the UAV coasts before it ends, us.
+        reentry_us: a UAV whose predicted centre leaves the sensor waits this long at its exit point for the drone
+            to come back, us (0: it ends there).
+        reentry_px: radius around the exit point that a returning drone is searched and accepted in, px.
         gate_px: radius of the re-acquisition gate at the moment of loss, px; also the radius around the point of
             loss that a dash must be traced back into.
         gate_growth_px_s: growth of the acceptance radius around the predicted centre per second lost, px/s.
@@ -64,6 +70,9 @@ class UavOptions:
         fragment_px: unassociated events within this distance of one of the UAV's blobs can form a sibling
             blob, px.
         fragment_vel_px_s: a sibling must move with the UAV: its fitted velocity within this of the UAV's, px/s.
+        fragment_min_speed_px_s: siblings spawn only while the UAV's smoothed speed (:mod:`tracker.uav.motion`)
+            is at least this, px/s (a hovering drone's velocity tells its parts from the static clutter around it
+            no better than their position).
         auto_inactive_us: an automatic blob with no update for this long ends, us.
         auto_max_l_px: an automatic blob whose larger scale exceeds this ends (a drone part is small; a blob that
             grows is spreading over clutter), px.
@@ -81,6 +90,8 @@ class UavOptions:
     enabled: bool = True
     stale_us: int = 6_000
     max_coast_us: int = 200_000
+    reentry_us: int = 3_000_000
+    reentry_px: float = 80.0
     gate_px: float = 24.0
     gate_growth_px_s: float = 600.0
     gate_speed_factor: float = 0.5
@@ -93,6 +104,7 @@ class UavOptions:
     max_blobs: int = 6
     fragment_px: float = 16.0
     fragment_vel_px_s: float = 400.0
+    fragment_min_speed_px_s: float = 75.0
     auto_inactive_us: int = 20_000
     auto_max_l_px: float = 8.0
     cohesion_px: float = 32.0
@@ -109,9 +121,10 @@ class UavOptions:
         "fragment_px": (0.0, 1000.0), "fragment_vel_px_s": (0.0, 1e6), "auto_inactive_us": (1000, 10_000_000), "clearance_px": (0.0, 1000.0),
         "density_factor": (0.0, 1e6), "stale_us": (1000, 1_000_000), "search_speed_px_s": (0.0, 1e6),
         "cohesion_px": (1.0, 10000.0), "isolation_px": (1.0, 1000.0), "isolation_factor": (0.0, 1e6),
-        "auto_max_l_px": (0.5, 1000.0),
+        "auto_max_l_px": (0.5, 1000.0), "fragment_min_speed_px_s": (0.0, 1e6),
+        "reentry_us": (0, 60_000_000), "reentry_px": (1.0, 2000.0),
     }
-    _INTS = ("max_coast_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us", "stale_us")
+    _INTS = ("max_coast_us", "reentry_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us", "stale_us")
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -154,6 +167,9 @@ class UavOptions:
         a[J_ISO_PX] = self.isolation_px
         a[J_ISO_FACTOR] = self.isolation_factor
         a[J_AUTO_MAX_L] = self.auto_max_l_px
+        a[J_FRAGMENT_MIN_SPEED] = self.fragment_min_speed_px_s
+        a[J_REENTRY_US] = self.reentry_us
+        a[J_REENTRY_PX] = self.reentry_px
         return a
 
     def to_dict(self) -> dict:

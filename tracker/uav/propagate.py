@@ -1,17 +1,18 @@
 """The chunk kernel with the UAV layer: the blob kernel of :mod:`tracker.propagate` plus a UAV tick on a fixed
 clock of event time.
 
-Per event, the step of :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, then the one shared
-per-event function :func:`tracker.propagate.event_step_a`: gather, support label, association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none
-gated) is offered to the UAV gates (:mod:`tracker.uav.gate`).
+Per event, the step of :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, then the one
+per-event function both kernels inline, :func:`tracker.propagate.event_step_a`: gather, support label,
+association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none gated) is
+offered to the UAV gates (:mod:`tracker.uav.gate`).
 
 UAV ticks run at the internal times ``tau = k UAV_TICK_US`` (whole multiples, us), right after the trajectory
 tick of the same millisecond, i.e. before the first event with ``t >= tau``. Per tick and UAV (tracking or
 coasting, in row order): the rules for its automatic blobs (:mod:`tracker.uav.stop`), the aggregate or the
 coast (:mod:`tracker.uav.motion`), the UAV stop rules, then one search: re-acquisition when none of its blobs
-took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), fragment coverage (on every second tick, ``tau / UAV_TICK_US`` even) when it has
-fewer than ``max_blobs`` blobs
-(:mod:`tracker.uav.fragments`), and its gate for the next interval. So the layer's decisions are a pure function
+took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), or fragment coverage when it has fewer than
+``max_blobs`` blobs and its smoothed speed is at least ``fragment_min_speed_px_s`` (:mod:`tracker.uav.fragments`),
+and its gate for the next interval. So the layer's decisions are a pure function
 of the seeds placed and of the events before each tick: not of how the stream is cut into chunks or blocks, and
 a run resumed from a checkpoint of both states continues bit for bit. A tick that may spawn needs a free blob
 slot per active UAV; when there are fewer, the kernel stops before the tick with ``u.flags[0] = 1`` (the wrapper
@@ -30,11 +31,11 @@ from tracker.state import NO_TICK, TICK_US, UNASSOCIATED, VALID
 from tracker.uav.options import J_FRAGMENT_PX
 from tracker.uav.fragments import fragment_step
 from tracker.uav.gate import event_cell_a, offer_a, push_a, set_gate
-from tracker.uav.motion import aggregate, coast
-from tracker.uav.options import J_MAX_BLOBS
+from tracker.uav.motion import aggregate, coast, smooth
+from tracker.uav.options import J_FRAGMENT_MIN_SPEED, J_MAX_BLOBS
 from tracker.uav.reacquire import coast_radius, reacquire_step
 from tracker.uav.spawn import count_inactive
-from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING
+from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING, UEND_NONE
 from tracker.uav.stop import auto_blob_rules, end_auto_blobs, uav_alive
 
 import math
@@ -85,6 +86,8 @@ def uav_tick(s, prm, u, tau, direction):
         n, n_recent = aggregate(s, prm, u, j, tau)
         if n_recent > 0:
             u.status[j] = U_TRACKING
+            u.reason[j] = UEND_NONE
+            smooth(u, j)
         else:
             if st == U_TRACKING:
                 u.status[j] = U_COASTING
@@ -102,7 +105,8 @@ def uav_tick(s, prm, u, tau, direction):
             if i >= 0:
                 u.n_alive[j] = n + 1
                 u.extent[j] = sg * max(s.x[i, 4], s.x[i, 5])
-        elif n < u.opts[j, J_MAX_BLOBS] and (tau // UAV_TICK_US) % FRAGMENT_EVERY == 0:
+        elif (n < u.opts[j, J_MAX_BLOBS] and (tau // UAV_TICK_US) % FRAGMENT_EVERY == 0
+              and math.hypot(u.vel_s[j, 0], u.vel_s[j, 1]) >= u.opts[j, J_FRAGMENT_MIN_SPEED]):
             fragment_step(s, prm, u, j, tau, direction)
         # a coasting UAV searches a disc; a tracking one takes the events next to its blobs (tracker.uav.gate)
         r = coast_radius(u, j, tau) if u.status[j] == U_COASTING else 0.0

@@ -8,7 +8,8 @@ two radii grow with the time lost ``dt = tau - t_lost`` (s)::
     r_s(tau) = min(gate_max_px, max(r_a, r0 + search_speed_px_s dt))                   search area around p
     r0 = max(extent, gate_px)
 
-(``|v|`` the UAV's speed, px/s): the prediction is worth less the longer and the faster the drone went. The
+(``|v|`` the UAV's speed, px/s; a UAV waiting at its exit from the sensor, :mod:`tracker.uav.stop`, uses
+``r_a = r_s = reentry_px`` around the exit point): the prediction is worth less the longer and the faster the drone went. The
 search gate (``r_s``) collects the unassociated events; every tick the search
 (:func:`tracker.uav.cluster.cluster_search`, rule NEAREST, hypothesis = the UAV's velocity) looks among them for a
 coherent cluster whose own track (centre ``c``, fitted velocity ``v_c``) continues the UAV: ``|c - p| < r_a`` (the
@@ -25,7 +26,8 @@ import math
 from numba import njit
 
 from tracker.uav.cluster import RULE_NEAREST, cluster_search, consume, track_score
-from tracker.uav.options import J_GATE_GROWTH, J_GATE_MAX_PX, J_GATE_PX, J_GATE_SPEED, J_SEARCH_SPEED
+from tracker.uav.options import J_GATE_GROWTH, J_GATE_MAX_PX, J_GATE_PX, J_GATE_SPEED, J_REENTRY_PX, J_SEARCH_SPEED
+from tracker.uav.state import UEND_LEFT
 from tracker.uav.spawn import clear_to_spawn, coherent, spawn
 
 
@@ -33,6 +35,8 @@ from tracker.uav.spawn import clear_to_spawn, coherent, spawn
 def accept_radius(u, j, tau):
     """``r_a`` of coasting UAV ``j`` at internal time ``tau``, px (module docstring)."""
     o = u.opts[j]
+    if u.reason[j] == UEND_LEFT:
+        return o[J_REENTRY_PX]
     lost_s = (tau - u.t_lost[j]) * 1e-6
     speed = math.hypot(u.vel[j, 0], u.vel[j, 1])
     r = max(u.extent[j], o[J_GATE_PX]) + (o[J_GATE_GROWTH] + o[J_GATE_SPEED] * speed) * lost_s
@@ -43,6 +47,8 @@ def accept_radius(u, j, tau):
 def coast_radius(u, j, tau):
     """``r_s``, the search gate radius of coasting UAV ``j`` at internal time ``tau``, px (module docstring)."""
     o = u.opts[j]
+    if u.reason[j] == UEND_LEFT:
+        return o[J_REENTRY_PX]
     lost_s = (tau - u.t_lost[j]) * 1e-6
     r = max(u.extent[j], o[J_GATE_PX]) + o[J_SEARCH_SPEED] * lost_s
     return min(max(r, accept_radius(u, j, tau)), o[J_GATE_MAX_PX])

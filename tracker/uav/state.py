@@ -12,6 +12,7 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     reason     int8[U]         why it ended (``UEND_*``)
     opts       float64[U, N_UOPT]  packed :class:`tracker.uav.options.UavOptions`
     pos, vel   float64[U, 2]   aggregate centre (px) at ``t_pos`` and velocity (px/s)
+    vel_s      float64[U, 2]   the velocity smoothed over ``SPEED_TAU_US`` (:func:`tracker.uav.motion.smooth`), px/s
     t_pos      int64[U]        internal time of ``pos``
     t_lost     int64[U]        internal time it was last seen tracking (coasting since)
     lost_pos   float64[U, 2]   its centre then, px
@@ -108,6 +109,7 @@ class UavState(NamedTuple):
     flags: np.ndarray
     work: np.ndarray
     q: np.ndarray
+    vel_s: np.ndarray
 
 
 def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int, n_cuts: int = 4,
@@ -127,7 +129,7 @@ def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int
         n_cut=np.zeros(u, np.int32), rect=np.full((u, 4), -1, np.int32), ucount=np.zeros(int(n_cells), np.int32),
         b_uav=np.full(int(blob_capacity), -1, np.int32), b_auto=np.zeros(int(blob_capacity), np.int8),
         clock=np.array([NO_TICK, 0], np.int64), flags=np.zeros(2, np.int64), work=np.zeros((r, 7)),
-        q=np.zeros(11),
+        q=np.zeros(11), vel_s=np.zeros((u, 2)),
     )
 
 

@@ -7,7 +7,11 @@ At every tick ``tau`` (internal time), for a tracking or coasting UAV ``j``:
   end of one of its seeded trackers is also a cut: automatic blobs spawned before it carry it as their own
   ``t_end`` and stop exactly there;
 * a coasting UAV ends after ``max_coast_us`` without a blob;
-* a coasting UAV ends when its predicted centre leaves the sensor ``[0, W-1] x [0, H-1]``.
+* a coasting UAV whose predicted centre leaves the sensor ``[0, W-1] x [0, H-1]`` *waits at its exit*: its centre
+  is clamped onto the sensor's edge, its velocity set to zero and its reason set to ``left_sensor`` while it keeps
+  coasting there; re-acquisition then searches and accepts within ``reentry_px`` of that point
+  (:mod:`tracker.uav.reacquire`) for ``reentry_us`` after the loss, after which the UAV ends (``left_sensor``);
+  with ``reentry_us = 0`` it ends as it leaves. A waiting UAV is exempt from ``max_coast_us``.
 
 For its automatic blobs (the seeded ones keep the plain lifecycle of :mod:`tracker.lifecycle`):
 
@@ -31,7 +35,8 @@ from tracker.lifecycle import mark_lost
 from tracker.params import I_GATE, I_HEIGHT, I_WIDTH
 from tracker.predict import centre_a
 from tracker.state import CANDIDATE, LOST_DEGENERATE, LOST_ENDED, LOST_INACTIVE, LOST_REMOVED, VALID
-from tracker.uav.options import J_AUTO_INACTIVE_US, J_AUTO_MAX_L, J_CLEARANCE_PX, J_COHESION_PX, J_MAX_COAST_US, J_STALE_US
+from tracker.uav.options import (J_AUTO_INACTIVE_US, J_AUTO_MAX_L, J_CLEARANCE_PX, J_COHESION_PX, J_MAX_COAST_US,
+                                 J_REENTRY_US, J_STALE_US)
 from tracker.uav.state import U_COASTING, U_ENDED, UEND_COAST, UEND_END, UEND_LEFT
 
 
@@ -42,13 +47,25 @@ def uav_alive(prm, u, j, tau):
     if tau >= u.t_end[j]:
         r = UEND_END
     elif u.status[j] == U_COASTING:
-        if tau - u.t_lost[j] > u.opts[j, J_MAX_COAST_US]:
+        if u.reason[j] == UEND_LEFT:  # waiting at its exit
+            if tau - u.t_lost[j] > u.opts[j, J_REENTRY_US]:
+                r = UEND_LEFT
+        elif tau - u.t_lost[j] > u.opts[j, J_MAX_COAST_US]:
             r = UEND_COAST
         else:
             px = u.pos[j, 0]
             py = u.pos[j, 1]
-            if px < 0.0 or py < 0.0 or px > prm[I_WIDTH] - 1.0 or py > prm[I_HEIGHT] - 1.0:
-                r = UEND_LEFT
+            w1 = prm[I_WIDTH] - 1.0
+            h1 = prm[I_HEIGHT] - 1.0
+            if px < 0.0 or py < 0.0 or px > w1 or py > h1:
+                if u.opts[j, J_REENTRY_US] > 0.0:
+                    u.pos[j, 0] = min(max(px, 0.0), w1)
+                    u.pos[j, 1] = min(max(py, 0.0), h1)
+                    u.vel[j, 0] = 0.0
+                    u.vel[j, 1] = 0.0
+                    u.reason[j] = UEND_LEFT
+                else:
+                    r = UEND_LEFT
     if r == 0:
         return True
     u.status[j] = U_ENDED

@@ -58,7 +58,7 @@ def _add_row(u: UavState, target: int, opts: np.ndarray) -> UavState:
     """A copy of ``u`` with one more (idle) UAV row."""
     one = new_uav_state([target], opts.reshape(1, N_UOPT), blob_capacity=0, n_cells=0, n_cuts=u.cut_t.shape[1],
                         ring_len=u.ring_x.shape[1])
-    per_uav = set(UavState._fields) - {"ucount", "b_uav", "b_auto", "clock", "flags", "work", "q"}
+    per_uav = set(UavState._fields) - {"ucount", "b_uav", "b_auto", "clock", "flags", "work", "q"}  # vel_s per UAV
     return UavState(*(np.concatenate([a, b]) if name in per_uav else a
                       for name, a, b in zip(UavState._fields, u, one)))
 
@@ -189,6 +189,7 @@ class UavTracker(BlobTracker):
             u.reason[j] = UEND_NONE
             u.pos[j] = (float(x), float(y))
             u.vel[j] = v if v is not None else (0.0, 0.0)
+            u.vel_s[j] = u.vel[j]
             u.t_pos[j] = tau
             u.t_lost[j] = NO_TICK
             u.extent[j] = math.sqrt(p.support_gate) * max(l1, l2)
