@@ -157,6 +157,7 @@ class SimulatedAnnotator:
         self.n_bins = int((self.src.t_end_us - self.t0) // policy.bin_us + 1)
         self.drones = [int(d) for d in np.unique(self.gt[self.gt > 0])]
         self.trackers: list[dict] = []  # id, target, t_us, x, y, end_us
+        self._n_ids = 0  # tracker ids are never reused (a removed tracker's id would otherwise come back)
         self.tried: dict[int, set] = {d: set() for d in self.drones}
 
     # -- truth helpers -----------------------------------------------------------------------------
@@ -181,7 +182,8 @@ class SimulatedAnnotator:
         self.engine.set_seeds([s for s in seeds if s is not None])
 
     def _add(self, drone: int, t_us: int, x: float, y: float) -> None:
-        self.trackers.append({"id": len(self.trackers) + 1, "target": drone, "t_us": int(t_us), "x": x, "y": y,
+        self._n_ids += 1
+        self.trackers.append({"id": self._n_ids, "target": drone, "t_us": int(t_us), "x": x, "y": y,
                               "end_us": None})
 
     def _end_latest(self, drone: int, t_us: int, *, all_open: bool = False) -> None:

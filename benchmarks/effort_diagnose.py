@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from annotator.effort import EffortPolicy, SimulatedAnnotator  # noqa: E402
+from dataset.errors import EsuavError  # noqa: E402
 from benchmarks.annotation_effort import SETS, scene  # noqa: E402
 from tracker.params import BlobParams  # noqa: E402
 from tracker.uav.options import UavOptions  # noqa: E402
@@ -49,15 +50,32 @@ def fp_breakdown(ann: SimulatedAnnotator, make) -> dict[str, int]:
              for t in ann.trackers]
     run = SeededRun(make(1), [x for x in seeds if x is not None])
     out = collections.Counter()
+    per_auto: collections.Counter = collections.Counter()
+    hits: collections.Counter = collections.Counter()
+    first: dict[int, tuple] = {}
     step = 1 << 18
     for a in range(0, ann.ev.size, step):
         r = run.feed(ann.ev.slice(a, min(a + step, ann.ev.size)))
-        lab = np.asarray(r.label).astype(bool) & (ann.gt[a:a + step] == 0)
-        asg = np.asarray(r.assign)[lab]
-        out["auto"] += int(np.count_nonzero(is_auto_id(asg) & (asg > 0)))
+        sm = run.tracker.samples(clear=True)
+        for b, t, x, y in zip(sm["blob_id"].tolist(), sm["t_us"].tolist(), sm["x"].tolist(), sm["y"].tolist()):
+            if b not in first:
+                first[b] = (t, x, y)
+        g = ann.gt[a:a + step]
+        asg_all = np.asarray(r.assign)
+        lab = np.asarray(r.label).astype(bool) & (g == 0)
+        asg = asg_all[lab]
+        auto = is_auto_id(asg) & (asg > 0)
+        out["auto"] += int(np.count_nonzero(auto))
         out["seeded"] += int(np.count_nonzero((asg > 0) & ~is_auto_id(asg)))
         out["support"] += int(np.count_nonzero(asg <= 0))
-    return dict(out)
+        per_auto.update(asg[auto].tolist())
+        ok = (g > 0) & (asg_all > 0) & is_auto_id(asg_all)
+        hits.update(asg_all[ok].tolist())
+    top = [(b, n, hits.get(b, 0), first.get(b)) for b, n in per_auto.most_common(6)]
+    out_d = dict(out)
+    out_d["top_auto"] = [f"id {b % (1 << 20)} of UAV {auto_target(b)}: {n} clutter / {h} drone events, first sample "
+                         + (f"{f[0] / 1e3:.0f} ms ({f[1]:.0f}, {f[2]:.0f})" if f else "?") for b, n, h, f in top]
+    return out_d
 
 
 class DiagnosingAnnotator(SimulatedAnnotator):
@@ -165,10 +183,16 @@ def main() -> None:
         res = ann.run()
         cnt = collections.Counter(x["cause"] for x in ann.diag)
         total.update(cnt)
-        fp = fp_breakdown(ann, make)
+        try:
+            fp = fp_breakdown(ann, make)
+        except EsuavError as e:  # the policy's tracker ids may repeat after a removed tracker (annotator.effort)
+            fp = {"n/a": str(e)}
+        top = fp.pop("top_auto", [])
         print(f"{kind}:{seed} {args.mode}: {res.corrections} corrections, {res.per_drone_second:.3f}/drone-s, "
               f"IoU {res.iou:.3f}, FP {res.fp_rate:.2e} (false-positive labels by taker {fp}): "
               f"{dict(cnt.most_common())}", flush=True)
+        for line in top:
+            print("      " + line)
         if args.verbose:
             for x in ann.diag:
                 print(f"   d{x['drone']} {x['t_ms']:8.0f} ms {x['kind']:>6} {x['cause']:<18} rec {x['rec']:.2f} "
