@@ -2,7 +2,7 @@
 
 Speed: a 1280x720 scene of about 1e6 ev/s (uniform background plus K moving Gaussian blobs of 5000 ev/s, all
 seeded), K = 1, 4, 16, 64. Reported: events/s of ``BlobTracker.step`` over 64k-event chunks (one core, after a
-warm-up), ns per event, the fraction of events that updated a blob, and the peak of memory allocated during the
+warm-up; process CPU time, so that other load on the machine counts less), ns per event, the fraction of events that updated a blob, and the peak of memory allocated during the
 propagation (tracemalloc); next to two baselines measured in the same run: the memory-bound floor (a Numba pass
 reading x, y, t, p) and the tracker with no blob seeded (the per-event grid look-up alone); and the same seeds
 with the UAV layer on (``tracker.uav.tracker.UavTracker``, the blobs' targets 1-4 as four UAVs), its events/s and
@@ -68,7 +68,7 @@ def _propagate(ev, blobs, uav=False, uav_options=None):
     for i, b in enumerate(blobs):
         trk.seed(blob_id=i + 1, target=b.target, t_us=0, x=b.x0, y=b.y0, l1=3.0, l2=3.0)
     tracemalloc.start()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     n_upd = 0
     n_auto = 0
     for s in range(0, ev.size, CHUNK):
@@ -76,7 +76,7 @@ def _propagate(ev, blobs, uav=False, uav_options=None):
         n_upd += int(np.count_nonzero(r.assign >= 0))
         n_auto += int(np.count_nonzero(is_auto_id(r.assign)))
     trk.n_auto_events = n_auto
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return dt, peak, n_upd, trk
@@ -96,9 +96,9 @@ def speed(duration_s: float, repeats: int, uav_options: dict | None = None) -> N
         ev, src, blobs = _scene(k, duration_s, seed=k)
         best = best_floor = best_zero = best_uav = np.inf
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             _read_floor(ev.x, ev.y, ev.t, ev.p)
-            best_floor = min(best_floor, time.perf_counter() - t0)
+            best_floor = min(best_floor, time.process_time() - t0)
             dz, _, _, _ = _propagate(ev, [])
             best_zero = min(best_zero, dz)
             d, peak, n_upd, trk = _propagate(ev, blobs)
