@@ -4,8 +4,8 @@ Per event (internal time ``t = direction * t_us``, non-decreasing within and acr
 
 1. trajectory ticks: for every millisecond ``tau <= t`` not yet sampled, the lifecycle check
    (:mod:`tracker.lifecycle`) and one sample per active blob of its state predicted to ``tau``;
-2. (:func:`event_step_a`, the step the UAV kernel shares) :func:`tracker.associate.gather` the blobs near the event, the label from
-   :func:`tracker.support.support_target`, the decision from :func:`tracker.associate.associate`;
+2. (:func:`event_step_a`, the step the UAV kernel shares) :func:`tracker.associate.gather` the blobs near the
+   event, the label from :func:`tracker.support.support_target`, the decision from :func:`tracker.associate.associate`;
 3. one gate: predict + EKF update of that blob, lifecycle check, grid move; several: predict only;
 4. outputs ``assign[k]`` (blob id, ``UNASSOCIATED`` or ``AMBIGUOUS``), ``label[k]``, ``target[k]``.
 

@@ -1,16 +1,16 @@
 """Fragment coverage: unassociated events that move with a tracking UAV, next to its blobs, become sibling blobs.
 
-A drone breaks into body and rotor blobs, or a blob covers only part of it. While UAV ``j`` has VALID blobs,
-fewer than ``max_blobs`` of them and a smoothed speed ``|v_s|`` (:mod:`tracker.uav.motion`) of at least
-``fragment_min_speed_px_s`` (next to a hovering drone its velocity does not tell its parts from static clutter), the unassociated events next to its blobs go into its ring
-(:mod:`tracker.uav.gate`), and every tick the search (:func:`tracker.uav.cluster.cluster_search`,
-rule MAX: the densest cluster, hypothesis = the UAV's velocity) runs on the unassociated events there. As MCC's
-affinity groups blobs by position and velocity, the densest coherent cluster becomes a sibling blob when its
-centre is within ``fragment_px`` of the support edge of one of the UAV's blobs (``|c - p_i| - sqrt(support_gate)
-max(l_i) < fragment_px``), it moves with the UAV (``|v_c - v| < fragment_vel_px_s + 2 s_v``, ``v_c`` the
-cluster's fitted velocity, ``s_v`` its standard error), lies outside the gates of the UAV's blobs and clear of other UAVs (:func:`tracker.uav.spawn.clear_to_spawn`)
-becomes a sibling blob with the cluster's velocity. At most one
-sibling per UAV per tick.
+A drone breaks into body and rotor blobs, or a blob covers only part of it. The unassociated events next to the
+blobs of a tracking UAV ``j`` go into its ring (:mod:`tracker.uav.gate`). While ``j`` has VALID blobs, fewer than
+``max_blobs`` of them and a smoothed speed ``|v_s|`` (:mod:`tracker.uav.motion`) of at least
+``fragment_min_speed_px_s`` (next to a hovering drone its velocity does not tell its parts from static clutter),
+every tick the search (:func:`tracker.uav.cluster.cluster_search`, rule MAX: the densest cluster, hypothesis = the
+UAV's velocity) runs on the ring's events. As MCC's affinity groups blobs by position and velocity, the densest
+coherent cluster becomes a sibling blob, with the cluster's velocity, when its centre is within ``fragment_px``
+of the support edge of one of the UAV's blobs (``|c - p_i| - sqrt(support_gate) max(l_i) < fragment_px``), it
+moves with the UAV (``|v_c - v| < fragment_vel_px_s + 2 s_v``, ``v_c`` the cluster's fitted velocity, ``s_v`` its
+standard error), and it lies outside the gates of the UAV's blobs and clear of other UAVs
+(:func:`tracker.uav.spawn.clear_to_spawn`). At most one sibling per UAV per tick.
 """
 
 from __future__ import annotations

@@ -124,7 +124,8 @@ class UavOptions:
         "auto_max_l_px": (0.5, 1000.0), "fragment_min_speed_px_s": (0.0, 1e6),
         "reentry_us": (0, 60_000_000), "reentry_px": (1.0, 2000.0),
     }
-    _INTS = ("max_coast_us", "reentry_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us", "stale_us")
+    _INTS = ("max_coast_us", "reentry_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us",
+             "stale_us")
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):

@@ -9,8 +9,8 @@ two radii grow with the time lost ``dt = tau - t_lost`` (s)::
     r0 = max(extent, gate_px)
 
 (``|v|`` the UAV's speed, px/s; a UAV waiting at its exit from the sensor, :mod:`tracker.uav.stop`, uses
-``r_a = r_s = reentry_px`` around the exit point): the prediction is worth less the longer and the faster the drone went. The
-search gate (``r_s``) collects the unassociated events; every tick the search
+``r_a = r_s = reentry_px`` around the exit point): the prediction is worth less the longer and the faster the drone
+went. The search gate (``r_s``) collects the unassociated events; every tick the search
 (:func:`tracker.uav.cluster.cluster_search`, rule NEAREST, hypothesis = the UAV's velocity) looks among them for a
 coherent cluster whose own track (centre ``c``, fitted velocity ``v_c``) continues the UAV: ``|c - p| < r_a`` (the
 drone kept roughly its motion) or ``|c + v_c (t_lost - tau) - l| < r0`` (traced back, it started from where the
