@@ -2,13 +2,14 @@
 
 Speed: a 1280x720 scene of about 1e6 ev/s (uniform background plus K moving Gaussian blobs of 5000 ev/s, all
 seeded), K = 1, 4, 16, 64. Reported: events/s of ``BlobTracker.step`` over 64k-event chunks (one core, after a
-warm-up), ns per event, the fraction of events that updated a blob, and the peak of memory allocated during the
+warm-up; process CPU time, so that other load on the machine counts less), ns per event, the fraction of events that updated a blob, and the peak of memory allocated during the
 propagation (tracemalloc); next to two baselines measured in the same run: the memory-bound floor (a Numba pass
 reading x, y, t, p) and the tracker with no blob seeded (the per-event grid look-up alone); and the same seeds
 with the UAV layer on (``tracker.uav.tracker.UavTracker``, the blobs' targets 1-4 as four UAVs), its events/s and
 the automatic blobs it spawned.
 
     python benchmarks/track.py                # speed table
+    python benchmarks/track.py --uav-options fragment_min_speed_px_s=0   # UAV rows with other options
     python benchmarks/track.py --gate-sweep   # IoU/Pd vs support_gate on synthetic drone scenes (dataset.synth)
 """
 
@@ -27,6 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from tracker.blobs import BlobTracker  # noqa: E402
 from tracker.params import BlobParams  # noqa: E402
+from tracker.uav.options import UavOptions  # noqa: E402
 from tracker.uav.state import is_auto_id  # noqa: E402
 from tracker.uav.tracker import UavTracker  # noqa: E402
 from tracker.testing import GaussBlob, blob_scene, event_iou, seeds_from_parts  # noqa: E402
@@ -57,13 +59,16 @@ def _scene(k: int, duration_s: float, seed: int = 0):
     return ev, src, blobs
 
 
-def _propagate(ev, blobs, uav=False):
-    cls = UavTracker if uav else BlobTracker
-    trk = cls(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)))
+def _propagate(ev, blobs, uav=False, uav_options=None):
+    if uav:
+        opts = {t: UavOptions(**(uav_options or {})) for t in (1, 2, 3, 4)}
+        trk = UavTracker(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)), uavs=opts)
+    else:
+        trk = BlobTracker(width=W, height=H, params=BlobParams(), capacity=max(1, len(blobs)))
     for i, b in enumerate(blobs):
         trk.seed(blob_id=i + 1, target=b.target, t_us=0, x=b.x0, y=b.y0, l1=3.0, l2=3.0)
     tracemalloc.start()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     n_upd = 0
     n_auto = 0
     for s in range(0, ev.size, CHUNK):
@@ -71,18 +76,19 @@ def _propagate(ev, blobs, uav=False):
         n_upd += int(np.count_nonzero(r.assign >= 0))
         n_auto += int(np.count_nonzero(is_auto_id(r.assign)))
     trk.n_auto_events = n_auto
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return dt, peak, n_upd, trk
 
 
-def speed(duration_s: float, repeats: int) -> None:
+def speed(duration_s: float, repeats: int, uav_options: dict | None = None) -> None:
     warm, _, wb = _scene(4, 0.05)
     _propagate(warm, wb)
-    _propagate(warm, wb, uav=True)
+    _propagate(warm, wb, uav=True, uav_options=uav_options)
     _read_floor(warm.x, warm.y, warm.t, warm.p)
-    print(f"scene {W}x{H}, ~1e6 ev/s, {duration_s:g} s, chunks of {CHUNK} events, one core, best of {repeats}")
+    print(f"scene {W}x{H}, ~1e6 ev/s, {duration_s:g} s, chunks of {CHUNK} events, one core, best of {repeats}"
+          + (f"; UAV options {uav_options}" if uav_options else ""))
     print(f"{'blobs':>6} {'events':>9} {'Mev/s':>8} {'ns/ev':>7} {'updates':>8} {'peak MiB':>9} "
           f"{'floor Mev/s':>12} {'0-blob Mev/s':>13} {'alive':>6} {'UAV Mev/s':>10} {'UAV peak':>9} "
           f"{'auto ev':>8} {'auto blobs':>10}")
@@ -90,14 +96,14 @@ def speed(duration_s: float, repeats: int) -> None:
         ev, src, blobs = _scene(k, duration_s, seed=k)
         best = best_floor = best_zero = best_uav = np.inf
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             _read_floor(ev.x, ev.y, ev.t, ev.p)
-            best_floor = min(best_floor, time.perf_counter() - t0)
+            best_floor = min(best_floor, time.process_time() - t0)
             dz, _, _, _ = _propagate(ev, [])
             best_zero = min(best_zero, dz)
             d, peak, n_upd, trk = _propagate(ev, blobs)
             best = min(best, d)
-            du, peak_u, _, trk_u = _propagate(ev, blobs, uav=True)
+            du, peak_u, _, trk_u = _propagate(ev, blobs, uav=True, uav_options=uav_options)
             best_uav = min(best_uav, du)
         alive = len(trk.blobs()["blob_id"])
         n = ev.size
@@ -139,12 +145,17 @@ def main() -> None:
     ap.add_argument("--gate-sweep", action="store_true")
     ap.add_argument("--scenes", default="1,2", help="synthetic scene seeds for --gate-sweep")
     ap.add_argument("--gates", default="4,6,9.21,11.83,13.82,18.4")
+    ap.add_argument("--uav-options", default="", help="UavOptions of the UAV rows, e.g. fragment_min_speed_px_s=0")
     args = ap.parse_args()
+    uav_options = {}
+    for kv in filter(None, args.uav_options.split(",")):
+        k, v = kv.split("=")
+        uav_options[k] = type(getattr(UavOptions(), k))(float(v))
     if args.gate_sweep:
         gate_sweep([int(s) for s in args.scenes.split(",")], [float(g) for g in args.gates.split(",")],
                    args.duration)
     else:
-        speed(args.duration, args.repeats)
+        speed(args.duration, args.repeats, uav_options)
 
 
 if __name__ == "__main__":

@@ -1,17 +1,18 @@
 """The chunk kernel with the UAV layer: the blob kernel of :mod:`tracker.propagate` plus a UAV tick on a fixed
 clock of event time.
 
-Per event, exactly as :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, gather, support
-label, association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none
-gated) is offered to the UAV gates (:mod:`tracker.uav.gate`).
+Per event, the step of :func:`tracker.propagate.process_chunk` (millisecond trajectory ticks, then the one
+per-event function both kernels inline, :func:`tracker.propagate.event_step_a`: gather, support label,
+association, EKF), and in addition an event that no blob took (UNASSOCIATED: no blob near, or none gated) is
+offered to the UAV gates (:mod:`tracker.uav.gate`).
 
 UAV ticks run at the internal times ``tau = k UAV_TICK_US`` (whole multiples, us), right after the trajectory
 tick of the same millisecond, i.e. before the first event with ``t >= tau``. Per tick and UAV (tracking or
 coasting, in row order): the rules for its automatic blobs (:mod:`tracker.uav.stop`), the aggregate or the
 coast (:mod:`tracker.uav.motion`), the UAV stop rules, then one search: re-acquisition when none of its blobs
-took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), fragment coverage (on every second tick, ``tau / UAV_TICK_US`` even) when it has
-fewer than ``max_blobs`` blobs
-(:mod:`tracker.uav.fragments`), and its gate for the next interval. So the layer's decisions are a pure function
+took an event within ``stale_us`` (:mod:`tracker.uav.reacquire`), or fragment coverage when it has fewer than
+``max_blobs`` blobs and its smoothed speed is at least ``fragment_min_speed_px_s`` (:mod:`tracker.uav.fragments`),
+and its gate for the next interval. So the layer's decisions are a pure function
 of the seeds placed and of the events before each tick: not of how the stream is cut into chunks or blocks, and
 a run resumed from a checkpoint of both states continues bit for bit. A tick that may spawn needs a free blob
 slot per active UAV; when there are fewer, the kernel stops before the tick with ``u.flags[0] = 1`` (the wrapper
@@ -23,60 +24,23 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tracker.associate import associate_a, blob_near_a, gather_a, grid_place_a
-from tracker.lifecycle import check_blob_a
-from tracker.params import I_MIN_UPDATE_US, I_SUPPORT_GATE
-from tracker.predict import predict_a
-from tracker.propagate import take_samples
-from tracker.state import AMBIGUOUS, NO_TICK, TICK_US, UNASSOCIATED, VALID
-from tracker.support import support_target_a
-from tracker.update import update_a
+from tracker.associate import blob_near_a
+from tracker.params import I_SUPPORT_GATE
+from tracker.propagate import event_step_a, take_samples
+from tracker.state import NO_TICK, TICK_US, UNASSOCIATED, VALID
 from tracker.uav.options import J_FRAGMENT_PX
 from tracker.uav.fragments import fragment_step
 from tracker.uav.gate import event_cell_a, offer_a, push_a, set_gate
-from tracker.uav.motion import aggregate, coast
-from tracker.uav.options import J_MAX_BLOBS
+from tracker.uav.motion import aggregate, coast, smooth
+from tracker.uav.options import J_FRAGMENT_MIN_SPEED, J_MAX_BLOBS
 from tracker.uav.reacquire import coast_radius, reacquire_step
 from tracker.uav.spawn import count_inactive
-from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING
+from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING, UEND_NONE
 from tracker.uav.stop import auto_blob_rules, end_auto_blobs, uav_alive
 
 import math
 
 FRAGMENT_EVERY = 1  # fragment coverage on every tick (2 ms), like re-acquisition
-
-
-@njit(cache=True, nogil=True, inline="always")
-def event_uav_a(X, Pc, status, reason, target, t_start, t_pred, t_update, t_end, n_events, n_ambiguous, ring_w,
-                ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid, bg, prm, ex, ey, sg, t, work, slots,
-                dist):
-    """:func:`tracker.propagate.event_a` (the same role functions in the same order) that also returns how many
-    blobs the event gathered, so that an unassociated event next to blobs can be offered to their UAVs."""
-    n = gather_a(X, t_pred, status, t_start, t_end, t_update, n_events, head, nxt, grid, ex, ey, sg, t, prm,
-                 slots, dist)
-    if n == 0:
-        bg[1] += 1.0
-        return UNASSOCIATED, 0, 0
-    tgt = support_target_a(status, target, prm, slots, dist, n)
-    res, k = associate_a(status, prm, slots, dist, n)
-    if res >= 0:
-        mu = prm[I_MIN_UPDATE_US]
-        if mu <= 0.0 or t - t_update[res] >= mu or n_events[res] < 8:
-            predict_a(X, Pc, t_pred, n_events, res, t, prm)
-            update_a(X, Pc, rate, t_update, ring_w, ring_b, ring_head, ring_n, n_events, bg, res, ex, ey, sg, t,
-                     prm, work)
-            if check_blob_a(X, t_pred, t_start, t_end, t_update, status, reason, cell, nxt, prv, head, res, t,
-                            prm):
-                grid_place_a(X, grid, cell, nxt, prv, head, res)
-    elif res == AMBIGUOUS:
-        for j in range(k):
-            i = slots[j]
-            predict_a(X, Pc, t_pred, n_events, i, t, prm)
-            n_ambiguous[i] += 1
-            grid_place_a(X, grid, cell, nxt, prv, head, i)
-    else:
-        bg[1] += 1.0
-    return res, tgt, n
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -122,6 +86,8 @@ def uav_tick(s, prm, u, tau, direction):
         n, n_recent = aggregate(s, prm, u, j, tau)
         if n_recent > 0:
             u.status[j] = U_TRACKING
+            u.reason[j] = UEND_NONE
+            smooth(u, j)
         else:
             if st == U_TRACKING:
                 u.status[j] = U_COASTING
@@ -139,7 +105,8 @@ def uav_tick(s, prm, u, tau, direction):
             if i >= 0:
                 u.n_alive[j] = n + 1
                 u.extent[j] = sg * max(s.x[i, 4], s.x[i, 5])
-        elif n < u.opts[j, J_MAX_BLOBS] and (tau // UAV_TICK_US) % FRAGMENT_EVERY == 0:
+        elif (n < u.opts[j, J_MAX_BLOBS] and (tau // UAV_TICK_US) % FRAGMENT_EVERY == 0
+              and math.hypot(u.vel_s[j, 0], u.vel_s[j, 1]) >= u.opts[j, J_FRAGMENT_MIN_SPEED]):
             fragment_step(s, prm, u, j, tau, direction)
         # a coasting UAV searches a disc; a tracking one takes the events next to its blobs (tracker.uav.gate)
         r = coast_radius(u, j, tau) if u.status[j] == U_COASTING else 0.0
@@ -228,8 +195,8 @@ def process_chunk_uav(s, prm, u, xs, ys, ts, ps, direction, start, assign, label
                 offer_a(ustatus, ugate, uvel, urx, ury, urt, urh, urn, np.float64(xs[k]), np.float64(ys[k]), t)
             continue
         sg = 1.0 if ps[k] > 0 else -1.0
-        res, tgt, n_g = event_uav_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
-                                    n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid,
+        res, tgt, n_g = event_step_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+                                     n_ambiguous, ring_w, ring_b, rate, ring_head, ring_n, cell, nxt, prv, head, grid,
                                     bg, prm, np.float64(xs[k]), np.float64(ys[k]), sg, t, work, slots, dist)
         if res >= 0:
             assign[k] = blob_id[res]

@@ -12,6 +12,7 @@ Fields (``U`` UAVs, ``R`` ring length, ``K`` cuts, ``C`` blob slots, ``G`` grid 
     reason     int8[U]         why it ended (``UEND_*``)
     opts       float64[U, N_UOPT]  packed :class:`tracker.uav.options.UavOptions`
     pos, vel   float64[U, 2]   aggregate centre (px) at ``t_pos`` and velocity (px/s)
+    vel_s      float64[U, 2]   the velocity smoothed over ``SPEED_TAU_US`` (:func:`tracker.uav.motion.smooth`), px/s
     t_pos      int64[U]        internal time of ``pos``
     t_lost     int64[U]        internal time it was last seen tracking (coasting since)
     lost_pos   float64[U, 2]   its centre then, px
@@ -114,6 +115,7 @@ class UavState(NamedTuple):
     edit_t: np.ndarray
     edit_end: np.ndarray
     n_edit: np.ndarray
+    vel_s: np.ndarray
 
 
 def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int, n_cuts: int = 4,
@@ -135,6 +137,7 @@ def new_uav_state(targets, opts: np.ndarray, *, blob_capacity: int, n_cells: int
         clock=np.array([NO_TICK, 0], np.int64), flags=np.zeros(2, np.int64), work=np.zeros((r, 7)),
         q=np.zeros(11), edit_t=np.full((u, max(1, int(n_edits))), NO_END, np.int64),
         edit_end=np.full((u, max(1, int(n_edits))), NO_END, np.int64), n_edit=np.zeros(u, np.int32),
+        vel_s=np.zeros((u, 2)),
     )
 
 

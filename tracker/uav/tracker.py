@@ -199,6 +199,7 @@ class UavTracker(BlobTracker):
             u.reason[j] = UEND_NONE
             u.pos[j] = (float(x), float(y))
             u.vel[j] = v if v is not None else (0.0, 0.0)
+            u.vel_s[j] = u.vel[j]
             u.t_pos[j] = tau
             u.t_lost[j] = NO_TICK
             u.extent[j] = math.sqrt(p.support_gate) * max(l1, l2)
