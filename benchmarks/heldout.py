@@ -1,19 +1,23 @@
 """Accuracy on held-out scene families: old and new verifier weights, Tiny, the ablations and the baselines.
 
-    python benchmarks/heldout.py --old-weights OLD.npz [--new-weights NEW.npz] [--families F ...]
-                                 [--seeds 9001] [--duration 2] [--drones 3] [--dir /tmp/esuav_heldout]
-                                 [--json OUT.json]
+    python benchmarks/heldout.py [--old-weights OLD.npz] [--new-weights NEW.npz] [--split held-out|train]
+                                 [--families F ...] [--seeds 9101] [--duration 2] [--drones 3]
+                                 [--dir /tmp/esuav_heldout] [--json OUT.json]
 
 For every held-out family (:data:`dataset.synth.families.HELD_OUT`; nothing was trained or tuned on them) and
 seed (9001 and up: used for nothing else), a scene is simulated (``write_scene(family=...)``, reused when its
 file exists), then these detectors run in this process on it through the same APIs as ``esuav detect`` and
 ``esuav bench`` (:func:`tracker.detector.api.detect_file`, :func:`eval.bench.frame_baseline.run_frame_baseline`):
 
-* ``full`` and ``tiny`` with the old weights and with the new weights (``--new-weights``, default: the
-  packaged ones), so both weights are judged in the same run on the same scenes;
+* ``full`` and ``tiny`` with the old weights (when ``--old-weights`` is given) and with the new weights
+  (``--new-weights``, default: the packaged ones), so both weights are judged in the same run on the same scenes;
 * the ablations ``no-mcc``, ``no-mce`` (new weights) and ``no-mt`` (no verifier), as ``esuav bench`` names
   them ``asumot-no-*`` (docs/bench.md);
 * the baselines of ``esuav bench``: ``blob`` (the blob-level tracker) and ``frame`` (event-frame CC + IoU).
+
+``--split train`` runs the same on the training families (:data:`dataset.synth.families.TRAIN`) instead: with
+validation seeds (docs/detector.md uses 300 and up) it is where thresholds and training choices are made, so
+that the held-out families stay untouched.
 
 Each prediction is evaluated with :func:`eval.bench.evaluate.evaluate_pair` (ASUMOT rows on ``label``, the
 frame baseline on its default field, as ``esuav bench`` does). Per family and pooled over all held-out scenes
@@ -38,7 +42,7 @@ import numpy as np
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 
-from dataset.synth.families import HELD_OUT  # noqa: E402
+from dataset.synth.families import FAMILIES, HELD_OUT, TRAIN  # noqa: E402
 
 METRICS = ("pd", "acc", "iou", "mota", "idf1", "ids_per_drone")
 TARGETS = {"pd": 0.9, "acc": 0.85, "iou": 0.6, "mota": 0.65, "idf1": 0.7}
@@ -46,9 +50,9 @@ ABLATIONS = ("no-mcc", "no-mce", "no-mt")
 BASELINES = ("blob", "frame")
 
 
-def variants(old: str, new: str | None) -> dict[str, tuple[str, dict, str | None]]:
-    """name -> (kind, DetectorConfig switches, weights)."""
-    return {
+def variants(old: str | None, new: str | None) -> dict[str, tuple[str, dict, str | None]]:
+    """name -> (kind, DetectorConfig switches, weights); without ``old`` no old-weight rows."""
+    vs = {
         "full (old w)": ("asumot", {}, old),
         "full (new w)": ("asumot", {}, new),
         "tiny (old w)": ("asumot", {"tiny": True}, old),
@@ -59,6 +63,7 @@ def variants(old: str, new: str | None) -> dict[str, tuple[str, dict, str | None
         "blob": ("asumot", {"use_mcc": False, "use_mce": False, "use_mt": False}, None),
         "frame": ("frame", {}, None),
     }
+    return vs if old is not None else {k: v for k, v in vs.items() if "old w" not in k}
 
 
 def run_one(kind: str, switches: dict, weights: str | None, scene: str, pred: str) -> float:
@@ -104,16 +109,21 @@ def fmt(name: str, m: dict) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--old-weights", required=True, help="the weights to compare against (.npz or .pt)")
+    ap.add_argument("--old-weights", default=None, help="weights to compare against (.npz or .pt; default: none)")
     ap.add_argument("--new-weights", default=None, help="the new weights (default: the packaged ones)")
-    ap.add_argument("--families", nargs="+", default=list(HELD_OUT), choices=list(HELD_OUT))
-    ap.add_argument("--seeds", type=int, nargs="+", default=[9001])
+    ap.add_argument("--split", choices=("held-out", "train"), default="held-out",
+                    help="the families to run (default: the held-out ones)")
+    ap.add_argument("--families", nargs="+", default=None, choices=list(FAMILIES),
+                    help="these families instead of the split's")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[9101])
     ap.add_argument("--duration", type=float, default=2.0, help="scene length, s")
     ap.add_argument("--drones", type=int, default=3)
     ap.add_argument("--only", nargs="+", default=None, help="run only these variants (names as printed)")
     ap.add_argument("--dir", default="/tmp/esuav_heldout", help="where scenes and predictions go")
     ap.add_argument("--json", default=None, help="also write every number to this JSON file")
     args = ap.parse_args()
+    if args.families is None:
+        args.families = list(HELD_OUT if args.split == "held-out" else TRAIN)
     from dataset.synth.api import write_scene
     from eval.bench.evaluate import evaluate_pair
 

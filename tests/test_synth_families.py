@@ -126,3 +126,34 @@ def test_cli_family_option(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "dataset.cli", "synth", "--family", "nope", "--out",
                           str(tmp_path / "b.h5")], capture_output=True, text=True)
     assert bad.returncode == 2 and not (tmp_path / "b.h5").exists()
+
+
+def _factors(name: str) -> dict[str, object]:
+    """The factor values of a family (docs/detector.md, "Scene families and the split")."""
+    f = {**SceneConfig().__dict__, **FAMILIES[name]}
+    lo, hi = f["drone_span_px"]
+    sizes = {b for b, (a, z) in {"small": (2, 8), "medium": (8, 30), "large": (30, 40)}.items() if lo < z and hi > a}
+    clutter = set()
+    if f["birds"] >= 6.0:
+        clutter.add("flock")
+    if f["trees"] >= 3.0 and f["wind"] >= 4.0:
+        clutter.add("gale")
+    if f["cars"] >= 2.0:
+        clutter.add("traffic")
+    fast = f["drone_speed_px_s"][1] > 300.0
+    return {"models": set(f["drone_models"]), "sizes": sizes, "background": {f["background"]},
+            "clutter": clutter, "noisy": {f["sensor"].noise_hz > SensorConfig().noise_hz}, "fast": {fast}}
+
+
+def test_split_is_compositional():
+    """Every factor value of a held-out family occurs in some training family, and no training family has a
+    held-out family's combination of drone model, size, background, clutter and sensor."""
+    train = {t: _factors(t) for t in TRAIN}
+    for h in HELD_OUT:
+        fh = _factors(h)
+        for k, vals in fh.items():
+            for v in vals:
+                assert any(v in ft[k] for ft in train.values()), (h, k, v)
+        for t, ft in train.items():
+            same = all(fh[k] <= ft[k] for k in fh if fh[k]) and fh["clutter"] == ft["clutter"]
+            assert not same, f"held-out {h} is a subset of training family {t}"
