@@ -3,6 +3,7 @@
     python benchmarks/verifier_patches.py collect SCENE.h5 ... --dir DIR [--max-per-class 1500] [--neg-ratio 4]
     python benchmarks/verifier_patches.py score --weights W.npz --dir DIR [--tau 0.5]
     python benchmarks/verifier_patches.py train --dir DIR --names N ... --out W.pt [--neg-ratio 1] [--epochs 6]
+                                     [--scale-aug LO HI] [--polarity-aug]
 
 ``collect`` runs the detector with the verifier off on each labelled scene (exactly as
 :func:`tracker.detector.train.collect_patches` does for ``esuav train-verifier``) and stores its UAV and non-UAV
@@ -83,7 +84,8 @@ def train(args) -> None:
         print(f"{name}: {pos.size} UAV + {m_neg} non-UAV", flush=True)
     P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
     t0 = time.process_time()
-    net = train_verifier(P, Y, PH, epochs=args.epochs, seed=args.seed)
+    net = train_verifier(P, Y, PH, epochs=args.epochs, seed=args.seed, scale_aug=tuple(args.scale_aug),
+                         polarity_aug=args.polarity_aug)
     print(f"trained on {P.shape[0]} patches in {time.process_time() - t0:.0f} s CPU")
     base = os.path.splitext(args.out)[0]
     save_weights(net, base + ".pt", n_patches=int(P.shape[0]), epochs=args.epochs, seed=args.seed)
@@ -110,6 +112,8 @@ def main() -> int:
     t.add_argument("--neg-ratio", type=float, default=1.0)
     t.add_argument("--epochs", type=int, default=6)
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--scale-aug", type=float, nargs=2, default=(1.0, 1.0))
+    t.add_argument("--polarity-aug", action="store_true")
     args = ap.parse_args()
     {"collect": collect, "score": score, "train": train}[args.cmd](args)
     return 0

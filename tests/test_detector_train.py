@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tracker.detector.toyscene import toy_scene
-from tracker.detector.train import augment, collect_patches, gt_from_labels, train_verifier
+from tracker.detector.train import augment, collect_patches, gt_from_labels, train_verifier, zoom_patches
 from tracker.detector.verifier import render_patch
 
 
@@ -71,3 +71,41 @@ def test_neg_ratio_keeps_more_clutter_patches_and_ratio_one_is_the_balanced_set(
     n_pos, n_neg = int(y2.sum()), int((1 - y2).sum())
     assert n_pos == int(y1.sum())
     assert n_pos < n_neg <= 2 * n_pos
+
+
+def _moments(p):
+    """(weighted mean offset from the patch centre, weighted rms radius), px."""
+    ys, xs = np.nonzero(p)
+    w = np.abs(p[ys, xs])
+    c = p.shape[-1] / 2 - 0.5
+    mx, my = np.average(xs - c, weights=w), np.average(ys - c, weights=w)
+    return np.array([mx, my]), float(np.sqrt(np.average((xs - c - mx) ** 2 + (ys - c - my) ** 2, weights=w)))
+
+
+@pytest.mark.parametrize("s", [0.5, 0.7, 1.0, 1.6, 2.0])
+def test_zoom_scales_the_drone_about_the_centre(s):
+    """A sparse ring of events 8 px around a point 10 px right of the centre: after a zoom by s the ring's
+    radius and its offset are s times theirs (within a pixel), and the patch is normalised to max |I| = 1."""
+    p = np.zeros((1, 128, 128), np.float32)
+    a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    p[0, np.round(64 + 8 * np.sin(a)).astype(int), np.round(74 + 8 * np.cos(a)).astype(int)] = np.linspace(0.2, 0.9, 48)
+    (m0, r0), out = _moments(p[0]), zoom_patches(p, np.array([s]))
+    m1, r1 = _moments(out[0])
+    assert abs(np.abs(out).max() - 1.0) < 1e-6
+    assert r1 == pytest.approx(s * r0, abs=1.0)
+    assert np.allclose(m1, s * m0, atol=1.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_zoom_and_polarity_augmentation_keep_the_direction_label(seed):
+    phi = -2.0
+    n = 40
+    tt = np.arange(n, dtype=np.int64) * 500
+    rx = (64 + np.cos(phi) * (tt - tt[-1]) * 1e-3).astype(np.float32)
+    ry = (64 + np.sin(phi) * (tt - tt[-1]) * 1e-3).astype(np.float32)
+    p = np.zeros((128, 128), np.float32)
+    render_patch(rx, ry, tt, np.ones(n, np.float32), n, 64.0, 64.0, int(tt[-1]), 5000.0, p)
+    q, phi2 = augment(p[None], np.array([phi]), np.random.default_rng(seed), scale=(0.6, 1.8), polarity=True)
+    assert np.abs(q).max() == pytest.approx(1.0)
+    err = np.angle(np.exp(1j * (_trail_direction(np.abs(q[0])) - phi2[0])))
+    assert abs(err) < 0.15

@@ -45,9 +45,13 @@ def cmd_train(args) -> int:
         raise EsuavError("--epochs and --max-per-class must be positive")
     if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
         raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
+    lo, hi = args.scale_aug
+    if not (0.1 <= lo <= hi <= 10.0):
+        raise EsuavError(f"--scale-aug must be LO HI with 0.1 <= LO <= HI <= 10, got {lo} {hi}")
     torch.set_num_threads(max(1, args.threads))
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
                             seed=args.seed, lr=args.lr, neg_ratio=args.neg_ratio,
+                            scale_aug=(float(lo), float(hi)), polarity_aug=bool(args.polarity_aug),
                             log=lambda m: print(m, file=sys.stderr))
     print(f"{meta['pt']} and {meta['npz']}: verifier trained on {meta['n_patches']} patches from "
           f"{len(args.inputs)} file(s)")

@@ -30,5 +30,8 @@ def register(sub) -> None:
     q.add_argument("--lr", type=float, default=5e-4)
     q.add_argument("--neg-ratio", type=float, default=1.0,
                    help="non-UAV patches kept per UAV patch (default 1: balanced classes)")
+    q.add_argument("--scale-aug", type=float, nargs=2, default=(1.0, 1.0), metavar=("LO", "HI"),
+                   help="zoom each training patch by a factor drawn log-uniformly from [LO, HI] (default 1 1: none)")
+    q.add_argument("--polarity-aug", action="store_true", help="flip each training patch's polarity with p 1/2")
     q.add_argument("--threads", type=int, default=1)
     q.set_defaults(handler="tracker.detector.cli:cmd_train")

@@ -164,21 +164,67 @@ def patches_from_file(path: str | os.PathLike, **kw):
         ef.close()
 
 
-def augment(p: np.ndarray, phi: np.ndarray, rng: np.random.Generator):
-    """Random flips and 90-degree rotations, with the direction label transformed alike (image rows = +y)."""
+def augment(p: np.ndarray, phi: np.ndarray, rng: np.random.Generator, *, scale: tuple[float, float] = (1.0, 1.0),
+            polarity: bool = False):
+    """Random flips and 90-degree rotations, with the direction label transformed alike (image rows = +y).
+
+    ``scale`` (lo, hi): each patch is also zoomed about its centre by a factor drawn log-uniformly from
+    [lo, hi] (:func:`zoom_patches`; a drone of another size, and a trail of another length, i.e. another speed);
+    the direction is unchanged. ``polarity``: each patch's sign is flipped with probability 1/2 (a drone darker
+    instead of brighter than its background swaps ON and OFF events); the direction is unchanged."""
     k = int(rng.integers(0, 4))
     p = np.rot90(p, k, axes=(-2, -1))  # rot90 counter-clockwise in (row, col) = rotation by -90 deg in (x, y)
     phi = phi - k * np.pi / 2
     if rng.random() < 0.5:
         p = p[..., ::-1]
         phi = np.pi - phi
-    return np.ascontiguousarray(p), phi
+    p = np.ascontiguousarray(p)
+    lo, hi = scale
+    if p.ndim == 3 and hi > lo > 0:
+        p = zoom_patches(p, np.exp(rng.uniform(np.log(lo), np.log(hi), p.shape[0])))
+    if polarity and p.ndim == 3:
+        p = p * np.where(rng.random(p.shape[0]) < 0.5, -1.0, 1.0).astype(p.dtype)[:, None, None]
+    return p, phi
+
+
+def zoom_patches(p: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Patches float[B, N, N] zoomed about the centre (N / 2, N / 2) by s[b] (> 1 enlarges), renormalised to
+    max |I| = 1 as rendered patches are.
+
+    An event patch is sparse, so a zoom moves pixels rather than resampling an image: each non-zero pixel at
+    offset d from the centre goes to round(s d), keeping the value of largest magnitude where several land
+    (s < 1); for s > 1 each output pixel takes the input pixel at round(d / s) (nearest neighbour), so the
+    drone's blobs grow instead of breaking up. Pixels moved outside the patch are dropped."""
+    b, n, _ = p.shape
+    c = n / 2.0
+    out = np.zeros_like(p)
+    grid = np.arange(n, dtype=np.float64) - c + 0.5
+    for i in range(b):
+        si = float(s[i])
+        if si >= 1.0:
+            src = np.clip(np.floor(grid / si + c).astype(np.int64), 0, n - 1)
+            out[i] = p[i][np.ix_(src, src)]
+        else:
+            r, q = np.nonzero(p[i])
+            if r.size == 0:
+                continue
+            v = p[i][r, q]
+            r2 = np.floor((r - c + 0.5) * si + c).astype(np.int64)
+            q2 = np.floor((q - c + 0.5) * si + c).astype(np.int64)
+            order = np.argsort(np.abs(v), kind="stable")  # the largest magnitude is written last
+            out[i][r2[order], q2[order]] = v[order]
+        m = np.abs(out[i]).max()
+        if m > 0:
+            out[i] /= m
+    return out
 
 
 def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epochs: int = 8, lr: float = 5e-4,
                    batch: int = 64, lambda_dir: float = 1.0, seed: int = 0, width: int = 8,
+                   scale_aug: tuple[float, float] = (1.0, 1.0), polarity_aug: bool = False,
                    log=print) -> VerifierNet:
-    """Adam on the paper's loss (lr 5e-4 as in the paper); returns the trained network (eval mode)."""
+    """Adam on the paper's loss (lr 5e-4 as in the paper); returns the trained network (eval mode).
+    ``scale_aug`` and ``polarity_aug``: the zoom range and the sign flip of :func:`augment`."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     net = VerifierNet(width=width)
@@ -190,7 +236,8 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
         tot, acc = 0.0, 0
         for s in range(0, n, batch):
             idx = order[s:s + batch]
-            pb, phb = augment(patches[idx].astype(np.float32), phi[idx].astype(np.float64), rng)
+            pb, phb = augment(patches[idx].astype(np.float32), phi[idx].astype(np.float64), rng,
+                              scale=scale_aug, polarity=polarity_aug)
             xb = torch.from_numpy(pb)[:, None]
             yb = torch.from_numpy(y[idx])
             out = net(xb)
@@ -221,7 +268,9 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
     P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
     net = train_verifier(P, Y, PH, epochs=epochs, seed=seed, log=log, **kw)
     meta = {"files": [Path(p).name for p in paths], "n_patches": int(P.shape[0]), "epochs": int(epochs),
-            "seed": int(seed), "neg_ratio": float(neg_ratio)}
+            "seed": int(seed), "neg_ratio": float(neg_ratio),
+            "scale_aug": [float(v) for v in kw.get("scale_aug", (1.0, 1.0))],
+            "polarity_aug": bool(kw.get("polarity_aug", False))}
     pt, npz = out.with_suffix(".pt"), out.with_suffix(".npz")
     save_weights(net, pt, **meta)
     save_arrays(export_arrays(net.eval()), npz, **meta)
