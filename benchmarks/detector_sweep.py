@@ -1,9 +1,9 @@
 """One-factor sweep of DetectorConfig values on validation scenes of the training families.
 
     python benchmarks/detector_sweep.py --scenes DIR/*.h5 --set FIELD=V1,V2,... [--set ...] [--weights W.npz]
-                                        [--tiny] [--json OUT.json]
+                                        [--base FIELD=V ...] [--tiny] [--json OUT.json]
 
-Each value of each ``--set`` field is run alone (the other fields at their defaults) on every scene with
+Each value of each ``--set`` field is run alone (the other fields at their defaults, or at ``--base``'s values) on every scene with
 :func:`tracker.detector.api.detect_file` and evaluated with :func:`eval.bench.evaluate.evaluate_pair` on the
 ``label`` field; rows are pooled over the scenes as ``benchmarks/heldout.py`` pools them (Pd, Acc, event IoU,
 MOTA, IDF1, UAV identities per true drone). The defaults' row comes first. docs/detector.md ("Where the
@@ -36,6 +36,7 @@ def main() -> int:
     ap.add_argument("--scenes", nargs="+", required=True)
     ap.add_argument("--set", action="append", default=[], help="FIELD=V1,V2,...")
     ap.add_argument("--weights", default=None)
+    ap.add_argument("--base", nargs="+", default=[], help="FIELD=V: the values every run starts from")
     ap.add_argument("--tiny", action="store_true")
     ap.add_argument("--out-dir", default="/tmp/esuav_sweep")
     ap.add_argument("--json", default=None)
@@ -47,19 +48,21 @@ def main() -> int:
     sys.path.insert(0, _HERE)
     from heldout import METRICS, fmt, identities, pooled  # noqa: E402
 
-    runs: list[tuple[str, dict]] = [("defaults", {})]
+    runs: list[tuple[str, dict]] = [("defaults" + (" + " + " ".join(args.base) if args.base else ""), {})]
     for s in args.set:
         k, vs = s.split("=", 1)
         runs += [(f"{k}={v}", {k: _value(v)}) for v in vs.split(",")]
     os.makedirs(args.out_dir, exist_ok=True)
     base = {"tiny": True} if args.tiny else {}
+    base.update({b.split("=", 1)[0]: _value(b.split("=", 1)[1]) for b in args.base})
     out = {}
     print("| run | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS), flush=True)
     for name, ch in runs:
         cfg = DetectorConfig(**base).replace(**ch)
         rows = []
         for sc in args.scenes:
-            pred = os.path.join(args.out_dir, "pred_" + os.path.basename(sc))
+            slug = name.replace(" ", "").replace("+", "_").replace("=", "-")
+            pred = os.path.join(args.out_dir, f"pred_{slug}_" + os.path.basename(sc))
             detect_file(sc, pred, cfg, weights=args.weights)
             ev = evaluate_pair(sc, pred, field="label")
             n_id, n_gt = identities(sc, pred)

@@ -51,7 +51,9 @@ class DetectorConfig:
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
     lr_min_points: int = 12        # 1, --no-mce: active SAE pixels the plane fit needs              [ours]
     lr_r2_threshold: float = 0.3   # 1, --no-mce: goodness of fit of the local time plane           [ours]
-    max_speed: float = 3000.0      # px/s, clamp of a speed estimated from the SAE plane fit        [ours]
+    max_speed: float = 600.0       # px/s, clamp of a speed estimated from the SAE plane fit: the s_spawn of the
+                                   #   velocity initialisation [ours, chosen on validation seed 300 of the training
+                                   #   families: 3000 flung slow drones' candidates off them, docs/detector.md]
 
     # -- ASUMOT-Tiny ---------------------------------------------------------------------------------------
     tiny_mce_every: int = 3        # steps; Tiny runs MCE on one step in this many    [ours, tuned on seeds 10-13]
