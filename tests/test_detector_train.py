@@ -109,3 +109,15 @@ def test_zoom_and_polarity_augmentation_keep_the_direction_label(seed):
     assert np.abs(q).max() == pytest.approx(1.0)
     err = np.angle(np.exp(1j * (_trail_direction(np.abs(q[0])) - phi2[0])))
     assert abs(err) < 0.15
+
+
+@pytest.mark.parametrize("lo_hi", [("2", "1"), ("0", "1"), ("1", "nan")])
+def test_train_verifier_rejects_an_impossible_zoom_range(tmp_path, lo_hi):
+    import subprocess
+    import sys
+
+    out = tmp_path / "w.pt"
+    r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
+                        "--out", str(out), "--scale-aug", *lo_hi], capture_output=True, text=True)
+    assert r.returncode == 2 and "--scale-aug" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists() and not out.with_suffix(".npz").exists()
