@@ -27,11 +27,9 @@ def main() -> int:
     ap.add_argument("--mce-backend", default="opencv", choices=["opencv", "numba"])
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="DetectorConfig fields to change")
     args = ap.parse_args()
-    changes = {}
-    for item in args.set:
-        k, _, v = item.partition("=")
-        changes[k] = {"true": True, "false": False}.get(v.lower()) if v.lower() in ("true", "false") else (
-            int(v) if v.lstrip("-").isdigit() else float(v))
+    from tracker.detector.config import config_changes
+
+    changes = config_changes(args.set)
     import numpy as np
 
     import tracker.detector.pipeline as pl

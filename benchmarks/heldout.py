@@ -43,6 +43,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 
 from dataset.synth.families import FAMILIES, HELD_OUT, TRAIN  # noqa: E402
+from tracker.detector.config import config_changes  # noqa: E402
 
 METRICS = ("pd", "acc", "iou", "mota", "idf1", "ids_per_drone")
 TARGETS = {"pd": 0.9, "acc": 0.85, "iou": 0.6, "mota": 0.65, "idf1": 0.7}
@@ -121,6 +122,8 @@ def main() -> int:
     ap.add_argument("--only", nargs="+", default=None, help="run only these variants (names as printed)")
     ap.add_argument("--dir", default="/tmp/esuav_heldout", help="where scenes and predictions go")
     ap.add_argument("--json", default=None, help="also write every number to this JSON file")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                    help="DetectorConfig fields to change in every ASUMOT run, e.g. --set max_speed=3000")
     args = ap.parse_args()
     if args.families is None:
         args.families = list(HELD_OUT if args.split == "held-out" else TRAIN)
@@ -144,7 +147,7 @@ def main() -> int:
             for name, (kind, sw, w) in vs.items():
                 slug = name.replace(" ", "_").replace("(", "").replace(")", "")
                 pred = os.path.join(args.dir, f"pred_{fam}_{seed}_{slug}.h5")
-                secs = run_one(kind, sw, w, scene, pred)
+                secs = run_one(kind, {**sw, **config_changes(args.set)} if kind == "asumot" else sw, w, scene, pred)
                 ev = evaluate_pair(scene, pred, **({"field": "label"} if kind == "asumot" else {}))
                 n_id, n_gt = identities(scene, pred)
                 r = {"family": fam, "seed": seed, "detection": ev["detection"], "tracking": ev["tracking"],

@@ -28,13 +28,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=os.environ.get("ESUAV_REAL_DATA"))
     ap.add_argument("--weights", nargs="+", default=[None], help="verifier weights (default: the packaged ones)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                    help="DetectorConfig fields to change, e.g. --set max_speed=3000")
     args = ap.parse_args()
     if not args.data:
         print("real_tracks.py: give --data DIR or set ESUAV_REAL_DATA", file=sys.stderr)
         return 2
     from dataset.events import Events
     from dataset.readers import open_recording
-    from tracker.detector.config import DetectorConfig
+    from tracker.detector.config import DetectorConfig, config_changes
     from tracker.detector.pipeline import Detector
     from tracker.detector.verifier import Verifier
 
@@ -46,7 +48,7 @@ def main() -> int:
             span = int(ev.t[-1] - ev.t[0]) + 1
             t = ev.t - ev.t[0]
             ev = Events.concat([Events.from_arrays(ev.x, ev.y, t + k * span, ev.p) for k in range(reps)])
-            det = Detector(width=rec.info.width, height=rec.info.height, config=DetectorConfig(), verifier=Verifier(w))
+            det = Detector(width=rec.info.width, height=rec.info.height, config=DetectorConfig(**config_changes(args.set)), verifier=Verifier(w))
             n_uav = 0
             for s in range(0, ev.size, 65536):
                 label, _, _ = det.process(ev.slice(s, min(s + 65536, ev.size)))

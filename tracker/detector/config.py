@@ -125,3 +125,23 @@ class DetectorConfig:
     def fields_table(cls) -> list[tuple[str, str, object]]:
         """(name, type, default) of every field, for the docs."""
         return [(f.name, str(f.type), f.default) for f in dataclasses.fields(cls)]
+
+
+def config_changes(items: list[str]) -> dict:
+    """``["FIELD=VALUE", ...]`` (numbers or true / false) as keyword arguments of :class:`DetectorConfig`;
+    an unknown field or a value that is not a number raises ``ValueError`` naming it."""
+    fields = {f.name for f in dataclasses.fields(DetectorConfig)}
+    changes = {}
+    for item in items:
+        k, sep, v = item.partition("=")
+        if not sep or k not in fields:
+            raise ValueError(f"not a DetectorConfig field: {item!r}")
+        low = v.strip().lower()
+        if low in ("true", "false"):
+            changes[k] = low == "true"
+        else:
+            try:
+                changes[k] = int(v) if v.strip().lstrip("-").isdigit() else float(v)
+            except ValueError:
+                raise ValueError(f"{k}: not a number: {v!r}") from None
+    return changes
