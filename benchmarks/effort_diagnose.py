@@ -5,7 +5,9 @@ same seeds) and, at each click, looks at the failing bin with the labels and the
 round. Causes (the first that applies):
 
 * ``purity:clutter`` / ``purity:neighbour``: under half of the UAV's labels are the drone's; most of the rest are
-  background (clutter) events / another drone's;
+  background (clutter) events / another drone's; ``purity:clutter(box)``: as ``purity:clutter``, and inside the
+  drone's own true box under half of the events are the drone's, so that no label region holding the drone can
+  pass the precision test (only a per-event test could);
 * ``recall:neighbour``: most of the drone's missed events carry another UAV's label;
 * ``recall:no-blob``: no blob of the UAV has a sample in the bin (ended, or coasting without a blob);
 * ``recall:drifted``: the UAV's blobs are all farther than ``2 * max(half size, 6 px)`` from the drone;
@@ -88,6 +90,18 @@ class DiagnosingAnnotator(SimulatedAnnotator):
         tmap = {t["id"]: t["target"] for t in self.trackers}
         return np.array([auto_target(i) if i >= (1 << 40) else tmap.get(int(i), 0) for i in ids.tolist()], np.int64)
 
+    def box_purity(self, d: int, rows: np.ndarray, i0: int, i1: int) -> float:
+        """Share of the drone's events among all events of ``[i0, i1)`` inside the drone's true box at each
+        event's millisecond: the best precision that any label region holding the whole drone can reach."""
+        g = self.gd
+        t = self.ev.t[i0:i1]
+        k = np.clip(np.searchsorted(g["t_us"][rows], t), 0, rows.size - 1)
+        r = rows[k]
+        x, y = self.ev.x[i0:i1], self.ev.y[i0:i1]
+        inb = (x >= g["x0"][r]) & (x <= g["x1"][r]) & (y >= g["y0"][r]) & (y <= g["y1"][r])
+        n = int(np.count_nonzero(inb))
+        return float(np.count_nonzero(inb & (self.gt[i0:i1] == d))) / n if n else 1.0
+
     def _click(self, d, b, c, lab):
         p = self.policy
         lo, hi = self.t0 + b * p.bin_us, self.t0 + (b + 1) * p.bin_us
@@ -133,6 +147,8 @@ class DiagnosingAnnotator(SimulatedAnnotator):
             n_clut = int(np.count_nonzero(other & (gt == 0)))
             n_nb = int(np.count_nonzero(other & (gt > 0) & (gt != d)))
             cause = "purity:clutter" if n_clut >= n_nb else "purity:neighbour"
+            if cause == "purity:clutter" and rows.size and self.box_purity(d, rows, i0, i1) < p.precision:
+                cause = "purity:clutter(box)"
         elif nd < p.min_events and prec < p.precision:
             cause = "purity:clutter(invisible)"
         else:
