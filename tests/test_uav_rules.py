@@ -68,31 +68,3 @@ def test_a_hovering_uav_spawns_no_sibling_on_static_clutter_beside_it():
     assert not is_auto_id(assign[assign > 0]).any()
     # the velocity test alone (no minimum speed) does take the clutter for a part of the drone
     assert float(np.mean(res[0.0][1][clutter] > 0)) > 0.5
-
-
-def flicker_scene(seed=7):
-    """A hovering drone (s = 3 px) inside flickering clutter: a wide static patch (s = 15 px, target 0) on the
-    same centre that fires twice the drone's events."""
-    drone = GaussBlob(x0=300, y0=240, s1=3, s2=3, rate=6000, target=1)
-    clutter = GaussBlob(x0=300, y0=240, s1=15, s2=15, rate=12000, target=0)
-    return blob_scene([drone, clutter], width=W, height=H, duration_us=600_000, noise_rate=2e4, seed=seed)
-
-
-def test_a_hovering_uavs_scale_cap_keeps_its_labels_on_the_drone_in_flickering_clutter():
-    ev, src = flicker_scene()
-    late = ev.t >= 100_000
-    drone = late & (src == 0)  # blob_scene's source: the index of the emitting blob
-    prec, rec, lmax = {}, {}, {}
-    for cap in (0.0, 4.0):
-        trk = UavTracker(width=W, height=H, uavs={1: UavOptions(hover_max_l_px=cap)})
-        trk.seed(blob_id=1, target=1, t_us=0, x=300.0, y=240.0)
-        lab = _run(trk, ev)[1] > 0
-        prec[cap] = float(np.count_nonzero(lab & drone)) / max(1, int(np.count_nonzero(lab & late)))
-        rec[cap] = float(np.count_nonzero(lab & drone)) / int(np.count_nonzero(drone))
-        b = trk.blobs(include_lost=True)
-        lmax[cap] = float(np.max(np.maximum(b["l1"], b["l2"])))
-    # a support of scale 4 px around the drone's centre holds far more of the drone's events than of the patch's:
-    # most labels are the drone's; without the cap the blob widens over the patch and most labels are clutter
-    assert prec[4.0] > 0.55 and rec[4.0] > 0.9
-    assert prec[0.0] < 0.45
-    assert lmax[4.0] < 4.5 < lmax[0.0]  # held at the 2 ms UAV ticks (an update between two may exceed it a little)

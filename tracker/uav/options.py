@@ -41,9 +41,7 @@ J_AUTO_MAX_L = 21
 J_FRAGMENT_MIN_SPEED = 22
 J_REENTRY_US = 23
 J_REENTRY_PX = 24
-J_HOVER_MAX_L = 25
-J_HOVER_SPEED = 26
-N_UOPT = 27
+N_UOPT = 25
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,9 +85,6 @@ class UavOptions:
             events within ``isolation_px`` of its centre must be at least ``isolation_factor`` times their density
             in the ring from ``isolation_px`` to ``2 isolation_px`` (a drone against the sky; not a piece of a
             swaying tree or of a car), px and dimensionless (0: no test).
-        hover_max_l_px: while the UAV hovers, the scales ``l1, l2`` of its blobs are held at most this, px (the
-            clutter around a hovering drone does not widen them); ``0``: no cap.
-        hover_speed_px_s: the UAV hovers while its smoothed speed (:mod:`tracker.uav.motion`) is below this, px/s.
         auto_edits: ends of automatic blobs set by the person (:mod:`tracker.uav.edits`), not an option of the
             algorithm: the entry's ``auto_edits`` list, validated by :meth:`from_dict`.
     """
@@ -119,8 +114,6 @@ class UavOptions:
     density_factor: float = 5.0
     isolation_px: float = 20.0
     isolation_factor: float = 3.0
-    hover_max_l_px: float = 0.0
-    hover_speed_px_s: float = 75.0
     auto_edits: tuple = ()  # the project's ends of this UAV's automatic blobs (tracker.uav.edits.AutoEdit)
 
     # (low, high) bounds of each numeric field; ints must be whole numbers
@@ -133,7 +126,6 @@ class UavOptions:
         "cohesion_px": (1.0, 10000.0), "isolation_px": (1.0, 1000.0), "isolation_factor": (0.0, 1e6),
         "auto_max_l_px": (0.5, 1000.0), "fragment_min_speed_px_s": (0.0, 1e6),
         "reentry_us": (0, 60_000_000), "reentry_px": (1.0, 2000.0),
-        "hover_max_l_px": (0.0, 1000.0), "hover_speed_px_s": (0.0, 1e6),
     }
     _INTS = ("max_coast_us", "reentry_us", "window_us", "min_events", "min_pixels", "max_blobs", "auto_inactive_us",
              "stale_us")
@@ -186,8 +178,6 @@ class UavOptions:
         a[J_FRAGMENT_MIN_SPEED] = self.fragment_min_speed_px_s
         a[J_REENTRY_US] = self.reentry_us
         a[J_REENTRY_PX] = self.reentry_px
-        a[J_HOVER_MAX_L] = self.hover_max_l_px
-        a[J_HOVER_SPEED] = self.hover_speed_px_s
         return a
 
     def to_dict(self) -> dict:

@@ -32,7 +32,7 @@ from tracker.uav.options import J_FRAGMENT_PX
 from tracker.uav.fragments import fragment_step
 from tracker.uav.gate import event_cell_a, offer_a, push_a, set_gate
 from tracker.uav.motion import aggregate, coast, smooth
-from tracker.uav.options import J_FRAGMENT_MIN_SPEED, J_HOVER_MAX_L, J_HOVER_SPEED, J_MAX_BLOBS
+from tracker.uav.options import J_FRAGMENT_MIN_SPEED, J_MAX_BLOBS
 from tracker.uav.reacquire import coast_radius, reacquire_step
 from tracker.uav.spawn import count_inactive
 from tracker.uav.state import UAV_TICK_US, U_COASTING, U_TRACKING, UEND_NONE
@@ -66,21 +66,6 @@ def offer_gathered_a(X, bstatus, slots, n, b_uav, status, opts, sgate, ring_x, r
 
 
 @njit(cache=True, nogil=True)
-def hover_cap(s, u, j):
-    """While UAV ``j`` hovers (smoothed speed below ``hover_speed_px_s``) and ``hover_max_l_px > 0``, holds the
-    scales ``l1, l2`` of its VALID blobs at most ``hover_max_l_px`` (px)."""
-    cap = u.opts[j, J_HOVER_MAX_L]
-    if cap <= 0.0 or math.hypot(u.vel_s[j, 0], u.vel_s[j, 1]) >= u.opts[j, J_HOVER_SPEED]:
-        return
-    for i in range(s.status.shape[0]):
-        if u.b_uav[i] == j and s.status[i] == VALID:
-            if s.x[i, 4] > cap:
-                s.x[i, 4] = cap
-            if s.x[i, 5] > cap:
-                s.x[i, 5] = cap
-
-
-@njit(cache=True, nogil=True)
 def n_active_uavs(u):
     n = 0
     for j in range(u.status.shape[0]):
@@ -111,7 +96,6 @@ def uav_tick(s, prm, u, tau, direction):
                 u.lost_pos[j, 1] = u.pos[j, 1]
             coast(u, j, tau)
         u.n_alive[j] = n
-        hover_cap(s, u, j)
         if not uav_alive(prm, u, j, tau):
             end_auto_blobs(s, u, j)
             set_gate(u, j, s.grid, 0.0, 0.0, 0.0, tau)
