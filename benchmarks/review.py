@@ -1,7 +1,7 @@
 """The review queue against ground truth: does it point at the 50 ms bins where one-click labels fail?
 
     python benchmarks/review.py [--seeds 201 202 203 204] [--duration 10] [--drones 3] [--cache /tmp/esuav_review]
-                                [--verbose]
+                                [--replays DIR] [--set FIELD=VALUE ...] [--verbose]
 
 For each synthetic scene (``esuav synth``, cached in --cache), a simulated annotator places one seed per drone,
 at the drone's first visible 50 ms bin (the first millisecond of that bin where the drone has events, at its
@@ -132,16 +132,25 @@ def score(problems, fails, uav_of, t0):
                 problems=len(problems), true_problems=n_true)
 
 
-def run_scene(path: Path, seed: int, min_events: int, verbose: bool):
+def replay(path: Path, seed: int, min_events: int, cache: Path | None):
+    """The propagated replay of a scene after the first seeds: what the review reads, the labels, the ground
+    truth. With ``cache`` the replay is kept in ``cache/<scene>.replay.pkl`` (the review's thresholds do not change
+    it), so a second run with other review parameters (``--set``) skips the propagation."""
+    import pickle
+
     from dataset.eventfile import EventFile
 
     from annotator.model import Annotation
-    from annotator.review import problems
+    from annotator.review import review_input
 
+    saved = cache / f"{path.stem}.replay.pkl" if cache is not None else None
+    if saved is not None and saved.exists():
+        with open(saved, "rb") as f:
+            return pickle.load(f)
     with EventFile(path) as ef:
         g = {k: np.asarray(v) for k, v in ef.tables["gt_drones"].items()}
         gt_k = ef.read_labels("target")
-        t_ev = ef.read(0, ef.n_events).t
+        ev = ef.read(0, ef.n_events)
     proj = path.with_name(path.stem + ".bench.esuav.json")
     if proj.exists():
         proj.unlink()
@@ -159,26 +168,68 @@ def run_scene(path: Path, seed: int, min_events: int, verbose: bool):
         t = time.perf_counter()
         ann.propagate().wait()
         t_prop = time.perf_counter() - t
-        t = time.perf_counter()
-        found = problems(ann)
-        t_rev = time.perf_counter() - t
+        inp = review_input(ann)
         lab = ann.labels(0, src.n_events)
-        n_bins = int((src.t_end_us - t0) // BIN_US) + 1
-        fails = failing_bins(gt_k, lab, t_ev, t0, n_bins, uav_of, seed_bin, min_events)
-        res = score(found, fails, uav_of, t0)
-        res.update(seed=seed, n_events=int(src.n_events), propagate_s=round(t_prop, 2), review_s=round(t_rev, 2))
-        if verbose:
-            for k, (vis, fail) in fails.items():
-                fb = vis[fail].tolist()
-                print(f"  drone {k} (UAV {uav_of[k]}): {len(vis)} visible bins, failing: {fb}")
-            for p in found:
-                print(f"    {p.reason:16s} t={(p.t_us - t0) / 1e3:8.1f} ms bin {(p.t_us - t0) // BIN_US:4d} "
-                      f"UAV {p.target} trk {p.tracker} ({p.x:.0f},{p.y:.0f}) score {p.score:.3f}")
-        return res
+        n_events = int(src.n_events)
     finally:
         ann.close()
         if proj.exists():
             proj.unlink()
+    rep = dict(inp={k: v for k, v in inp.__dict__.items() if k != "window"}, x=np.asarray(ev.x), y=np.asarray(ev.y),
+               t=np.asarray(ev.t, np.int64), lab=lab, gt=gt_k, uav_of=uav_of, seed_bin=seed_bin, t0=int(t0),
+               n_events=n_events, propagate_s=round(t_prop, 2))
+    if saved is not None:
+        tmp = saved.with_suffix(".tmp")
+        with open(tmp, "wb") as f:
+            pickle.dump(rep, f, protocol=5)
+        tmp.replace(saved)
+    return rep
+
+
+def review_params(changes: list[str]):
+    """``ReviewParams`` with ``FIELD=VALUE`` changes (numbers; ``inf`` turns a reason off where it reads so)."""
+    from dataclasses import fields, replace
+
+    from tracker.review import ReviewParams
+
+    prm = ReviewParams()
+    kinds = {f.name: type(getattr(prm, f.name)) for f in fields(prm) if f.name != "weights"}
+    out = {}
+    for c in changes:
+        name, _, value = c.partition("=")
+        if name not in kinds:
+            raise SystemExit(f"--set: no review parameter {name!r} (one of {', '.join(sorted(kinds))})")
+        kind = kinds[name]
+        out[name] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(float(value))
+    return replace(prm, **out)
+
+
+def run_scene(path: Path, seed: int, min_events: int, verbose: bool, replay_cache: Path | None = None, prm=None):
+    from tracker.review import ReviewInput, review
+
+    rep = replay(path, seed, min_events, replay_cache)
+    x, y, t_ev, lab = rep["x"], rep["y"], rep["t"], rep["lab"]
+
+    def window(a: int, b: int):
+        i0, i1 = np.searchsorted(t_ev, [a, b])
+        return x[i0:i1], y[i0:i1], lab[i0:i1]
+
+    inp = ReviewInput(window=window, **rep["inp"])
+    t = time.perf_counter()
+    found = review(inp, prm)
+    t_rev = time.perf_counter() - t
+    t0, uav_of = rep["t0"], rep["uav_of"]
+    fails = failing_bins(rep["gt"], lab, t_ev, t0, inp.n_bins, uav_of, rep["seed_bin"], min_events)
+    res = score(found, fails, uav_of, t0)
+    res.update(seed=seed, n_events=rep["n_events"], propagate_s=rep["propagate_s"], review_s=round(t_rev, 2))
+    if verbose:
+        for k, (vis, fail) in fails.items():
+            fb = vis[fail].tolist()
+            print(f"  drone {k} (UAV {uav_of[k]}): {len(vis)} visible bins, failing: {fb}")
+        for p in found:
+            print(f"    {p.reason:16s} t={(p.t_us - t0) / 1e3:8.1f} ms bin {(p.t_us - t0) // BIN_US:4d} "
+                  f"UAV {p.target} trk {p.tracker} ({p.x:.0f},{p.y:.0f}) score {p.score:.3f}")
+    return res
 
 
 def main() -> int:
@@ -188,13 +239,18 @@ def main() -> int:
     ap.add_argument("--drones", type=int, default=3)
     ap.add_argument("--min-events", type=int, default=10, help="drone events that make a bin visible")
     ap.add_argument("--cache", default="/tmp/esuav_review")
+    ap.add_argument("--replays", default=None, help="folder keeping each scene's propagated replay (the review's "
+                    "thresholds do not change it): a second run re-scores without propagating")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="review parameters (ReviewParams)")
     ap.add_argument("--verbose", action="store_true")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    prm = review_params(args.set)
     rows = []
     for s in args.seeds:
         path = scene(Path(args.cache), s, args.duration, args.drones)
-        r = run_scene(path, s, args.min_events, args.verbose)
+        r = run_scene(path, s, args.min_events, args.verbose,
+                      Path(args.replays) if args.replays else None, prm)
         rows.append(r)
         print(f"seed {s}: {r['n_events'] / 1e6:.2f} M events; failing bins {r['failing_bins']} in {r['episodes']} "
               f"episodes; bin recall {r['found'] / max(1, r['failing_bins']):.3f} (strict "

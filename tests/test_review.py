@@ -309,3 +309,76 @@ def test_split_flags_two_far_blobs_of_one_uav_at_the_newer_one():
     assert [(p.t_us, p.reason, p.target, p.tracker) for p in out] == [(1_200_000, "split", 1, None)], out
     assert abs(out[0].x - (100 + 50 * 1.2)) < 1e-6 and out[0].y == 380.0
     assert [p for p in review(inp) if p.reason == "split"][0].t_us == 1_200_000
+
+
+def _jump_input(*, drone_events: bool):
+    """A replay by hand: seeded tracker 1 (UAV 1) follows its drone at x = 100 + 50 t px, y = 300 until 1 s; an
+    automatic blob of UAV 1 starts at 1.05 s 150 px below (y = 450, on something else) and runs to 3 s.
+    ``drone_events``: from 1 s on the drone keeps firing, unlabelled, on its path (40 events per 50 ms bin)."""
+    from tracker.project import TrackerSeed
+    from tracker.review import ReviewInput
+    from tracker.uav.state import auto_id
+
+    auto = auto_id(1, 0, 1)
+    t1 = np.arange(0, 1_000_000, 1000)
+    t2 = np.arange(1_050_000, 3_000_000, 1000)
+    t = np.concatenate([t1, t2])
+    tracks = {"blob_id": np.concatenate([np.full(t1.size, 1), np.full(t2.size, auto)]).astype(np.int64),
+              "t_us": t.astype(np.int64), "x": 100 + 50 * t * 1e-6,
+              "y": np.concatenate([np.full(t1.size, 300.0), np.full(t2.size, 450.0)]), "vx": np.full(t.size, 50.0),
+              "vy": np.zeros(t.size), "l1": np.full(t.size, 2.0), "l2": np.full(t.size, 2.0)}
+    rng = np.random.default_rng(3)
+
+    def window(a, b):
+        ex, ey = rng.uniform(0, W, 50), rng.uniform(0, H, 50)
+        if drone_events and a >= 1_000_000:
+            cx = 100 + 50 * (0.5 * (a + b)) * 1e-6
+            ex = np.concatenate([ex, cx + rng.normal(0, 1.5, 40)])
+            ey = np.concatenate([ey, 300 + rng.normal(0, 1.5, 40)])
+        return ex.astype(np.uint16), ey.astype(np.uint16), np.zeros(ex.size, np.int32)
+
+    counts = np.full(60, 100, np.int64)
+    return ReviewInput(W, H, 0, 2_999_999, [(0, 3_000_000)], [TrackerSeed(id=1, target=1, t_us=0, x=100.0, y=300.0)],
+                       tracks, 0, 50_000, {1: counts}, window)
+
+
+def test_unlabelled_drone_where_the_uav_left_it_for_a_far_blob():
+    """The UAV's only blob alive is 150 px from its drone, which fires unlabelled where the tracker was heading:
+    an unlabelled-blob problem there from the tracker's end on, listed again every blob_repeat_us while the
+    drone stays unlabelled within far_ended_keep_us; none from the far blob's surroundings alone."""
+    from dataclasses import replace
+
+    from tracker.review import detect_unlabelled_blob
+
+    prm = ReviewParams()
+    out = detect_unlabelled_blob(_jump_input(drone_events=True), prm)
+    assert out, "the unlabelled drone is not listed"
+    assert out[0].t_us == 1_000_000 and out[0].target == 1, out
+    for p in out:  # on the drone's path, at the time of the problem
+        assert abs(p.x - (100 + 50 * (p.t_us + 25_000) * 1e-6)) < 3 and abs(p.y - 300) < 3, p
+    # listed again while it lasts: at 1.0 s and 1.5 s; the tracker's end is then older than far_ended_keep_us
+    assert [p.t_us for p in out] == [1_000_000, 1_500_000], out
+    once = detect_unlabelled_blob(_jump_input(drone_events=True), replace(prm, blob_repeat_us=0))
+    assert [p.t_us for p in once] == [1_000_000], once
+    # without the search where the UAV left its drone, the far blob's surroundings show nothing
+    assert not detect_unlabelled_blob(_jump_input(drone_events=True), replace(prm, blob_search_far_ended=False))
+    assert not detect_unlabelled_blob(_jump_input(drone_events=False), prm)
+
+
+def test_jump_flags_an_automatic_blob_that_starts_far_from_its_uav():
+    """The automatic blob starts 150 px from where the UAV's tracker ended 50 ms before (gate 30 + 2 x 2
+    sqrt(9.21) + 400 x 0.05 = 62 px): a jump at its start and place; off by default (jump_px infinite)."""
+    from dataclasses import replace
+
+    from tracker.review import detect_jump
+
+    inp = _jump_input(drone_events=False)
+    assert not detect_jump(inp, ReviewParams())
+    out = detect_jump(inp, replace(ReviewParams(), jump_px=30.0))
+    assert [(p.t_us, p.reason, p.target, p.tracker) for p in out] == [(1_050_000, "jump", 1, None)], out
+    assert abs(out[0].x - (100 + 50 * 1.05)) < 1e-6 and out[0].y == 450.0
+    # a gate wider than the jump: nothing
+    assert not detect_jump(inp, replace(ReviewParams(), jump_px=150.0))
+    # listed again every jump_repeat_us while the UAV has no new seed: 1.05, 1.55, 2.05, 2.55 s
+    rep = detect_jump(inp, replace(ReviewParams(), jump_px=30.0, jump_repeat_us=500_000))
+    assert [p.t_us for p in rep] == [1_050_000, 1_550_000, 2_050_000, 2_550_000], rep

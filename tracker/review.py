@@ -66,7 +66,7 @@ from tracker.uav.state import AUTO_ID_BASE, auto_target
 
 BIN_US = 50_000
 REASONS = ("lost", "gap", "size-jump", "speed-jump", "overlap", "rate-drop", "rate-rise", "size-growth",
-           "split", "unlabelled-blob")
+           "split", "jump", "unlabelled-blob")
 
 
 @dataclass(frozen=True)
@@ -165,8 +165,14 @@ class ReviewParams:
     rise_factor: float = 2.0
     rise_history: int = 10
     rise_min_excess: float = 60.0
+    blob_repeat_us: int = 500_000
+    blob_search_far_ended: bool = True
+    far_ended_keep_us: int = 1_000_000
+    jump_px: float = float("inf")
+    jump_speed: float = 400.0
+    jump_repeat_us: int = 0
     weights: dict = field(default_factory=lambda: {
-        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "split": 0.6, "overlap": 0.6, "size-jump": 0.5,
+        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "split": 0.6, "jump": 0.6, "overlap": 0.6, "size-jump": 0.5,
         "speed-jump": 0.4})
 
 
@@ -547,6 +553,66 @@ def detect_split(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     return out
 
 
+def detect_jump(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
+    """An automatic blob of a UAV starts far from where the UAV was: its distance to the nearest other blob of
+    the UAV alive then, or to where the UAV's last blob ended (``dt`` before), exceeds
+    ``jump_px + R_a + R_b + jump_speed dt``: the UAV layer handed the UAV to something else. With
+    ``jump_repeat_us`` > 0 the problem is listed again every ``jump_repeat_us`` (at the UAV's newest blob) while
+    no new seed of the UAV starts and the UAV has a blob alive (the person has not fixed it)."""
+    tr = inp.tracks
+    if not math.isfinite(prm.jump_px) or tr.get("t_us") is None or tr["t_us"].size == 0:
+        return []
+    by_uav: dict[int, list[Span]] = {}
+    for sp in spans(inp, auto=True):
+        by_uav.setdefault(sp.target, []).append(sp)
+    seeds_t = {}
+    for k in inp.trackers:
+        seeds_t.setdefault(int(k.target), []).append(int(k.t_us))
+    rad = lambda j: float(support_radius(tr["l1"][j], tr["l2"][j], inp.support_gate))
+    out = []
+    for uav, ss in by_uav.items():
+        ss.sort(key=lambda q: (q.t0, q.tracker))
+        jumps = []
+        for i, sp in enumerate(ss):
+            if not is_auto(sp.tracker):
+                continue
+            j0 = sp.rows[0]
+            x0, y0, r0 = float(tr["x"][j0]), float(tr["y"][j0]), rad(j0)
+            best = None  # smallest excess over the gate among the UAV's earlier blobs
+            for o in ss[:i]:
+                if o.t1 < sp.t0 - 1_000_000:
+                    continue
+                ts = tr["t_us"][o.rows]
+                c = int(np.clip(np.searchsorted(ts, sp.t0), 0, o.rows.size - 1))
+                jo = o.rows[c]
+                dt = max(0.0, (sp.t0 - int(ts[c])) * 1e-6)
+                d = math.hypot(float(tr["x"][jo]) - x0, float(tr["y"][jo]) - y0)
+                gate = prm.jump_px + r0 + rad(jo) + prm.jump_speed * dt
+                e = d / gate
+                best = e if best is None else min(best, e)
+            if best is not None and best > 1.0:
+                jumps.append((sp, best))
+        for sp, e in jumps:
+            j0 = sp.rows[0]
+            sc = prm.weights["jump"] * _strength(math.log(e) + 0.3)
+            out.append(Problem(sp.t0, float(tr["x"][j0]), float(tr["y"][j0]), uav, None, "jump", sc))
+            if prm.jump_repeat_us <= 0:
+                continue
+            fixed = min([t for t in seeds_t.get(uav, []) if t > sp.t0], default=None)
+            t_next = sp.t0 + prm.jump_repeat_us
+            while fixed is None or t_next < fixed:
+                now = [q for q in ss if q.t0 <= t_next <= q.t1]
+                if not now or t_next > inp.t_end_us:
+                    break
+                q = max(now, key=lambda q: (q.t0, q.tracker))
+                i = int(np.clip(np.searchsorted(tr["t_us"][q.rows], t_next), 0, q.rows.size - 1))
+                j = q.rows[i]
+                out.append(Problem(int(t_next), float(tr["x"][j]), float(tr["y"][j]), uav,
+                                   None if is_auto(q.tracker) else q.tracker, "jump", sc * 0.9))
+                t_next += prm.jump_repeat_us
+    return out
+
+
 def _uav_position(inp: ReviewInput, rows_by_trk: dict[int, np.ndarray], uav: int, t_us: int):
     """Position px of a UAV at ``t_us``: its alive tracker sample nearest in time (None: none within 50 ms)."""
     tr = inp.tracks
@@ -684,6 +750,7 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
     out = []
     area = float(inp.width * inp.height)
     last_hit: dict[int, int] = {}
+    reported: dict[int, int] = {}
     for k in range(inp.n_bins):
         a = inp.bin_t0 + k * inp.bin_us
         b = a + inp.bin_us
@@ -704,7 +771,7 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
                 j = sp.rows[-1]
                 r = float(support_radius(tr["l1"][j], tr["l2"][j], inp.support_gate))
                 where.setdefault(sp.target, []).append((float(tr["x"][j]), float(tr["y"][j]), r, False,
-                                                         -(mid - sp.t1)))
+                                                         -(mid - sp.t1), float(tr["vx"][j]), float(tr["vy"][j])))
         if not where:
             continue
         ex, ey, et = inp.window(a, b)
@@ -715,6 +782,21 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
             alive = [s for s in spots if s[3]]
             if alive:
                 search = [(s[0], s[1], prm.blob_search_px + s[2]) for s in alive]
+                if prm.blob_search_far_ended:
+                    # where a blob of the UAV ended, when every blob alive now is farther from it than the UAV
+                    # could have flown since (the UAV jumped to something else): search there too
+                    for e in spots:
+                        if e[3]:
+                            continue
+                        gone = -e[4] * 1e-6
+                        if gone > prm.far_ended_keep_us * 1e-6:
+                            continue
+                        v = math.hypot(e[5], e[6])
+                        f = min(1.0, prm.lost_max_speed / v) if v > 0 else 1.0
+                        px, py = e[0] + e[5] * f * gone, e[1] + e[6] * f * gone
+                        reach = prm.blob_search_px + 0.25 * v * f * gone
+                        if all(math.hypot(s[0] - px, s[1] - py) > reach + s[2] for s in alive):
+                            search.append((px, py, min(prm.blob_search_max_px, reach)))
             else:
                 lost_for = min(-s[4] for s in spots) * 1e-6
                 search = [(s[0], s[1], min(prm.blob_search_max_px, prm.blob_search_px + prm.blob_search_speed
@@ -740,7 +822,10 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
             prev = last_hit.get(uav)
             last_hit[uav] = a
             if prev is not None and a - prev <= prm.merge_us:
-                continue
+                # the same cluster as the bin before: listed again only every blob_repeat_us while it lasts
+                if prm.blob_repeat_us <= 0 or a - reported.get(uav, a) < prm.blob_repeat_us:
+                    continue
+            reported[uav] = a
             s = _strength(math.log(n / prm.blob_min_events) + 0.2)
             trk = alive[0][4] if len(alive) == 1 and not is_auto(alive[0][4]) else None
             out.append(Problem(int(a), bx, by, uav, trk, "unlabelled-blob", prm.weights["unlabelled-blob"] * s))
@@ -749,7 +834,7 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
 
 Detector = Callable[[ReviewInput, ReviewParams], list[Problem]]
 DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_size_growth, detect_speed_jump,
-                             detect_overlap, detect_split, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
+                             detect_overlap, detect_split, detect_jump, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
 
 
 def rank(problems: list[Problem], *, merge_us: int = 150_000) -> list[Problem]:
