@@ -21,7 +21,11 @@ consecutive failing visible bins; invisible bins in between do not break a run).
 * precision: share of problems within one bin of a failing bin of their UAV's drone.
 
 Targets: recall >= 0.9 at precision >= 0.3. The reasons and their thresholds were chosen on scene seeds
-101-116; report on other seeds (201-208, 301-304 in docs/annotator.md). Prints the time the queue took beside the propagation's (same run).
+101-116 and 121-128; report on other seeds (201-208 and 301-304 reported before, 401-408 fresh: docs/annotator.md).
+Every seed is the same kind of scene (``esuav synth --seed S --duration 10 --drones 3``: the default city view,
+drone speeds 40-260 px/s, no dashes, clutter on). Prints the time the queue took beside the propagation's (same
+run). ``--replays DIR`` keeps each scene's propagated replay (it does not depend on the review's thresholds), so
+``--set FIELD=VALUE`` runs of other ``ReviewParams`` re-score in seconds.
 """
 
 from __future__ import annotations

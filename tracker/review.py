@@ -48,6 +48,16 @@ a problem at an automatic blob names no tracker (``tracker`` None).
   growing by ``blob_search_speed`` px/s since), the unlabelled events of a bin form a compact cluster: at least
   ``blob_min_events`` events on at least ``blob_min_pixels`` distinct pixels inside a disc of ``blob_radius_px``,
   and ``blob_bg_factor`` times what the background density gives there, outside every support of the UAV.
+  While the UAV has blobs alive, the search also covers where one of its blobs ended ``tau`` ago (up to
+  ``far_ended_keep_us``), carried on at its last velocity (speed capped at ``lost_max_speed``), ``p_e + v tau``
+  with radius ``blob_search_px + |v| tau / 4``, when every blob alive is farther from that point than the radius
+  plus its support radius (the UAV was handed to something else and its drone flies on unlabelled;
+  ``blob_search_far_ended``). A cluster found in consecutive bins is one problem, listed again every
+  ``blob_repeat_us`` while it lasts (0: once).
+* ``jump`` (off unless ``jump_px`` is finite): an automatic blob of a UAV starts farther than
+  ``jump_px + R_a + R_b + jump_speed dt`` from every other blob of the UAV seen in the second before
+  (``dt``: since that blob's sample nearest the start); placed at its start, and listed again every
+  ``jump_repeat_us`` (if > 0) while the UAV has a blob alive and no newer seed.
 
 The ranking sorts by score, then time; problems of one UAV and reason closer than ``merge_us`` are merged
 into the strongest (the earliest on ties).
@@ -172,8 +182,8 @@ class ReviewParams:
     jump_speed: float = 400.0
     jump_repeat_us: int = 0
     weights: dict = field(default_factory=lambda: {
-        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55, "split": 0.6, "jump": 0.6, "overlap": 0.6, "size-jump": 0.5,
-        "speed-jump": 0.4})
+        "lost": 1.0, "gap": 0.9, "unlabelled-blob": 0.8, "rate-drop": 0.7, "rate-rise": 0.65, "size-growth": 0.55,
+        "split": 0.6, "jump": 0.6, "overlap": 0.6, "size-jump": 0.5, "speed-jump": 0.4})
 
 
 def _strength(excess: float) -> float:
@@ -568,7 +578,10 @@ def detect_jump(inp: ReviewInput, prm: ReviewParams) -> list[Problem]:
     seeds_t = {}
     for k in inp.trackers:
         seeds_t.setdefault(int(k.target), []).append(int(k.t_us))
-    rad = lambda j: float(support_radius(tr["l1"][j], tr["l2"][j], inp.support_gate))
+
+    def rad(j: int) -> float:
+        return float(support_radius(tr["l1"][j], tr["l2"][j], inp.support_gate))
+
     out = []
     for uav, ss in by_uav.items():
         ss.sort(key=lambda q: (q.t0, q.tracker))
@@ -834,7 +847,8 @@ def detect_unlabelled_blob(inp: ReviewInput, prm: ReviewParams) -> list[Problem]
 
 Detector = Callable[[ReviewInput, ReviewParams], list[Problem]]
 DETECTORS: list[Detector] = [detect_lost, detect_gap, detect_size_jump, detect_size_growth, detect_speed_jump,
-                             detect_overlap, detect_split, detect_jump, detect_rate_drop, detect_rate_rise, detect_unlabelled_blob]
+                             detect_overlap, detect_split, detect_jump, detect_rate_drop, detect_rate_rise,
+                             detect_unlabelled_blob]
 
 
 def rank(problems: list[Problem], *, merge_us: int = 150_000) -> list[Problem]:
