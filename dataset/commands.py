@@ -11,6 +11,7 @@ import numpy as np
 from dataset import options
 from dataset.atomic import remove_stale_temporaries, report_removed
 from dataset.errors import EsuavError
+from dataset.numba_start import no_scipy_blas
 from dataset.eventfile import DEFAULT_MAX_GAP_US, EventFileWriter, TimeGapError, describe_gap
 from dataset.progress import progress
 from dataset.readers import open_recording
@@ -36,6 +37,16 @@ def _gap_note(gap, t_start, max_gap_s: float) -> str | None:
 
 
 def cmd_info(args) -> int:
+    with no_scipy_blas():  # Numba's start-up without scipy.linalg (dataset/numba_start.py)
+        return _info(args)
+
+
+def cmd_convert(args) -> int:
+    with no_scipy_blas():
+        return _convert(args)
+
+
+def _info(args) -> int:
     limit = options.max_gap_us(args)
     rec = open_recording(args.file, format=args.format, **_reader_options(args))
     info = rec.info
@@ -95,7 +106,7 @@ def _fixed_mmap_threshold() -> None:
         pass
 
 
-def cmd_convert(args) -> int:
+def _convert(args) -> int:
     _fixed_mmap_threshold()
     options.count(args.chunk, "--chunk")
     limit = options.max_gap_us(args)
