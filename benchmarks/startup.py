@@ -2,10 +2,12 @@
 
 Each figure is the median over ``--repeat`` fresh processes (trees alternate, so both see the same load):
 
-- ``--help`` wall, ``info`` wall: whole-process wall time of ``python -m dataset.cli --help`` and of
-  ``python -m dataset.cli info SMALL.h5`` (an event file of 1000 events written to a temporary folder), with
-  the tree on ``PYTHONPATH``; peak RSS of that process from ``os.wait4`` (it cannot read below this script's
-  own ~19 MiB: a forked child's maximum counts the pages it was forked with).
+- ``--help``, ``info``, ``convert``: whole-process wall and CPU time of ``python -m dataset.cli --help``, of
+  ``python -m dataset.cli info SMALL.h5`` (an event file of 1000 events written to a temporary folder) and of
+  ``python -m dataset.cli convert SMALL.h5 OUT.h5`` (lzf; its 1000 events cost nothing: what remains is the
+  start-up, Numba's cache loads and the output file), with the tree on ``PYTHONPATH``; peak RSS of that
+  process from ``os.wait4`` (it cannot read below this script's own ~19 MiB: a forked child's maximum counts
+  the pages it was forked with). CPU time is the figure to compare on a loaded machine.
 - ``to handler``: wall time from just before the process is spawned to the moment ``esuav info``'s handler
   function is in hand (parser built, arguments parsed, the handler's module imported), i.e. what the user waits
   before the handler starts work.
@@ -50,9 +52,9 @@ print(json.dumps({"to_handler_s": t - t_spawn, "heavy_at_parser": heavy_at_parse
 """.replace("HEAVY", repr(HEAVY))
 
 
-def run(tree: Path, cmd: list[str]) -> tuple[float, float, str]:
-    """Runs ``python CMD`` with ``tree`` first on the path; returns (wall s, peak RSS MiB, stdout). The child is
-    reaped with ``os.wait4``, which gives its own peak RSS."""
+def run(tree: Path, cmd: list[str]) -> tuple[float, float, float, str]:
+    """Runs ``python CMD`` with ``tree`` first on the path; returns (wall s, CPU s, peak RSS MiB, stdout). The
+    child is reaped with ``os.wait4``, which gives its own CPU time and peak RSS."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     env.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "numba_startup_bench"))
     with tempfile.TemporaryFile() as fout, tempfile.TemporaryFile() as ferr:
@@ -66,7 +68,7 @@ def run(tree: Path, cmd: list[str]) -> tuple[float, float, str]:
         out, err = fout.read().decode(), ferr.read().decode()
     if p.returncode != 0:
         sys.exit(f"{tree}: python {' '.join(cmd)} failed (exit {p.returncode}):\n{err[-2000:]}")
-    return wall, ru.ru_maxrss / 1024, out
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024, out
 
 
 def to_handler(tree: Path, argv: list[str]) -> dict:
@@ -120,9 +122,11 @@ def main() -> int:
             for name, tree in trees.items():
                 f = figs[name]
                 for key, cmd in (("python -c pass", ["-c", "pass"]), ("--help", ["-m", "dataset.cli", "--help"]),
-                                 ("info", ["-m", "dataset.cli", "info", str(small)])):
-                    wall, rss, _ = run(tree, cmd)
+                                 ("info", ["-m", "dataset.cli", "info", str(small)]),
+                                 ("convert", ["-m", "dataset.cli", "convert", str(small), str(tmp / "out.h5")])):
+                    wall, cpu, rss, _ = run(tree, cmd)
                     f.setdefault(f"{key} wall s", []).append(wall)
+                    f.setdefault(f"{key} CPU s", []).append(cpu)
                     f.setdefault(f"{key} peak RSS MiB", []).append(rss)
                 d = to_handler(tree, ["info", str(small)])
                 f.setdefault("info: spawn to handler s", []).append(d["to_handler_s"])

@@ -1,0 +1,61 @@
+"""``esuav convert`` / ``info`` start Numba without scipy.linalg, and linear algebra still works afterwards."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dataset.eventfile import EventFile, write_event_file
+from dataset.events import Events
+
+REPO = Path(__file__).resolve().parents[1]
+
+# A fresh interpreter (Numba's CPU target not yet initialised): convert, then info, then linear algebra.
+CHILD = """
+import json, sys
+import numpy as np
+from dataset.cli import main
+src, out = sys.argv[1:3]
+rc_convert = main(["convert", src, out])
+rc_info = main(["info", out, "--json"])
+linalg_during = "scipy.linalg" in sys.modules
+import numba
+import scipy.linalg
+
+@numba.njit
+def mv(a, b):
+    return np.dot(a, b)
+
+a = np.arange(12.0).reshape(3, 4)
+b = np.arange(4.0)
+print(json.dumps({"rc": [rc_convert, rc_info], "linalg_during": linalg_during,
+                  "dot": mv(a, b).tolist(), "dot_numpy": (a @ b).tolist(),
+                  "solve": scipy.linalg.solve(np.eye(2) * 2, np.ones(2)).tolist()}))
+"""
+
+
+def test_convert_and_info_skip_scipy_linalg_then_linalg_works(tmp_path):
+    rng = np.random.default_rng(5)
+    n = 5000
+    ev = Events(rng.integers(0, 320, n).astype(np.uint16), rng.integers(0, 240, n).astype(np.uint16),
+                np.sort(rng.integers(0, 3_000_000, n)).astype(np.int64), rng.integers(0, 2, n).astype(np.uint8))
+    src, out = tmp_path / "in.h5", tmp_path / "out.h5"
+    write_event_file(src, ev, width=320, height=240)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    r = subprocess.run([sys.executable, "-c", CHILD, str(src), str(out)], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["rc"] == [0, 0]
+    assert res["linalg_during"] is False  # the start-up saving: scipy.linalg never loaded by the commands
+    assert res["dot"] == res["dot_numpy"]  # Numba's BLAS-backed np.dot compiles and agrees after the block
+    assert res["solve"] == [0.5, 0.5]
+    with EventFile(out) as f:
+        got = f.read()
+    for name in ("x", "y", "t", "p"):
+        assert np.array_equal(getattr(got, name), getattr(ev, name))
