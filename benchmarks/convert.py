@@ -64,10 +64,13 @@ def main() -> int:
     args = ap.parse_args()
     names = args.streams.split(",")
     written: list[Path] = []
+    out_dir = Path("/dev/shm") if Path("/dev/shm").is_dir() else Path(args.dir)
+    out = out_dir / f".esuav_bench_convert_{os.getpid()}.h5"
     try:
         files = inputs(Path(args.dir), args.events, names, written)
-        return measure(args, names, files)
+        return measure(args, names, files, out)
     finally:
+        out.unlink(missing_ok=True)  # a failed row leaves it
         if args.delete:
             for path in written:
                 path.unlink(missing_ok=True)
@@ -95,11 +98,9 @@ def inputs(d: Path, n: int, names: list[str], written: list[Path]) -> dict[str, 
     return out
 
 
-def measure(args, names: list[str], files: dict[str, Path]) -> int:
+def measure(args, names: list[str], files: dict[str, Path], out: Path) -> int:
     env = dict(os.environ, PYTHONPATH=str(REPO), ESUAV_DECODE_THREADS="1")
     cpu = min(os.sched_getaffinity(0))
-    out_dir = Path("/dev/shm") if Path("/dev/shm").is_dir() else Path(args.dir)
-    out = out_dir / f".esuav_bench_convert_{os.getpid()}.h5"
     cli = [sys.executable, "-m", "dataset.cli"]
     print(f"load average {open('/proc/loadavg').read().split()[:3]}, {len(os.sched_getaffinity(0))} cores; "
           f"one core ({cpu}), best of {args.repeat}")
