@@ -12,7 +12,6 @@ from dataset import options
 from dataset.atomic import remove_stale_temporaries, report_removed
 from dataset.errors import EsuavError
 from dataset.numba_start import no_scipy_blas
-from dataset.eventfile import DEFAULT_MAX_GAP_US, EventFileWriter, TimeGapError, describe_gap
 from dataset.progress import progress
 from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
@@ -33,6 +32,8 @@ def _reader_options(args) -> dict:
 def _gap_note(gap, t_start, max_gap_s: float) -> str | None:
     if gap is None or gap[0] <= max_gap_s * 1e6:
         return None
+    from dataset.eventfile import describe_gap
+
     return describe_gap(gap[0], gap[1], gap[2], t_start) + " (accepted: --allow-gaps)"
 
 
@@ -107,6 +108,8 @@ def _fixed_mmap_threshold() -> None:
 
 
 def _convert(args) -> int:
+    from dataset.eventfile import EventFileWriter, TimeGapError  # h5py: not needed by ``info`` of a RAW file
+
     _fixed_mmap_threshold()
     options.count(args.chunk, "--chunk")
     limit = options.max_gap_us(args)

@@ -78,10 +78,30 @@ def _check_extension(name: str, path: str) -> None:
 
 
 _loaded = False
+HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
+# readers whose modules import h5py: registered here, their module imported only for a file that starts with
+# the HDF5 signature (``esuav info`` of a RAW file never loads h5py); module: (format, sniffer, opener)
+HDF5_READERS = {"metavision_h5": ("metavision-hdf5", "is_metavision", "open_metavision"),
+                "hdf5": ("hdf5", "is_hdf5", "open_hdf5")}
+
+
+def _hdf5_reader(module: str, sniffer: str, opener: str) -> tuple[Sniffer, Opener]:
+    import importlib
+
+    def sniff(head: bytes, path: str) -> bool:
+        if not head.startswith(HDF5_MAGIC):
+            return False
+        return getattr(importlib.import_module(f"dataset.readers.{module}"), sniffer)(head, path)
+
+    def open_(path: str, **options) -> Recording:
+        return getattr(importlib.import_module(f"dataset.readers.{module}"), opener)(path, **options)
+
+    return sniff, open_
 
 
 def _load_builtin() -> None:
-    """Imports the built-in reader modules once (each registers itself)."""
+    """Registers the built-in readers once: a module registers itself when imported, an HDF5 one
+    (:data:`HDF5_READERS`) is registered here and imported on first use."""
     global _loaded
     if _loaded:
         return
@@ -89,4 +109,8 @@ def _load_builtin() -> None:
     import importlib
 
     for mod in ("metavision_h5", "hdf5", "npz", "aedat4", "dat", "prophesee_raw", "text"):  # in sniffing order
-        importlib.import_module(f"dataset.readers.{mod}")
+        if mod in HDF5_READERS:
+            name, sniffer, opener = HDF5_READERS[mod]
+            register(name, *_hdf5_reader(mod, sniffer, opener))
+        else:
+            importlib.import_module(f"dataset.readers.{mod}")

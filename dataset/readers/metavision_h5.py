@@ -19,10 +19,9 @@ from dataset import validate
 from dataset.errors import EsuavError
 from dataset.eventfile import H5_ERRORS, _check_stored, _short
 from dataset.events import Events
-from dataset.readers import register
+from dataset.readers import HDF5_MAGIC
 from dataset.recording import DEFAULT_CHUNK, RecordingInfo
 
-HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 ECF_FILTER_ID = 36559
 ECF_HINT = ("install Prophesee's hdf5_ecf plugin (github.com/prophesee-ai/hdf5_ecf, or the Metavision "
             "'hdf5-plugin-ecf' package) and set HDF5_PLUGIN_PATH to the folder holding libhdf5_ecf_codec")
@@ -118,7 +117,7 @@ class MetavisionH5Recording:
             yield ev
 
 
-def _is_metavision(head: bytes, path: str) -> bool:
+def is_metavision(head: bytes, path: str) -> bool:
     if not head.startswith(HDF5_MAGIC):
         return False
     try:
@@ -129,4 +128,5 @@ def _is_metavision(head: bytes, path: str) -> bool:
         return False
 
 
-register("metavision-hdf5", _is_metavision, lambda path, **o: MetavisionH5Recording(path, **o))
+def open_metavision(path: str, **options) -> MetavisionH5Recording:
+    return MetavisionH5Recording(path, **options)
