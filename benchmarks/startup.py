@@ -3,7 +3,8 @@
 Each figure is the median over ``--repeat`` fresh processes (trees alternate, so both see the same load):
 
 - ``--help``, ``info``, ``convert``: whole-process wall and CPU time of ``python -m dataset.cli --help``, of
-  ``python -m dataset.cli info SMALL.h5`` (an event file of 1000 events written to a temporary folder) and of
+  ``python -m dataset.cli info SMALL.h5`` (an event file of 1000 events written to a temporary folder), of
+  ``python -m dataset.cli info SMALL.raw`` (the same events in EVT 3.0: the decoder's Numba start-up) and of
   ``python -m dataset.cli convert SMALL.h5 OUT.h5`` (lzf; its 1000 events cost nothing: what remains is the
   start-up, Numba's cache loads and the output file), with the tree on ``PYTHONPATH``; peak RSS of that
   process from ``os.wait4`` (it cannot read below this script's own ~19 MiB: a forked child's maximum counts
@@ -91,12 +92,15 @@ rng = np.random.default_rng(0)
 ev = Events(rng.integers(0, 320, n).astype(np.uint16), rng.integers(0, 240, n).astype(np.uint16),
             np.arange(n, dtype=np.int64) * 100, rng.integers(0, 2, n).astype(np.uint8))
 write_event_file(sys.argv[1], ev, width=320, height=240)
+from dataset.raw.evt3_encode import write_evt3
+write_evt3(sys.argv[1][:-3] + ".raw", ev, width=320, height=240)
 """
 
 
 def small_file(folder: Path) -> Path:
-    """An event file of 1000 events, written by this tree in a child process (so that this process stays
-    small: a child's peak RSS counts the parent's memory it was forked from); both trees read the format."""
+    """An event file of 1000 events and the same events as EVT 3.0 (``small.raw`` beside it), written by this
+    tree in a child process (so that this process stays small: a child's peak RSS counts the parent's memory
+    it was forked from); both trees read the formats."""
     path = folder / "small.h5"
     subprocess.run([sys.executable, "-c", SMALL_FILE, str(path)], cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)),
                    check=True)
@@ -123,6 +127,7 @@ def main() -> int:
                 f = figs[name]
                 for key, cmd in (("python -c pass", ["-c", "pass"]), ("--help", ["-m", "dataset.cli", "--help"]),
                                  ("info", ["-m", "dataset.cli", "info", str(small)]),
+                                 ("info RAW", ["-m", "dataset.cli", "info", str(small.with_suffix(".raw"))]),
                                  ("convert", ["-m", "dataset.cli", "convert", str(small), str(tmp / "out.h5")])):
                     wall, cpu, rss, _ = run(tree, cmd)
                     f.setdefault(f"{key} wall s", []).append(wall)
