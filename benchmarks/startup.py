@@ -18,7 +18,12 @@ The heavy modules (NumPy, Numba, h5py, PyTorch, viser, SciPy, OpenCV) loaded onc
 listed per tree. The baseline is another commit of this repository (default ``main``) unpacked with
 ``git archive`` into a temporary folder; nothing in the repository changes.
 
-    python benchmarks/startup.py [--baseline main] [--repeat 9]
+``--stages``: where the start-up of a Numba command goes, this tree only: CPU ms of each step in a fresh
+process (interpreter; ``import numpy``, ``numba``, ``h5py``; Numba's CPU target initialisation, which the first
+kernel call triggers, with and without ``scipy.linalg``'s BLAS probe, see dataset/numba_start.py; the first
+load of a cached kernel), median over ``--repeat`` processes.
+
+    python benchmarks/startup.py [--baseline main] [--repeat 9] [--stages]
 """
 
 from __future__ import annotations
@@ -82,6 +87,56 @@ def to_handler(tree: Path, argv: list[str]) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+STAGES = """
+import json, sys, time
+c = [time.process_time()]
+out = {"interpreter": c[0]}
+def mark(name):
+    now = time.process_time()
+    out[name] = now - c[0]
+    c[0] = now
+import numpy
+mark("import numpy")
+import numba
+mark("import numba")
+import h5py
+mark("import h5py")
+if sys.argv[1] == "blocked":
+    from dataset.numba_start import no_scipy_blas
+    with no_scipy_blas():
+        from numba.core.registry import cpu_target
+        cpu_target.target_context.refresh()
+else:
+    from numba.core.registry import cpu_target
+    cpu_target.target_context.refresh()
+mark("Numba CPU target, BLAS probe " + sys.argv[1])
+import numpy as np
+from dataset.lzf import encode_bits
+mark("import dataset.lzf")
+a = np.zeros(64, np.uint8)
+encode_bits(a, a.size, np.zeros(256, np.uint8), np.zeros(1024, np.int32), 0)
+mark("first cached kernel load (encode_bits)")
+print(json.dumps(out))
+"""
+
+
+def stages(repeat: int) -> None:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "numba_startup_bench"))
+    figs: dict[str, list[float]] = {}
+    for i in range(repeat + 1):  # the first round fills the Numba cache: not counted
+        for mode in ("blocked", "loaded"):
+            r = subprocess.run([sys.executable, "-c", STAGES, mode], cwd=REPO, env=env, capture_output=True,
+                               text=True, check=True)
+            for k, v in json.loads(r.stdout.strip().splitlines()[-1]).items():
+                if i:
+                    figs.setdefault(k, []).append(v)
+    print(f"start-up stages, this tree, CPU ms, median of {repeat} processes with the BLAS probe blocked and {repeat} "
+          "with it loaded (the shared stages over both)")
+    for k, v in figs.items():
+        print(f"  {k:48} {1000 * statistics.median(v):7.1f}")
+
+
 SMALL_FILE = """
 import sys
 import numpy as np
@@ -111,7 +166,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", default="main", help="commit or branch to compare with (default main)")
     ap.add_argument("--repeat", type=int, default=9, help="processes per figure and tree (default 9)")
+    ap.add_argument("--stages", action="store_true", help="where the start-up goes (this tree only)")
     args = ap.parse_args()
+    if args.stages:
+        stages(args.repeat)
+        return 0
     with tempfile.TemporaryDirectory(prefix="esuav_startup_") as tmp:
         tmp = Path(tmp)
         base = tmp / "baseline"
