@@ -3,7 +3,7 @@
 The first call of any ``@njit`` function, even one loaded from the on-disk cache, initialises Numba's CPU
 target: it imports Numba's NumPy implementations, and one of them (``numba.np.arraymath``) probes for BLAS by
 importing ``scipy.linalg.cython_blas``, which initialises all of ``scipy.linalg`` (its Python modules and
-OpenBLAS), about a fifth of such a command's start-up CPU time (``python benchmarks/startup.py``). The
+OpenBLAS), about a fifth of such a command's start-up CPU time (``python benchmarks/startup.py --stages``). The
 kernels of these commands use no linear algebra. :func:`no_scipy_blas` makes that probe fail while a command
 runs (``sys.modules`` entry ``None``, the documented way to make an import raise ``ImportError``) and removes
 the entry afterwards, so a later import of ``scipy.linalg`` works as usual. What Numba makes of the failed

@@ -1,4 +1,5 @@
-"""``esuav convert`` / ``info`` start Numba without scipy.linalg, and linear algebra still works afterwards."""
+"""``esuav convert`` / ``info`` start Numba without scipy.linalg (and ``info`` of a RAW file without h5py); linear
+algebra still works afterwards."""
 
 from __future__ import annotations
 
@@ -59,3 +60,29 @@ def test_convert_and_info_skip_scipy_linalg_then_linalg_works(tmp_path):
         got = f.read()
     for name in ("x", "y", "t", "p"):
         assert np.array_equal(getattr(got, name), getattr(ev, name))
+
+
+RAW_CHILD = """
+import json, sys
+from dataset.cli import main
+rc = main(["info", sys.argv[1], "--json"])
+print(json.dumps({"rc": rc, "h5py": "h5py" in sys.modules, "linalg": "scipy.linalg" in sys.modules}))
+"""
+
+
+def test_info_of_a_raw_file_loads_neither_h5py_nor_scipy_linalg(tmp_path):
+    from dataset.raw.evt3_encode import write_evt3
+
+    n = 3000
+    rng = np.random.default_rng(6)
+    ev = Events(rng.integers(0, 640, n).astype(np.uint16), rng.integers(0, 480, n).astype(np.uint16),
+                np.sort(rng.integers(0, 2_000_000, n)).astype(np.int64), rng.integers(0, 2, n).astype(np.uint8))
+    raw = tmp_path / "small.raw"
+    write_evt3(raw, ev, width=640, height=480)
+    r = subprocess.run([sys.executable, "-c", RAW_CHILD, str(raw)], cwd=tmp_path,
+                       env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    info, res = json.loads(lines[-2]), json.loads(lines[-1])
+    assert res == {"rc": 0, "h5py": False, "linalg": False}
+    assert info["events"] == n and info["t_start_us"] == int(ev.t[0]) and info["t_end_us"] == int(ev.t[-1])
