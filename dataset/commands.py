@@ -11,7 +11,7 @@ import numpy as np
 from dataset import options
 from dataset.atomic import remove_stale_temporaries, report_removed
 from dataset.errors import EsuavError
-from dataset.eventfile import DEFAULT_MAX_GAP_US, EventFileWriter, TimeGapError, describe_gap
+from dataset.numba_start import no_scipy_blas
 from dataset.progress import progress
 from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
@@ -32,10 +32,22 @@ def _reader_options(args) -> dict:
 def _gap_note(gap, t_start, max_gap_s: float) -> str | None:
     if gap is None or gap[0] <= max_gap_s * 1e6:
         return None
+    from dataset.eventfile import describe_gap
+
     return describe_gap(gap[0], gap[1], gap[2], t_start) + " (accepted: --allow-gaps)"
 
 
 def cmd_info(args) -> int:
+    with no_scipy_blas():  # Numba's start-up without scipy.linalg (dataset/numba_start.py)
+        return _info(args)
+
+
+def cmd_convert(args) -> int:
+    with no_scipy_blas():
+        return _convert(args)
+
+
+def _info(args) -> int:
     limit = options.max_gap_us(args)
     rec = open_recording(args.file, format=args.format, **_reader_options(args))
     info = rec.info
@@ -95,7 +107,9 @@ def _fixed_mmap_threshold() -> None:
         pass
 
 
-def cmd_convert(args) -> int:
+def _convert(args) -> int:
+    from dataset.eventfile import EventFileWriter, TimeGapError  # h5py: not needed by ``info`` of a RAW file
+
     _fixed_mmap_threshold()
     options.count(args.chunk, "--chunk")
     limit = options.max_gap_us(args)
