@@ -100,24 +100,36 @@ class BlobTracker:
         Returns:
             The slot index.
         """
+        p = self.params
+        i = self._initiate(blob_id=blob_id, target=target, t_us=t_us, x=x, y=y, end_us=end_us,
+                           l1=float(l1 if l1 is not None else p.lambda_init),
+                           l2=float(l2 if l2 is not None else p.lambda_init), theta=theta, status=status)
+        if vx is not None or vy is not None:
+            self.state.x[i, 2] = self.direction * float(vx or 0.0)
+            self.state.x[i, 3] = self.direction * float(vy or 0.0)
+        return i
+
+    # the slot a new seed takes, ``-1`` when none (a Numba kernel over ``status``)
+    _pick_slot = staticmethod(free_slot)
+
+    def _initiate(self, *, blob_id: int, target: int, t_us: int, x: float, y: float, end_us: int | None,
+                  l1: float, l2: float, theta: float, status: int) -> int:
+        """Checks a seed and initiates its blob in the slot :attr:`_pick_slot` gives (growing the state when
+        none is free); returns the slot. ``l1``, ``l2``: px, already resolved."""
         if status not in (VALID, CANDIDATE):
             raise EsuavError("a blob is seeded VALID or CANDIDATE")
         if not (0.0 <= x <= self.width - 1 and 0.0 <= y <= self.height - 1):
             raise EsuavError(f"seed ({x}, {y}) lies outside the {self.width}x{self.height} sensor")
         if self.slot_of(blob_id) is not None:
             raise EsuavError(f"blob id {blob_id} is already active")
-        i = free_slot(self.state.status)
+        i = self._pick_slot(self.state.status)
         if i < 0:
             self._grow(2 * self.capacity)
-            i = free_slot(self.state.status)
-        p = self.params
-        initiate_slot(self.state, self.prm, i, int(blob_id), int(target), int(status), self.direction * int(t_us),
-                      NO_END if end_us is None else self.direction * int(end_us), float(x), float(y),
-                      float(l1 if l1 is not None else p.lambda_init), float(l2 if l2 is not None else p.lambda_init),
-                      float(theta), float(p.rate_init))
-        if vx is not None or vy is not None:
-            self.state.x[i, 2] = self.direction * float(vx or 0.0)
-            self.state.x[i, 3] = self.direction * float(vy or 0.0)
+            i = self._pick_slot(self.state.status)
+        d = self.direction
+        initiate_slot(self.state, self.prm, i, int(blob_id), int(target), int(status), d * int(t_us),
+                      NO_END if end_us is None else d * int(end_us), float(x), float(y), float(l1), float(l2),
+                      float(theta), float(self.params.rate_init))
         return i
 
     def end(self, blob_id: int, t_us: int) -> None:

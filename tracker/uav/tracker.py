@@ -22,7 +22,6 @@ import numpy as np
 from dataset.errors import EsuavError
 from tracker.blobs import BlobTracker
 from tracker.checkpoint import Checkpoint, make_checkpoint
-from tracker.lifecycle import initiate_slot
 from tracker.params import BlobParams
 from tracker.propagate import new_samples
 from tracker.state import CANDIDATE, LOST_REASONS, NO_END, NO_TICK, VALID
@@ -139,6 +138,9 @@ class UavTracker(BlobTracker):
         self.uav.n_edit[j] = len(e)
 
     # -- blobs ------------------------------------------------------------------------------------------
+    # seeds take the lowest slot not in use (a LOST slot before a later FREE one), as the kernel's spawns do
+    _pick_slot = staticmethod(lowest_inactive)
+
     def _grow(self, capacity: int) -> None:
         super()._grow(capacity)
         self.uav = grow_blob_slots(self.uav, capacity)
@@ -150,24 +152,13 @@ class UavTracker(BlobTracker):
         the centre of a tracking UAV adds a part of it and starts with the UAV's velocity; any other seed restarts
         the UAV's motion state from itself (at rest). ``(vx, vy)`` (px/s), when given, is the initial velocity
         either way."""
-        if status not in (VALID, CANDIDATE):
-            raise EsuavError("a blob is seeded VALID or CANDIDATE")
-        if not (0.0 <= x <= self.width - 1 and 0.0 <= y <= self.height - 1):
-            raise EsuavError(f"seed ({x}, {y}) lies outside the {self.width}x{self.height} sensor")
-        if self.slot_of(blob_id) is not None:
-            raise EsuavError(f"blob id {blob_id} is already active")
-        i = lowest_inactive(self.state.status)
-        if i < 0:
-            self._grow(2 * self.capacity)
-            i = lowest_inactive(self.state.status)
         p = self.params
         d = self.direction
         tau = d * int(t_us)
         l1 = float(l1 if l1 is not None else p.lambda_init)
         l2 = float(l2 if l2 is not None else p.lambda_init)
-        initiate_slot(self.state, self.prm, i, int(blob_id), int(target), int(status), tau,
-                      NO_END if end_us is None else d * int(end_us), float(x), float(y), l1, l2, float(theta),
-                      float(p.rate_init))
+        i = self._initiate(blob_id=blob_id, target=target, t_us=t_us, x=x, y=y, end_us=end_us, l1=l1, l2=l2,
+                           theta=theta, status=status)
         j = self._ensure_row(int(target))
         u = self.uav
         u.t_end[j] = _end_after(int(u.t_end[j]), NO_END if end_us is None else d * int(end_us))
