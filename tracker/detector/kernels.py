@@ -149,23 +149,15 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
         yi = np.int64(ys[k])
         if near[row_off[yi] + col[xi]] == 0:
             # early reject: no blob in the 3x3 grid cells around the event
-            T[yi, xi] = t
-            gy = sae_row[yi]
-            gx = sae_col[xi]
-            cell_n[gy, gx] += 1
-            cell_x[gy, gx] = xi
-            cell_y[gy, gx] = yi
-            cell_t[gy, gx] = t
-            out_label[k] = 0
-            out_target[k] = 0
-            out_score[k] = 0.0
-            continue
-        sg = 1.0 if ps[k] > 0 else -1.0
-        ex = np.float64(xs[k])
-        ey = np.float64(ys[k])
-        res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
-                           n_ambiguous, c_ring_w, c_ring_b, rate, c_ring_head, c_ring_n, gcell, nxt,
-                           prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist)
+            res = UNASSOCIATED
+            tgt = 0
+        else:
+            sg = 1.0 if ps[k] > 0 else -1.0
+            ex = np.float64(xs[k])
+            ey = np.float64(ys[k])
+            res, tgt = event_a(X, Pc, status, reason, tgt_of, t_start, t_pred, t_update, t_end, n_events,
+                               n_ambiguous, c_ring_w, c_ring_b, rate, c_ring_head, c_ring_n, gcell, nxt,
+                               prv, head, grid, bg, prm, ex, ey, sg, t, work, slots, dist)
         if res != UNASSOCIATED:
             # the blobs this event moved left cells among the 3x3 around it and entered the cells gcell gives
             ccx = col[xi]
