@@ -29,7 +29,10 @@ def main() -> int:
     args = ap.parse_args()
     from tracker.detector.config import config_changes
 
-    changes = config_changes(args.set)
+    try:
+        changes = config_changes(args.set)
+    except ValueError as e:
+        ap.error(str(e))
     import numpy as np
 
     import tracker.detector.pipeline as pl

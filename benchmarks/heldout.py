@@ -125,6 +125,10 @@ def main() -> int:
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                     help="DetectorConfig fields to change in every ASUMOT run, e.g. --set max_speed=3000")
     args = ap.parse_args()
+    try:
+        changes = config_changes(args.set)
+    except ValueError as e:
+        ap.error(str(e))
     if args.families is None:
         args.families = list(HELD_OUT if args.split == "held-out" else TRAIN)
     from dataset.synth.api import write_scene
@@ -147,7 +151,7 @@ def main() -> int:
             for name, (kind, sw, w) in vs.items():
                 slug = name.replace(" ", "_").replace("(", "").replace(")", "")
                 pred = os.path.join(args.dir, f"pred_{fam}_{seed}_{slug}.h5")
-                secs = run_one(kind, {**sw, **config_changes(args.set)} if kind == "asumot" else sw, w, scene, pred)
+                secs = run_one(kind, {**sw, **changes} if kind == "asumot" else sw, w, scene, pred)
                 ev = evaluate_pair(scene, pred, **({"field": "label"} if kind == "asumot" else {}))
                 n_id, n_gt = identities(scene, pred)
                 r = {"family": fam, "seed": seed, "detection": ev["detection"], "tracking": ev["tracking"],

@@ -37,6 +37,11 @@ def main() -> int:
     from dataset.events import Events
     from dataset.readers import open_recording
     from tracker.detector.config import DetectorConfig, config_changes
+
+    try:
+        changes = config_changes(args.set)
+    except ValueError as e:
+        ap.error(str(e))
     from tracker.detector.pipeline import Detector
     from tracker.detector.verifier import Verifier
 
@@ -48,7 +53,7 @@ def main() -> int:
             span = int(ev.t[-1] - ev.t[0]) + 1
             t = ev.t - ev.t[0]
             ev = Events.concat([Events.from_arrays(ev.x, ev.y, t + k * span, ev.p) for k in range(reps)])
-            det = Detector(width=rec.info.width, height=rec.info.height, config=DetectorConfig(**config_changes(args.set)), verifier=Verifier(w))
+            det = Detector(width=rec.info.width, height=rec.info.height, config=DetectorConfig(**changes), verifier=Verifier(w))
             n_uav = 0
             for s in range(0, ev.size, 65536):
                 label, _, _ = det.process(ev.slice(s, min(s + 65536, ev.size)))
