@@ -187,18 +187,76 @@ BIT_KEY = 10  # bytes in the window of encode_bits (one bit each): a table of 2^
 
 
 @nb.njit(cache=True, nogil=True)
-def encode_bits(src, n, dst, htab, probe):
+def encode_bits(src, n, dst, htab, probe, pattern):
     """LZF-encodes ``src[:n]`` (uint8) for columns of tiny values (polarity, 0/1 labels).
 
-    The look-up key of position ``i`` is the low bits of the :data:`BIT_KEY` bytes from ``i`` on, rolled
-    forward one shift per byte (no hash); ``htab`` (int32, ``2**BIT_KEY`` entries, any contents) holds the
-    last position of each key. On 0/1 bytes a key names the next 10 bytes exactly, so the last position
-    with the same key is a match of at least 10 bytes, usually well within the 8192-byte reach: about 11
-    bytes per 3-byte token on random bits, where 3-byte hashing (liblzf) finds matches of 3-5 bytes.
-    Candidates are checked byte by byte, so any byte values encode correctly. ``probe > 0``: give up (-1)
-    when the first ``probe`` bytes have not shrunk by 1/32; the result and ``dst``'s size as in
-    :func:`encode_rows`.
+    When every byte is 0 or 1, the input is read as groups of 8 bytes, each named by its bit pattern
+    ``pattern[g] = sum_j src[8 g + j] << (7 - j)`` (0..255, computed in a first branch-free pass; ``pattern``
+    is int16 scratch of ``n // 8`` entries), and ``htab`` (int32, at least 256 entries, cleared here) holds the
+    last group of each pattern. A group whose pattern was seen within the 8192-byte reach is a copy of that
+    group: 8 bytes for one 2-byte token (0.25 of the raw size on random bits; liblzf's 3-byte hashing reaches
+    0.50); consecutive groups copied from the same distance make one longer reference (runs of 264 bytes in
+    3-byte tokens: a constant column shrinks to 1.1 %); other groups and the last ``n % 8`` bytes are
+    literals. Per group one table look-up and no data-dependent branch in the common cases, which is what
+    makes it fast: a byte-wise match loop mispredicts its exit once per token.
+
+    Other byte values take :func:`_encode_bits_checked` (``htab`` of ``2**BIT_KEY`` entries, any contents).
+    ``probe > 0``: give up (-1) when the first ``probe`` bytes have not shrunk by 1/32; the result and
+    ``dst``'s size as in :func:`encode_rows`.
     """
+    anyb = np.uint8(0)
+    for i in range(n):
+        anyb |= src[i]
+    if anyb > 1:
+        return _encode_bits_checked(src, n, dst, htab, probe)
+    ng = n // 8
+    for g in range(ng):
+        q = 8 * g
+        pattern[g] = ((src[q] << 7) | (src[q + 1] << 6) | (src[q + 2] << 5) | (src[q + 3] << 4)
+                      | (src[q + 4] << 3) | (src[q + 5] << 2) | (src[q + 6] << 1) | src[q + 7])
+    for k in range(256):
+        htab[k] = -MAX_OFF  # no group yet: out of reach of every group
+    op = 0
+    lit = 0  # first byte not yet written
+    run_dist = 0  # the pending reference: distance (bytes) and length; 0: none
+    run_len = 0
+    checked = probe <= 0
+    for g in range(ng):
+        q = 8 * g
+        if not checked and q >= probe:
+            if op + (q - lit) + (q - lit) // MAX_LIT >= q - (q >> 5):
+                return -1
+            checked = True
+        k = pattern[g]
+        dist = 8 * (g - htab[k])
+        htab[k] = g
+        if dist <= MAX_OFF:
+            if dist == run_dist and run_len + 8 <= MAX_REF:
+                run_len += 8  # continues the pending reference
+            else:
+                if run_len:
+                    op = _ref(dst, op, run_len, run_dist)
+                else:
+                    op = _literals(src, lit, q, dst, op)
+                run_dist = dist
+                run_len = 8
+            lit = q + 8
+        elif run_len:  # a literal group ends the pending reference
+            op = _ref(dst, op, run_len, run_dist)
+            run_len = 0
+            run_dist = 0
+    if run_len:
+        op = _ref(dst, op, run_len, run_dist)
+    op = _literals(src, lit, n, dst, op)
+    if op >= n:
+        return -1
+    return op
+
+
+@nb.njit(cache=True, nogil=True)
+def _encode_bits_checked(src, n, dst, htab, probe):
+    """:func:`encode_bits` for any byte values: the key rolled one shift per byte, every candidate checked
+    byte by byte against the input (``htab`` may hold any contents, another chunk's positions included)."""
     op = 0
     lit = 0
     mask = (1 << BIT_KEY) - 1
@@ -266,6 +324,7 @@ class ChunkColumn:
         self.stride = min(self.dtype.itemsize, MAX_OFF)
         self.hash_bits = BIT_KEY if bits else 0
         self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
+        self.pattern = np.empty(self.raw.size // 8 + 1 if bits else 1, dtype=np.int16)
         self.fill = 0  # rows in the buffer
         self.skip = 0  # chunks still to store raw without trying (see PROBE_EVERY)
         self.shrank = False  # the column's last chunk encoded shorter than raw (the next skips the head try)
@@ -305,7 +364,7 @@ class ChunkColumn:
         raw = rows.view(np.uint8)
         size = -1
         if self.hash_bits:
-            size = encode_bits(raw, raw.size, self.out, self.htab, 0)
+            size = encode_bits(raw, raw.size, self.out, self.htab, 0, self.pattern)
         elif self.skip:  # did not shrink lately: stored raw without trying, tried again every PROBE_EVERY
             self.skip -= 1
         else:

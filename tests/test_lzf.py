@@ -126,13 +126,38 @@ def test_bit_kernel_matches_reference_decoder():
                              rng.integers(0, 256, 3000).astype(np.uint8), np.ones(11, np.uint8))):
         dst = np.empty(max_encoded(src.size), np.uint8)
         # a table holding stale positions (another chunk's): candidates are checked, never trusted
-        m = encode_bits(src, src.size, dst, rng.integers(-5, 30_000, 1 << BIT_KEY).astype(np.int32), 0)
+        m = encode_bits(src, src.size, dst, rng.integers(-5, 30_000, 1 << BIT_KEY).astype(np.int32), 0,
+                        np.empty(src.size // 8, np.int16))
         if i < 3:  # random bits, zeros, three values: must shrink (random bits to about 0.3)
             assert 0 < m < (0.35 if i == 0 else 0.9) * src.size
         if m > 0:
             assert lzf_decode(dst[:m].tobytes()) == src.tobytes()
         else:
             assert i >= 3
+
+
+def test_bit_kernel_on_zero_one_columns_of_every_shape():
+    """The 8-byte group path (bytes all 0 or 1): runs, bursts, lengths off the group size, distances at the
+    reach limit, and one stray byte that sends the chunk to the checked path."""
+    rng = np.random.default_rng(5)
+    labels = np.zeros(65_536, np.uint8)
+    for s in rng.integers(0, labels.size - 300, 40):
+        labels[s:s + rng.integers(1, 300)] = 1
+    period = np.tile(rng.integers(0, 2, 8192).astype(np.uint8), 3)  # each group repeats 8192 bytes back
+    stray = rng.integers(0, 2, 9000).astype(np.uint8)
+    stray[4444] = 2
+    cases = [(labels, 0.05), (np.ones(65_536, np.uint8), 0.02), (np.zeros(8 * 1000 + 3, np.uint8), 0.02),
+             (rng.integers(0, 2, 65_536).astype(np.uint8), 0.31), (period, 0.45),
+             (rng.integers(0, 2, 8 * 37 + 7).astype(np.uint8), 1.1), (stray, 0.40)]
+    for src, most in cases:
+        dst = np.empty(max_encoded(src.size), np.uint8)
+        htab = rng.integers(-5, 30_000, 1 << BIT_KEY).astype(np.int32)
+        m = encode_bits(src, src.size, dst, htab, 0, np.empty(src.size // 8 + 1, np.int16))
+        if m < 0:
+            assert most > 1  # only the short random column may fail to shrink
+            continue
+        assert m < most * src.size
+        assert lzf_decode(dst[:m].tobytes()) == src.tobytes()
 
 
 def test_row_kernel_on_noise_and_on_a_constant():
