@@ -157,9 +157,11 @@ def encode_rows(w, raw, n, dst, pos):
         if base - mstart >= 3:
             k = mstart - lit
             if 0 < k <= 8 and lit + 8 <= raw.size:  # a short literal: one header, 8 bytes copied whole
+                b0, b1, b2, b3 = raw[lit], raw[lit + 1], raw[lit + 2], raw[lit + 3]  # loads first, then
+                b4, b5, b6, b7 = raw[lit + 4], raw[lit + 5], raw[lit + 6], raw[lit + 7]  # stores: one word each
                 dst[op] = k - 1
-                for q in range(8):
-                    dst[op + 1 + q] = raw[lit + q]
+                dst[op + 1], dst[op + 2], dst[op + 3], dst[op + 4] = b0, b1, b2, b3
+                dst[op + 5], dst[op + 6], dst[op + 7], dst[op + 8] = b4, b5, b6, b7
                 op += k + 1
             else:
                 op = _literals(raw, lit, mstart, dst, op)
