@@ -55,8 +55,9 @@ SLACK = MAX_LIT + 8  # spare output bytes the kernels may write past the encodin
 
 
 def max_encoded(nbytes: int) -> int:
-    """Output buffer size for ``nbytes`` input bytes: all literals, one header per 32, and :data:`SLACK`."""
-    return nbytes + (nbytes + MAX_LIT - 1) // MAX_LIT + 1 + SLACK
+    """Output buffer size for ``nbytes`` input bytes: all literals, one header per 32, and :data:`SLACK`;
+    a whole number of 8-byte words (:func:`store_view`)."""
+    return -(-(nbytes + (nbytes + MAX_LIT - 1) // MAX_LIT + 1 + SLACK) // 8) * 8
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -100,32 +101,57 @@ def _ref(dst, op, length, dist):
     return op + 3
 
 
+_ONES = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+def store_view(buf: np.ndarray) -> np.ndarray:
+    """The uint64 words that start at every byte of ``buf`` (uint8, at least 16 bytes): ``view[o & 7, o >> 3]``
+    is the word at byte ``o`` (< ``buf.size - 8``), an unaligned 8-byte store into ``buf`` at ``o``. Numba reads
+    the strides (1, 8) as an unaligned array and stores with byte alignment, which x86 and ARM64 do in one
+    instruction."""
+    return np.ndarray(shape=(8, buf.size // 8 - 1), dtype=np.uint64, buffer=buf, strides=(1, 8))
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
-def _refs(dst, op, length, dist):
-    """Back-references covering ``length`` (>= 3) bytes at ``dist``, split into tokens of 3..264 bytes."""
-    while length > 0:
-        k = min(length, MAX_REF)
-        if 0 < length - k < 3:
-            k = length - 3
-        op = _ref(dst, op, k, dist)
-        length -= k
+def _store(out, op, v, k):
+    """Writes the ``k`` low bytes of ``v`` (uint64) at byte ``op`` of ``out`` (a :func:`store_view`) by one
+    8-byte store, and returns ``op + k``; the bytes past ``k`` are left to the next store to overwrite."""
+    out[op & 7, op >> 3] = v
+    return op + k
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _store_literals(raw, start, stop, out, op):
+    """Writes ``raw[start:stop]`` as literal runs of at most 32 bytes (header, then the bytes, 8 a store)."""
+    while start < stop:
+        c = min(stop - start, MAX_LIT)
+        op = _store(out, op, np.uint64(c - 1), 1)
+        q = start
+        while q < start + c:
+            L = min(start + c - q, 8)
+            v = np.uint64(0)
+            for i in range(L):
+                v |= np.uint64(raw[q + i]) << np.uint64(8 * i)
+            op = _store(out, op, v, L)
+            q += L
+        start += c
     return op
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _ref_flat(dst, op, length, dist):
-    """:func:`_ref` with the 2- or 3-byte choice made by arithmetic (no branch), ``length`` 3..264."""
+def _ref_word(length, dist):
+    """One back-reference token (``length`` 3..264 bytes, ``dist`` 1..8192) as ``(value, 2 or 3 bytes)``."""
     off = dist - 1
     code = length - 2
     long = code >= 7
-    dst[op] = (min(code, 7) << 5) | (off >> 8)
-    dst[op + 1] = (code - 7) if long else (off & 0xFF)
-    dst[op + 2] = off & 0xFF
-    return op + 2 + long
+    b0 = (min(code, 7) << 5) | (off >> 8)
+    b1 = (code - 7) if long else (off & 0xFF)
+    b2 = off & 0xFF
+    return np.uint64(b0 | (b1 << 8) | (b2 << 16)), 2 + long
 
 
 @nb.njit(cache=True, nogil=True)
-def encode_rows(w, raw, n, dst, pos):
+def encode_rows(w, raw, n, out, pos):
     """LZF-encodes the first ``n`` elements of ``w`` (uint8/16/32/64; ``raw`` is the same memory as bytes),
     matching each element only against the one before it, a whole element at a time.
 
@@ -135,12 +161,15 @@ def encode_rows(w, raw, n, dst, pos):
     ``hi = (d > 0xFF) + (d > 0xFFFF) + ...`` (compares, no loop), the bytes of a differing element up to ``hi``
     are literals; its bytes above ``hi`` and all the equal
     elements up to the next differing one are one back-reference at distance one element (split in tokens
-    of at most 264 bytes; one shorter than 3 bytes stays literal). A sorted timestamp costs one XOR and
-    seven compares per element and two short tokens per distinct value; a repeated value of any width is
-    one long reference. ``pos`` (int32, ``n + 1``) is scratch.
+    of at most 264 bytes; one shorter than 3 bytes stays literal). A literal that is one element's low bytes
+    is taken from the element's value, its header included, and written with the reference that follows it
+    by 8-byte stores (:func:`_store`), so that consecutive tokens depend on each other only through the output
+    position. A sorted timestamp costs one XOR and seven compares per element and two short tokens per
+    distinct value; a repeated value of any width is one long reference. ``pos`` (int32, ``n + 1``) is
+    scratch.
 
-    Returns the encoded length, or -1 when the encoding would not be shorter than the input (store it
-    raw); ``dst`` holds :func:`max_encoded` bytes.
+    ``out`` is :func:`store_view` of a uint8 buffer of :func:`max_encoded` bytes, which receives the tokens.
+    Returns the encoded length, or -1 when the encoding would not be shorter than the input (store it raw).
     """
     size = raw.size // w.size if w.size else 1  # bytes per element
     nb_ = n * size
@@ -151,35 +180,38 @@ def encode_rows(w, raw, n, dst, pos):
     pos[m] = n  # sentinel: the end
     op = 0
     lit = 0  # first byte not yet written
+    lit_e = 0  # its element
     mstart = size  # the bytes from here to the next differing element equal those one element back
+    short = min(size, 7)
     for j in range(m + 1):
         base = pos[j] * size
         if base - mstart >= 3:
             k = mstart - lit
-            if 0 < k <= 8 and lit + 8 <= raw.size:  # a short literal: one header, 8 bytes copied whole
-                b0, b1, b2, b3 = raw[lit], raw[lit + 1], raw[lit + 2], raw[lit + 3]  # loads first, then
-                b4, b5, b6, b7 = raw[lit + 4], raw[lit + 5], raw[lit + 6], raw[lit + 7]  # stores: one word each
-                dst[op] = k - 1
-                dst[op + 1], dst[op + 2], dst[op + 3], dst[op + 4] = b0, b1, b2, b3
-                dst[op + 5], dst[op + 6], dst[op + 7], dst[op + 8] = b4, b5, b6, b7
-                op += k + 1
+            if 0 < k <= short:  # one element's low bytes (``lit`` is always an element's start)
+                v = np.uint64(w[lit_e]) & (_ONES >> np.uint64(64 - 8 * k))
+                op = _store(out, op, (v << np.uint64(8)) | np.uint64(k - 1), k + 1)
             else:
-                op = _literals(raw, lit, mstart, dst, op)
+                op = _store_literals(raw, lit, mstart, out, op)
             length = base - mstart
             while length > MAX_REF:
                 k = MAX_REF if length - MAX_REF >= 3 else length - 3
-                op = _ref_flat(dst, op, k, size)
+                v, c = _ref_word(k, size)
+                op = _store(out, op, v, c)
                 length -= k
-            op = _ref_flat(dst, op, length, size)
+            v, c = _ref_word(length, size)
+            op = _store(out, op, v, c)
             lit = base
+            lit_e = pos[j]
         if j < m:
             e = pos[j]
             d = np.uint64(w[e]) ^ np.uint64(w[e - 1])
-            hi = ((d > np.uint64(0xFF)) + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
-                  + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF))
-                  + (d > np.uint64(0xFFFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFFFF)))
+            hi = 0
+            if d > np.uint64(0xFF):  # a sorted timestamp: rarely; scattered coordinates: nearly always
+                hi = (1 + (d > np.uint64(0xFFFF)) + (d > np.uint64(0xFFFFFF))
+                      + (d > np.uint64(0xFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFF))
+                      + (d > np.uint64(0xFFFFFFFFFFFF)) + (d > np.uint64(0xFFFFFFFFFFFFFF)))
             mstart = base + hi + 1
-    op = _literals(raw, lit, nb_, dst, op)
+    op = _store_literals(raw, lit, nb_, out, op)
     if op >= nb_:
         return -1
     return op
@@ -322,6 +354,7 @@ class ChunkColumn:
         self.raw = self.buf.view(np.uint8)
         self.words = self.buf.view(_UINT[self.dtype.itemsize])
         self.out = np.empty(max_encoded(self.raw.size), dtype=np.uint8)
+        self.store = store_view(self.out)
         self.pos = np.empty(self.rows + 1, dtype=np.int32)
         self.stride = min(self.dtype.itemsize, MAX_OFF)
         self.hash_bits = BIT_KEY if bits else 0
@@ -373,10 +406,10 @@ class ChunkColumn:
             words = rows.view(_UINT[self.dtype.itemsize])
             head = max(self.rows // 8, min(self.rows, 64))  # a column that does not shrink: seen in 1/8
             if not self.shrank:  # the column's last chunk did not shrink (or none yet): its head first
-                probe = encode_rows(words, raw, head, self.out, self.pos)
+                probe = encode_rows(words, raw, head, self.store, self.pos)
                 self.shrank = 0 <= probe < head * self.dtype.itemsize * 31 // 32
             if self.shrank:
-                size = encode_rows(words, raw, self.rows, self.out, self.pos)
+                size = encode_rows(words, raw, self.rows, self.store, self.pos)
                 self.shrank = size >= 0
             if not self.shrank:
                 self.skip = PROBE_EVERY - 1

@@ -11,7 +11,7 @@ from benchmarks.decode import dense_chunks, tiled
 from dataset.errors import EsuavError
 from dataset.eventfile import H5_CHUNK, EventFile, EventFileWriter
 from dataset.events import Events
-from dataset.lzf import BIT_KEY, SKIP_FILTER, ChunkColumn, encode_bits, encode_rows, max_encoded
+from dataset.lzf import BIT_KEY, SKIP_FILTER, ChunkColumn, encode_bits, encode_rows, max_encoded, store_view
 
 
 def lzf_decode(data: bytes) -> bytes:
@@ -165,9 +165,9 @@ def test_row_kernel_on_noise_and_on_a_constant():
     w = rng.integers(0, 65536, H5_CHUNK).astype(np.uint16)
     pos = np.empty(w.size + 1, np.int32)
     dst = np.empty(max_encoded(w.nbytes), np.uint8)
-    assert encode_rows(w, w.view(np.uint8), w.size, dst, pos) == -1
+    assert encode_rows(w, w.view(np.uint8), w.size, store_view(dst), pos) == -1
     w[:] = 7
-    m = encode_rows(w, w.view(np.uint8), w.size, dst, pos)
+    m = encode_rows(w, w.view(np.uint8), w.size, store_view(dst), pos)
     assert 0 < m < 3000 and lzf_decode(dst[:m].tobytes()) == w.tobytes()
 
 
