@@ -203,7 +203,7 @@ class EventFileWriter:
         if self._ix_buf[0].size < n:
             self._ix_buf = (np.empty(n, np.int64), np.empty(n, np.int64))
         mx, my, mp, back, gap, gap_at, k, ms_end = _scan_chunk(
-            x, y, t, p, ms_t0, -1 if self._ms_last is None else self._ms_last, *self._ix_buf)
+            x, y, t, p, ms_t0, -1 if self._ms_last is None else self._ms_last, *self._ix_buf, self._gap_floor())
         if mx >= self.width or my >= self.height:
             raise EsuavError(
                 f"event coordinates outside the {self.width}x{self.height} sensor (max x {mx}, max y {my})"
@@ -231,6 +231,13 @@ class EventFileWriter:
         self.n += n
         self._t_last = int(t[-1])
 
+    def _gap_floor(self) -> int:
+        """The step within a chunk that :meth:`_gap` can ignore: neither the largest yet nor over the limit."""
+        floor = self.largest_gap[0] if self.largest_gap else -1
+        if self.max_gap_us is not None:
+            floor = min(floor, self.max_gap_us)
+        return floor
+
     def _gap(self, t: np.ndarray, gap: int, gap_at: int) -> None:
         """Keeps the largest gap; ``gap`` is the largest within the chunk, first at ``t[gap_at - 1]``."""
         if self.t_first is None:
@@ -239,7 +246,7 @@ class EventFileWriter:
         cand = []
         if self._t_last is not None:
             cand.append((int(t[0]) - self._t_last, self.n, self._t_last))
-        if t.size > 1:
+        if t.size > 1 and gap_at > 0:  # _scan_chunk places the largest gap only when it beats _gap_floor
             cand.append((int(gap), self.n + int(gap_at), int(t[gap_at - 1])))
         for gap, index, t_prev in cand:
             if gap > best:
@@ -313,11 +320,12 @@ class EventFileWriter:
 
 
 @nb.njit(cache=True, nogil=True)
-def _scan_chunk(x, y, t, p, ms_t0, ms_last, ix_ms, ix_first):
+def _scan_chunk(x, y, t, p, ms_t0, ms_last, ix_ms, ix_first, gap_floor):
     """One pass over a chunk for the writer's checks and its time index.
 
     Returns ``(max x, max y, max p, first i with t[i] < t[i-1] or -1, largest t[i] - t[i-1], its first i,
-    k, the chunk's last millisecond)``; the index entries (millisecond ``(t - ms_t0) // 1000`` and its first
+    k, the chunk's last millisecond)``, the first i only when the largest step exceeds ``gap_floor`` (else 0:
+    a second pass over t is made only for a step back or such a gap); the index entries (millisecond ``(t - ms_t0) // 1000`` and its first
     event, relative to the chunk) go to ``ix_ms[:k]``, ``ix_first[:k]``, the first event included when its
     millisecond is not ``ms_last`` (the one the previous chunk ended in; -1: none). A division only where a
     millisecond starts: the next boundary is compared, not computed, per event. Differences of unchecked
@@ -340,13 +348,15 @@ def _scan_chunk(x, y, t, p, ms_t0, ms_last, ix_ms, ix_first):
         gap = max(gap, t[i] - t[i - 1])
     back = -1
     gap_at = 0
-    for i in range(1, n):
-        if down and back < 0 and t[i] < t[i - 1]:
-            back = i
-        if gap_at == 0 and t[i] - t[i - 1] == gap:
-            gap_at = i  # the first largest gap
-        if gap_at > 0 and (not down or back >= 0):
-            break
+    want_at = gap > gap_floor  # where the largest gap lies matters only when it beats gap_floor
+    if down or want_at:
+        for i in range(1, n):
+            if down and back < 0 and t[i] < t[i - 1]:
+                back = i
+            if want_at and gap_at == 0 and t[i] - t[i - 1] == gap:
+                gap_at = i  # the first largest gap
+            if (gap_at > 0 or not want_at) and (not down or back >= 0):
+                break
     cur = (t[0] - ms_t0) // 1000
     k = 0
     if cur != ms_last:
