@@ -11,7 +11,7 @@ import numpy as np
 from dataset import options
 from dataset.atomic import remove_stale_temporaries, report_removed
 from dataset.errors import EsuavError
-from dataset.numba_start import no_scipy_blas
+from dataset.numba_start import numba_start
 from dataset.progress import progress
 from dataset.readers import open_recording
 from dataset.recording import DEFAULT_CHUNK
@@ -38,12 +38,12 @@ def _gap_note(gap, t_start, max_gap_s: float) -> str | None:
 
 
 def cmd_info(args) -> int:
-    with no_scipy_blas():  # Numba's start-up without scipy.linalg (dataset/numba_start.py)
+    with numba_start():  # Numba's start-up without scipy.linalg or its compiler (dataset/numba_start.py)
         return _info(args)
 
 
 def cmd_convert(args) -> int:
-    with no_scipy_blas():
+    with numba_start():
         return _convert(args)
 
 

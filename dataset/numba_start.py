@@ -1,4 +1,5 @@
-"""Numba's start-up in the ``esuav info`` and ``esuav convert`` processes, without SciPy's linear algebra.
+"""Numba's start-up in the ``esuav info`` and ``esuav convert`` processes: without SciPy's linear algebra, and
+kernels loaded from the on-disk cache without initialising the compiler's registries.
 
 The first call of any ``@njit`` function, even one loaded from the on-disk cache, initialises Numba's CPU
 target: it imports Numba's NumPy implementations, and one of them (``numba.np.arraymath``) probes for BLAS by
@@ -10,6 +11,15 @@ the entry afterwards, so a later import of ``scipy.linalg`` works as usual. What
 probe: ``np.correlate`` / ``np.convolve`` compiled afterwards in the same process use a plain loop instead
 of BLAS (``numba.np.arraymath._get_inner_prod``); other linear algebra (``np.dot``, ``np.linalg``) checks for
 BLAS again when it is compiled, after the block is lifted.
+
+Loading a kernel from Numba's cache (``numba.core.caching.Cache.load_overload``) first refreshes the CPU target
+context: that imports and installs every typing and lowering registry (NumPy, random, typed containers,
+jitclass...), which a compiler needs and a cached object file does not; only the runtime (NRT, for arrays a
+kernel allocates) must be up. :func:`lean_cache_loads` makes a cache load initialise the runtime and then
+rebuild the cached kernel, for the block; a kernel that is not in the cache compiles as usual (the compiler
+refreshes the context itself). About a tenth of those commands' start-up CPU time
+(``python benchmarks/startup.py``). Where Numba's cache class lacks the methods this relies on, it changes
+nothing.
 """
 
 from __future__ import annotations
@@ -19,6 +29,37 @@ import sys
 from typing import Iterator
 
 BLAS_PROBE = "scipy.linalg.cython_blas"
+
+
+@contextlib.contextmanager
+def numba_start() -> Iterator[None]:
+    """:func:`no_scipy_blas` and :func:`lean_cache_loads` together: what ``info`` and ``convert`` run under."""
+    with no_scipy_blas(), lean_cache_loads():
+        yield
+
+
+@contextlib.contextmanager
+def lean_cache_loads() -> Iterator[None]:
+    """Kernels loaded from Numba's cache within the block skip the target context's registry refresh."""
+    from numba.core import caching
+    from numba.core.runtime import rtsys
+
+    cls = caching.Cache
+    plain = cls.__dict__.get("load_overload")
+    if plain is None or not all(hasattr(cls, a) for a in ("_load_overload", "_guard_against_spurious_io_errors")):
+        yield
+        return
+
+    def load_overload(self, sig, target_context):
+        rtsys.initialize(target_context)  # what a cached kernel needs of the refresh: the runtime
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+    cls.load_overload = load_overload
+    try:
+        yield
+    finally:
+        cls.load_overload = plain
 
 
 @contextlib.contextmanager

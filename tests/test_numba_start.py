@@ -86,3 +86,47 @@ def test_info_of_a_raw_file_loads_neither_h5py_nor_scipy_linalg(tmp_path):
     info, res = json.loads(lines[-2]), json.loads(lines[-1])
     assert res == {"rc": 0, "h5py": False, "linalg": False}
     assert info["events"] == n and info["t_start_us"] == int(ev.t[0]) and info["t_end_us"] == int(ev.t[-1])
+
+
+LEAN_CHILD = """
+import json, sys
+import numpy as np
+from dataset.cli import main
+from dataset.numba_start import numba_start
+rc = main(["info", sys.argv[1], "--json"])
+registries = sorted(m for m in ("numba.np.npyimpl", "numba.np.random.generator_methods", "numba.typed.dictimpl")
+                    if m in sys.modules)
+import numba
+with numba_start():  # a kernel that is not in the cache compiles inside the block as usual
+    @numba.njit
+    def fresh(a):
+        return np.sum(a * 2.0)
+    got = fresh(np.arange(4.0))
+print(json.dumps({"rc": rc, "registries": registries, "fresh": got}))
+"""
+
+
+def test_cached_kernels_load_without_the_compilers_registries(tmp_path):
+    """With the decoder's kernels in the cache (the first run fills it when the run's cache is cold), ``info``
+    loads them without installing Numba's typing and lowering registries, and decodes the same; compiling
+    still works."""
+    from dataset.raw.evt3_encode import write_evt3
+
+    n = 4000
+    rng = np.random.default_rng(7)
+    ev = Events(rng.integers(0, 640, n).astype(np.uint16), rng.integers(0, 480, n).astype(np.uint16),
+                np.sort(rng.integers(0, 2_000_000, n)).astype(np.int64), rng.integers(0, 2, n).astype(np.uint8))
+    raw = tmp_path / "small.raw"
+    write_evt3(raw, ev, width=640, height=480)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    runs = []
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-c", LEAN_CHILD, str(raw)], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        lines = r.stdout.strip().splitlines()
+        runs.append((json.loads(lines[-2]), json.loads(lines[-1])))
+    (info_cold, cold), (info_warm, warm) = runs
+    assert warm["registries"] == []  # loaded from the cache: none of the compiler's registries
+    assert info_warm == info_cold and info_warm["events"] == n and info_warm["t_end_us"] == int(ev.t[-1])
+    assert cold["fresh"] == warm["fresh"] == 12.0
