@@ -16,14 +16,17 @@ An encoder is free to choose which matches to emit. liblzf hashes every 3-byte s
 
 * :func:`encode_rows` (x, y, t, target, score): against the element before. A sorted ``int64`` timestamp
   repeats its high bytes one element back and often its whole value; a repeated row or identity repeats
-  whole. Per element one XOR and a branch-free compare chain, per distinct value two short tokens.
-* :func:`encode_bits` (p, label): against the last position whose next 10 bytes have the same low bits, a
-  key rolled one shift per byte (no hash). On random 0/1 bytes that is a match of at least 10 bytes (about
-  0.28 of the raw size, where liblzf reaches 0.50).
+  whole. Per element one XOR and a compare chain, per distinct value two short tokens, each written by one
+  unaligned 8-byte store.
+* :func:`encode_bits` (p, label): bytes that are all 0 or 1 as groups of 8, each a copy of the last group
+  with the same bit pattern (one 2-byte token per 8 bytes: 0.29 of the raw size on random polarity, where
+  liblzf reaches 0.50); other bytes against the last position whose next 10 bytes have the same low bits, a
+  key rolled one shift per byte (no hash).
 
-Both stop at the format's limits (32-byte literals, 264-byte references, 8192-byte reach) and check every
-match byte against the input, so any input encodes correctly, whatever its structure; they just compress it
-less when the structure is absent.
+Both stop at the format's limits (32-byte literals, 264-byte references, 8192-byte reach). A match is either
+checked byte by byte against the input or implied by what was compared (a whole element, an 8-byte group's
+pattern of 0/1 bytes), so any input encodes correctly, whatever its structure; they just compress it less
+when the structure is absent.
 
 h5py's filter records the chunk size in its ``cd_values[2]`` when the dataset is created and decompresses a
 stored chunk as plain LZF bytes, nothing around them (the tests decode our chunks through h5py and through
