@@ -114,7 +114,7 @@ import numpy as np
 from dataset.lzf import encode_bits
 mark("import dataset.lzf")
 a = np.zeros(64, np.uint8)
-encode_bits(a, a.size, np.zeros(256, np.uint8), np.zeros(1024, np.int32), 0)
+encode_bits(a, a.size, np.zeros(256, np.uint8), np.zeros(1024, np.int32), 0, np.zeros(9, np.int16))
 mark("first cached kernel load (encode_bits)")
 print(json.dumps(out))
 """
