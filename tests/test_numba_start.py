@@ -70,15 +70,21 @@ print(json.dumps({"rc": rc, "h5py": "h5py" in sys.modules, "linalg": "scipy.lina
 """
 
 
-def test_info_of_a_raw_file_loads_neither_h5py_nor_scipy_linalg(tmp_path):
+def _small_raw(path, n: int, seed: int) -> Events:
+    """An EVT 3.0 file of ``n`` random 640x480 events at ``path``; returns the events."""
     from dataset.raw.evt3_encode import write_evt3
 
-    n = 3000
-    rng = np.random.default_rng(6)
+    rng = np.random.default_rng(seed)
     ev = Events(rng.integers(0, 640, n).astype(np.uint16), rng.integers(0, 480, n).astype(np.uint16),
                 np.sort(rng.integers(0, 2_000_000, n)).astype(np.int64), rng.integers(0, 2, n).astype(np.uint8))
+    write_evt3(path, ev, width=640, height=480)
+    return ev
+
+
+def test_info_of_a_raw_file_loads_neither_h5py_nor_scipy_linalg(tmp_path):
+    n = 3000
     raw = tmp_path / "small.raw"
-    write_evt3(raw, ev, width=640, height=480)
+    ev = _small_raw(raw, n, seed=6)
     r = subprocess.run([sys.executable, "-c", RAW_CHILD, str(raw)], cwd=tmp_path,
                        env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -110,14 +116,9 @@ def test_cached_kernels_load_without_the_compilers_registries(tmp_path):
     """With the decoder's kernels in the cache (the first run fills it when the run's cache is cold), ``info``
     loads them without installing Numba's typing and lowering registries, and decodes the same; compiling
     still works."""
-    from dataset.raw.evt3_encode import write_evt3
-
     n = 4000
-    rng = np.random.default_rng(7)
-    ev = Events(rng.integers(0, 640, n).astype(np.uint16), rng.integers(0, 480, n).astype(np.uint16),
-                np.sort(rng.integers(0, 2_000_000, n)).astype(np.int64), rng.integers(0, 2, n).astype(np.uint8))
     raw = tmp_path / "small.raw"
-    write_evt3(raw, ev, width=640, height=480)
+    ev = _small_raw(raw, n, seed=7)
     env = dict(os.environ, PYTHONPATH=str(REPO))
     runs = []
     for _ in range(2):
