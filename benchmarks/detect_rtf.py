@@ -3,6 +3,7 @@
 alternating so that both see the same machine load.
 
     python benchmarks/detect_rtf.py --baseline /tmp/main_tree [--seed 501] [--duration 1.0] [--repeats 1]
+                                    [--set FIELD=VALUE ...]
 
 Scenes: ``esuav synth`` (``dataset.synth.write_scene``) 1280x720, 3 drones, clutter on, ``--seed``,
 event_rate_scale 0.75 / 1.45 / 2.5 (about 0.3 / 0.6 / 1.0 Mev/s). Each run is a fresh process on one thread
@@ -14,6 +15,9 @@ run first). Printed per scene, variant and tree:
 * start-up: wall seconds from the process start (before any import) to the labels of the first 1 ms slice
   (imports, weights, Numba cache, first control step);
 * peak RSS of the process (MiB).
+
+``--set`` changes fields of ``DetectorConfig`` (numbers or true/false) in this tree's runs only, e.g. ``--set
+mce_cooldown_us=50000``: the baseline tree runs its defaults, so the rows compare an option with the baseline.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from dataset.eventfile import EventFile
 from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 ef = EventFile(sys.argv[1]); ev = ef.read(); W, H = ef.info.width, ef.info.height
-det = Detector(width=W, height=H, config=DetectorConfig(tiny=sys.argv[2] == "tiny"))
+det = Detector(width=W, height=H, config=DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4])))
 edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
 idx = np.searchsorted(ev.t, edges)
 det.process(ev.slice(int(idx[0]), int(idx[1])))
@@ -62,17 +66,27 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=501)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                    help="DetectorConfig fields to change in this tree's runs (not the baseline's)")
     args = ap.parse_args()
+    from tracker.detector.config import config_changes
+
+    try:
+        changes = config_changes(args.set)
+    except ValueError as e:
+        ap.error(str(e))
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     trees = {"baseline": os.path.abspath(args.baseline), "this tree": here}
     from dataset.synth import write_scene
 
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; CPU-time RTF (one thread)")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; CPU-time RTF (one thread)"
+          + "".join(f"; this tree with {k}={v}" for k, v in changes.items()))
 
     def run(root, scene, v):
         env = dict(os.environ, PYTHONPATH=root, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
                    OPENBLAS_NUM_THREADS="1", NUMBA_CACHE_DIR="/tmp/numba_rtf" + root.replace("/", "_"))
-        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time())], capture_output=True,
+        ch = json.dumps(changes if root == here else {})
+        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time()), ch], capture_output=True,
                              text=True, env=env, cwd=root)
         if out.returncode:
             print(out.stderr, file=sys.stderr)
