@@ -37,7 +37,9 @@ class DetectorConfig:
     rho: float = 100.0             # s^-1, temporal decay of the keypoint weights alpha_j            [ours]
     sae_window_us: int = 30_000    # us, SAE pixels older than this are inactive                    [ours]
     tau_c: float = 0.8             # 1, consistency threshold on C_k                                 [ours]
-    n_min: int = 3                 # 1, |K_k| must exceed this                                       [paper symbol, ours value]
+    n_min: int = 1                 # 1, |K_k| must exceed this [paper symbol, ours value: chosen on validation seeds
+                                   #   300-301 of the training families; 3 never started 3-7 px drones, which
+                                   #   have 1-2 FAST corners after the blur, docs/detector.md]
     sae_blur: float = 2.0          # px, Gaussian sigma applied to the SAE image before ORB (0: none)
                                    #   [ours, tuned on seeds 20-23 at event_rate_scale 2.5: 1.0 left FAST
                                    #   corners on isolated noise pixels, docs/detector.md]
@@ -77,6 +79,11 @@ class DetectorConfig:
 
     # -- per-event loop -----------------------------------------------------------------------------------
     min_update_us: int = 20        # us, a blob takes an EKF update at most this often (0: every event) [ours]
+    bg_density: float = 0.0        # ev/px/s, the core's background density rho of the EKF's background weight
+                                   #   beta (BlobParams.bg_density): -1 estimated from the unassociated events at
+                                   #   every control step (time constant BlobParams.bg_tau_us), 0 off (beta = 1),
+                                   #   > 0 fixed [ours: 0; -1, the core's default, lowered validation MOTA
+                                   #   (seeds 300-301 of the training families) 0.354 -> 0.153, docs/detector.md]
 
     # -- blob lifecycle ------------------------------------------------------------------------------------
     candidate_timeout_us: int = 5_000   # us, a candidate with no event for this long is deleted    [AEMOT 0.5 x 10 ms]

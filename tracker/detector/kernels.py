@@ -11,6 +11,9 @@ Per event (``detect_events``), in time order:
 3. an event that updated a blob goes into that blob's patch ring (x, y, t, polarity) for the verifier;
 4. outputs: label (1 inside the support of a blob of a UAV track), target (the UAV id), score (the UAV's score).
 
+Every unassociated event (early-rejected or not) is counted in the core's ``bg[1]``; the control step turns the
+count into the background density ``bg[0]`` (:func:`tick_background_step`).
+
 Early rejection: an event whose pixel has no blob listed in the 3x3 cells of the core's spatial grid around it
 (the only cells :func:`tracker.associate.gather_a` looks at) goes straight to step 2. The test reads one byte,
 ``near[cell(x, y)]``, of a :class:`CellLookup`: ``occ[c]`` = 1 when grid cell c lists a blob (``head[c] >= 0``)
@@ -31,7 +34,7 @@ from numba import njit
 
 from typing import NamedTuple
 
-from tracker.params import I_GATE
+from tracker.params import I_BG_TAU_US, I_GATE, I_HEIGHT, I_WIDTH
 from tracker.propagate import event_a
 from tracker.state import AMBIGUOUS, UNASSOCIATED
 
@@ -148,7 +151,9 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
         xi = np.int64(xs[k])
         yi = np.int64(ys[k])
         if near[row_off[yi] + col[xi]] == 0:
-            # early reject: no blob in the 3x3 grid cells around the event
+            # early reject: no blob in the 3x3 grid cells around the event (counted as background, as the
+            # core's unassociated events are)
+            bg[1] += 1.0
             res = UNASSOCIATED
             tgt = 0
         else:
@@ -212,6 +217,22 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
             out_label[k] = 0
             out_target[k] = 0
             out_score[k] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def tick_background_step(clock, bg, prm, dt_us):
+    """The core's background density estimate (:func:`tracker.propagate.tick_background`) on the detector's
+    control clock: every ``dt_us`` us, ``bg[0]`` (ev/px/s) = a bg[0] + (1 - a) bg[1] / (dt W H), a = min(exp(-dt /
+    bg_tau_us), 1 - 1/n) with n the ticks so far (a plain mean while warming up; ``clock[1]`` counts them), from the
+    unassociated events counted in ``bg[1]`` since the last tick (then reset). The EKF's background weight beta
+    (:func:`tracker.update.update_a`) reads ``bg[0]`` when ``BlobParams.bg_density`` is -1."""
+    clock[1] += 1
+    a = np.exp(-dt_us / prm[I_BG_TAU_US])
+    warm = 1.0 - 1.0 / clock[1]
+    if warm < a:
+        a = warm
+    bg[0] = a * bg[0] + (1.0 - a) * bg[1] / (dt_us * 1e-6 * prm[I_WIDTH] * prm[I_HEIGHT])
+    bg[1] = 0.0
 
 
 @njit(cache=True, nogil=True)

@@ -6,7 +6,8 @@ Per event (Numba, :func:`tracker.detector.kernels.detect_events`): association a
 one into its blob's patch ring, and the event's label / UAV identity / score from the supports of the blobs that
 belong to UAV tracks.
 
-Control step at t_b (us), each line one role module:
+Control step at t_b (us), each line one role module (first, the core's background density ``bg[0]`` from the
+step's unassociated events, :func:`tracker.detector.kernels.tick_background_step`, unless ``bg_density`` >= 0):
 
 1. deletion by the lifecycle rules (:mod:`tracker.detector.promotion`, :func:`~.promotion.lifecycle_kernel`);
 2. initiation: MCE on the throttling grid, CANDIDATE spawn (:mod:`tracker.detector.initiation`);
@@ -30,7 +31,7 @@ from dataset.events import Events
 from tracker.blobs import BlobTracker
 from tracker.detector.config import DetectorConfig
 from tracker.detector.initiation import new_spawn_grid, spawn_candidates
-from tracker.detector.kernels import detect_events, new_cell_lookup, time_ordered
+from tracker.detector.kernels import detect_events, new_cell_lookup, tick_background_step, time_ordered
 from tracker.detector.mce import MotionConsistencyEstimator
 from tracker.detector.promotion import (apply_verification, due_for_verification, lifecycle_kernel, patch_buffer,
                                         promote_without_verifier, render_blob_patches)
@@ -74,7 +75,8 @@ class Detector:
                  blob_params: BlobParams | None = None, verifier: Verifier | str | None = None) -> None:
         self.cfg = cfg = config or DetectorConfig()
         self.width, self.height = int(width), int(height)
-        params = replace(blob_params or detector_blob_params(), min_update_us=int(cfg.min_update_us))
+        params = replace(blob_params or detector_blob_params(), min_update_us=int(cfg.min_update_us),
+                         bg_density=float(cfg.bg_density))
         self.trk = BlobTracker(width=width, height=height, params=params, capacity=cfg.max_blobs)
         self._work = new_work(self.trk.capacity)   # the core's scratch for the per-event loop
         self._lut = new_cell_lookup(self.trk.state.grid, width=self.width, height=self.height,
@@ -142,6 +144,8 @@ class Detector:
         st = self.stats
         st.steps += 1
         self.step_index += 1
+        if self.cfg.bg_density < 0:
+            tick_background_step(self.trk.state.clock, self.trk.state.bg, self.trk.prm, float(self.cfg.step_us))
         self._lifecycle(t_b)
         self._next_blob, n_eval, n_new = spawn_candidates(
             self.trk, self.state, self.sae, self.spawn_grid, self.mce, self.cfg, t_b=t_b,
