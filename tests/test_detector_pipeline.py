@@ -9,6 +9,8 @@ from dataset.eventfile import EventFile, write_event_file
 from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 from tracker.detector.toyscene import toy_scene
+from tracker.params import I_BG_DENSITY
+from tracker.state import CANDIDATE, VALID
 
 
 def _run(scene, cfg, chunk=50_000):
@@ -246,3 +248,35 @@ def test_valid_measurements_kernel_equals_the_numpy_expressions():
     assert np.array_equal(v, X[ref, 2:4]) and np.array_equal(eta, y_hat[ref] * c_score[ref])
     e = valid_measurements(np.zeros(4, np.int8), X[:4], t_pred[:4], y_hat[:4], c_score[:4], np.int64(t_b))
     assert [a.shape for a in e] == [(0,), (0, 2), (0, 2), (0,)]
+
+
+@pytest.mark.parametrize("size,seed", [(3.0, 1), (3.0, 2), (4.0, 1), (4.0, 2)])
+def test_a_3_to_4_px_drone_starts_a_candidate(size, seed):
+    """A drone of 3-4 px keeps 1-2 FAST corners on its blurred SAE patch: MCE starts a candidate on it with the
+    default n_min (1: two keypoints are enough), and never with n_min = 3 (the start rule that lost the
+    smallest drones, docs/detector.md). The candidate follows the drone: at the end a live blob sits on it."""
+    scene = toy_scene(seed=seed, duration_s=0.4, drones=1, clutter=0, width=320, height=240, size=size,
+                      drone_rate=4000.0, noise_rate=20000.0)
+    gt = scene.gt
+    last = int(np.argmax(gt["t_us"]))
+    for n_min, expect in ((DetectorConfig().n_min, True), (3, False)):
+        det = Detector(width=scene.width, height=scene.height, config=DetectorConfig(n_min=n_min, use_mt=False))
+        det.process(scene.events)
+        s = det.trk.state
+        live = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
+        on = np.hypot(s.x[live, 0] - gt["cx"][last], s.x[live, 1] - gt["cy"][last]) < 6.0
+        assert (det.stats.candidates > 0) == expect and bool(on.any()) == expect, (n_min, det.stats.candidates)
+
+
+def test_background_density_is_estimated_at_control_steps_when_asked():
+    """``bg_density=-1``: the core's background density (the EKF's background weight) follows the unassociated
+    events, early-rejected ones included, at every control step; the default (0) leaves it at 0 (beta = 1)."""
+    scene = toy_scene(seed=5, duration_s=0.5, drones=0, clutter=0, width=320, height=240, noise_rate=60_000.0)
+    expect = 60_000.0 / (320 * 240)   # ev/px/s
+    det = Detector(width=scene.width, height=scene.height, config=DetectorConfig(bg_density=-1.0, use_mt=False))
+    det.process(scene.events)
+    assert det.trk.prm[I_BG_DENSITY] == -1.0
+    assert abs(det.trk.state.bg[0] - expect) < 0.15 * expect, det.trk.state.bg[0]
+    det0 = Detector(width=scene.width, height=scene.height, config=DetectorConfig(use_mt=False))
+    det0.process(scene.events)
+    assert det0.trk.prm[I_BG_DENSITY] == 0.0 and det0.trk.state.bg[0] == 0.0
