@@ -38,7 +38,7 @@ class DetectorConfig:
     sae_window_us: int = 30_000    # us, SAE pixels older than this are inactive                    [ours]
     tau_c: float = 0.8             # 1, consistency threshold on C_k                                 [ours]
     n_min: int = 1                 # 1, |K_k| must exceed this [paper symbol, ours value: chosen on validation seeds
-                                   #   300-301 of the training families; 3 never started 3-7 px drones, which
+                                   #   300-302 of the training families; 3 never started 3-7 px drones, which
                                    #   have 1-2 FAST corners after the blur, docs/detector.md]
     sae_blur: float = 2.0          # px, Gaussian sigma applied to the SAE image before ORB (0: none)
                                    #   [ours, tuned on seeds 20-23 at event_rate_scale 2.5: 1.0 left FAST
