@@ -10,10 +10,7 @@ the figure), best of ``--repeat`` interleaved runs; CPU time and peak RSS are th
 * ``esuav info``: decoding alone plus start-up (the floor of any convert);
 * ``start-up``: ``esuav convert`` of the 0.6 MB driving clip (219,596 events: imports, Numba cache loads,
   the output file's creation; its own events cost ~10 ms), the start-up subtracted from the convert rows;
-* ``info start-up``: ``esuav info`` of the same clip, subtracted from the ``esuav info`` row;
-* with ``--two-cores``: ``lzf, all cores``, ``esuav convert`` unpinned with its default threads (EVT 3.0
-  decoding on two threads, lzf on the writer's encode thread, :class:`dataset.lzf.EncodeThread`), and
-  ``no enc. thread``, the same with the encode thread off; best wall time (the one-core rows: best CPU time).
+* ``info start-up``: ``esuav info`` of the same clip, subtracted from the ``esuav info`` row.
 
 Mev/s wall and CPU include the start-up (whole process); ``Mev/s CPU less start-up`` subtracts the matching
 start-up row's CPU. B/event is the output file size per event (the raw columns take 13), ``ratio`` the share
@@ -22,7 +19,6 @@ each, written under ``--dir``, default /tmp/esuav_bench, only the streams named 
 ``--delete`` removes the inputs this run wrote when it ends).
 
     python benchmarks/convert.py [--events 20000000] [--repeat 3] [--streams sky,real,dense] [--dir D] [--delete]
-                                 [--two-cores]
 """
 
 from __future__ import annotations
@@ -42,16 +38,13 @@ from dataset.raw.evt3_encode import write_evt3  # noqa: E402
 
 H5PY_LZF = ("import sys; import dataset.eventfile as E; E.OWN_LZF = False; from dataset.cli import main; "
             "sys.exit(main(sys.argv[1:]))")
-INLINE = ("import sys; import dataset.eventfile as E; E._usable_cores = lambda: 1; from dataset.cli import main; "
-          "sys.exit(main(sys.argv[1:]))")  # the encode thread off, whatever the cores
 
 
-def run(cmd: list[str], env: dict, cpu: int | None) -> tuple[float, float, float]:
-    """(wall s, CPU s, peak RSS MiB) of one child pinned to core ``cpu`` (None: on every core)."""
+def run(cmd: list[str], env: dict, cpu: int) -> tuple[float, float, float]:
+    """(wall s, CPU s, peak RSS MiB) of one child pinned to core ``cpu``."""
     t0 = time.perf_counter()
-    pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            preexec_fn=pin)
+                            preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
     err = proc.stderr.read()
     _, status, ru = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -68,9 +61,6 @@ def main() -> int:
     ap.add_argument("--dir", default="/tmp/esuav_bench")
     ap.add_argument("--streams", default="sky,real,dense")
     ap.add_argument("--delete", action="store_true", help="remove the input files this run wrote when done")
-    ap.add_argument("--two-cores", action="store_true",
-                    help="also `esuav convert` on every core (decoding and the encode thread as shipped) beside "
-                         "the same without the encode thread; wall time is the figure (needs idle cores)")
     args = ap.parse_args()
     names = args.streams.split(",")
     written: list[Path] = []
@@ -126,22 +116,15 @@ def measure(args, names: list[str], files: dict[str, Path], out: Path) -> int:
             "start-up": cli + ["convert", clip, str(out)],
             "info start-up": cli + ["info", clip],
         }
-        free = dict(os.environ, PYTHONPATH=str(REPO))
-        free.pop("ESUAV_DECODE_THREADS", None)
-        if args.two_cores:
-            rows["lzf, all cores"] = (cli + ["convert", str(src), str(out)], free, None)
-            rows["  no enc. thread"] = ([sys.executable, "-c", INLINE, "convert", str(src), str(out)], free, None)
-        rows = {k: v if isinstance(v, tuple) else (v, env, cpu) for k, v in rows.items()}
         for cmd in rows.values():  # Numba caches warm, files in the page cache
-            run(*cmd)
+            run(cmd, env, cpu)
         best: dict[str, tuple] = {}
         size: dict[str, int] = {}
         idle = Idle()
         for _ in range(args.repeat):
             for label, cmd in rows.items():
-                r = run(*cmd)
-                key = 0 if cmd[2] is None else 1  # best wall time on every core, best CPU time on one
-                if label not in best or r[key] < best[label][key]:
+                r = run(cmd, env, cpu)
+                if label not in best or r[1] < best[label][1]:
                     best[label] = r
                 if out.exists():
                     size[label] = out.stat().st_size

@@ -123,7 +123,7 @@ def _convert(args) -> int:
     attrs = {"source": os.path.basename(info.source), "source_format": info.format}
     labels = tuple(getattr(rec, "label_names", ()))
     with EventFileWriter(args.output, width=info.width, height=info.height, compression=compression,
-                         labels=labels, attrs=attrs, max_gap_us=limit, encode_thread=True) as w:
+                         labels=labels, attrs=attrs, max_gap_us=limit) as w:
         try:
             if labels:  # labelled inputs (event files, EV-UAV npz): the label arrays travel with the events
                 for chunk, lab in rec.chunks_with_labels(args.chunk):

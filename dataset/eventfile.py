@@ -38,7 +38,7 @@ from dataset import validate
 from dataset.atomic import PendingFile
 from dataset.errors import EsuavError
 from dataset.events import Events, P_DTYPE, T_DTYPE, X_DTYPE, Y_DTYPE
-from dataset.lzf import ChunkColumn, EncodeThread
+from dataset.lzf import ChunkColumn
 from dataset.recording import DEFAULT_CHUNK, RecordingInfo
 
 FORMAT_NAME = "esuav-events"
@@ -81,10 +81,6 @@ class EventFileWriter:
         attrs: extra root attributes (provenance).
         max_gap_us: refuse (EsuavError naming the events) a time gap between consecutive events longer than
             this, us; None accepts any gap. The largest gap is kept in ``largest_gap`` either way.
-        encode_thread: with lzf and a second usable core, encode and write the columns' chunks on a thread of
-            their own (:class:`dataset.lzf.EncodeThread`; the file's bytes are the same). The arrays given to
-            ``append`` must then stay unchanged until the block exits (``esuav convert``'s readers hand over
-            fresh or pooled arrays).
     """
 
     def __init__(
@@ -97,7 +93,6 @@ class EventFileWriter:
         labels: tuple[str, ...] = (),
         attrs: Mapping[str, object] | None = None,
         max_gap_us: int | None = None,
-        encode_thread: bool = False,
     ) -> None:
         if compression not in ("lzf", "gzip", None):
             raise EsuavError(f"unknown compression {compression!r} (use lzf, gzip or none)")
@@ -126,8 +121,6 @@ class EventFileWriter:
         self._table_attrs: dict[str, dict] = {}
         self._pending: PendingFile | None = None
         self._h5: h5py.File | None = None
-        self._encode_thread = bool(encode_thread)
-        self._worker: EncodeThread | None = None
 
     # -- context management -------------------------------------------------------------------------
     def __enter__(self) -> "EventFileWriter":
@@ -164,10 +157,7 @@ class EventFileWriter:
         # already filtered; the lzf filter stays on the datasets for reading
         self._cols = {}
         if self.compression == "lzf" and OWN_LZF:
-            if self._encode_thread and _usable_cores() >= 2:
-                self._worker = EncodeThread()
-            self._cols = {name: ChunkColumn(d, bits=d.dtype.itemsize == 1, worker=self._worker)
-                          for name, d in self._dsets.items()}
+            self._cols = {name: ChunkColumn(d, bits=d.dtype.itemsize == 1) for name, d in self._dsets.items()}
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if self._pending is None:
@@ -187,9 +177,6 @@ class EventFileWriter:
 
     def _abort(self) -> None:
         """Closes and deletes the temporary; the target is left as it was."""
-        worker, self._worker = self._worker, None
-        if worker is not None:
-            worker.abandon()
         h, self._h5 = self._h5, None
         pending, self._pending = self._pending, None
         try:
@@ -312,9 +299,6 @@ class EventFileWriter:
         h = self._h5
         for col in self._cols.values():
             col.finish()
-        if self._worker is not None:
-            self._worker.close()  # every chunk written (or the thread's error raised)
-            self._worker = None
         self._flush_index()
         h[INDEX_GROUP].attrs["ms_t0_us"] = np.int64(self._ms_t0 or 0)
         h.attrs["width"] = self.width
@@ -333,13 +317,6 @@ class EventFileWriter:
                     tg.create_dataset(col, data=arr, compression=self.compression if arr.size else None)
                 for k, v in self._table_attrs[name].items():
                     tg.attrs[k] = v
-
-
-def _usable_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 @nb.njit(cache=True, nogil=True)

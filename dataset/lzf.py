@@ -43,9 +43,6 @@ Speed and sizes: ``python benchmarks/convert.py`` (docs/formats.md, "``esuav con
 
 from __future__ import annotations
 
-import queue
-import threading
-
 import numba as nb
 import numpy as np
 
@@ -346,13 +343,9 @@ class ChunkColumn:
     chunk shrank: a chunk that does not shrink (scattered x, y) is stored raw with the filter skipped, and so
     are the next ``PROBE_EVERY - 1`` chunks of the column, untried.
     ``finish`` pads and writes the last partial chunk. Memory: the buffer, one encoded chunk, the scratch.
-
-    With an :class:`EncodeThread` (``worker``) the full chunks are encoded and written on that thread, in
-    order, and ``append`` returns once a chunk is queued: ``arr`` must then stay unchanged until
-    :meth:`EncodeThread.close` (a buffered chunk is the column's own copy). The file's bytes are the same.
     """
 
-    def __init__(self, dset, *, bits: bool = False, worker: "EncodeThread | None" = None) -> None:
+    def __init__(self, dset, *, bits: bool = False) -> None:
         if dset.dtype.itemsize not in _UINT:
             raise ValueError(f"ChunkColumn needs elements of 1, 2, 4 or 8 bytes, not {dset.dtype}")
         if dset.compression != "lzf" or dset.chunks is None or len(dset.chunks) != 1 or dset.id.get_create_plist().get_nfilters() != 1:
@@ -361,15 +354,15 @@ class ChunkColumn:
         self.rows = int(dset.chunks[0])
         self.dtype = dset.dtype
         self.buf = np.zeros(self.rows, dtype=self.dtype)
-        nbytes = self.buf.nbytes
-        self.out = np.empty(max_encoded(nbytes), dtype=np.uint8)
+        self.raw = self.buf.view(np.uint8)
+        self.words = self.buf.view(_UINT[self.dtype.itemsize])
+        self.out = np.empty(max_encoded(self.raw.size), dtype=np.uint8)
         self.store = store_view(self.out)
         self.pos = np.empty(self.rows + 1, dtype=np.int32)
+        self.stride = min(self.dtype.itemsize, MAX_OFF)
         self.hash_bits = BIT_KEY if bits else 0
         self.htab = np.zeros(1 << BIT_KEY if bits else 1, dtype=np.int32)
-        self.pattern = np.empty(nbytes // 8 + 1 if bits else 1, dtype=np.int16)
-        self.worker = worker
-        self.spare: list[np.ndarray] = []  # buffers the worker has written and handed back
+        self.pattern = np.empty(self.raw.size // 8 + 1 if bits else 1, dtype=np.int16)
         self.fill = 0  # rows in the buffer
         self.skip = 0  # chunks still to store raw without trying (see PROBE_EVERY)
         self.shrank = False  # the column's last chunk encoded shorter than raw (the next skips the head try)
@@ -405,21 +398,7 @@ class ChunkColumn:
                 self.fill = 0
 
     def _write(self, rows: np.ndarray, valid: int) -> None:
-        """Encodes and writes one chunk ``rows`` (``self.rows`` long, ``valid`` of them appended), here or
-        queued on the worker (then a buffered chunk's buffer goes with it and the column takes another)."""
-        start = self.done
-        self.done += valid
-        self.chunks += 1
-        if self.worker is None:
-            self._encode_write(rows, valid, start)
-            return
-        own = rows is self.buf
-        if own:
-            self.buf = self.spare.pop() if self.spare else np.empty_like(rows)
-        self.worker.submit(self, rows, valid, start, own)
-
-    def _encode_write(self, rows: np.ndarray, valid: int, start: int) -> None:
-        """Encodes one chunk that starts at row ``start`` and hands it to HDF5 (the column's only writer)."""
+        """Encodes one chunk ``rows`` (``self.rows`` long, ``valid`` of them appended) and hands it to HDF5."""
         raw = rows.view(np.uint8)
         size = -1
         if self.hash_bits:
@@ -437,6 +416,7 @@ class ChunkColumn:
                 self.shrank = size >= 0
             if not self.shrank:
                 self.skip = PROBE_EVERY - 1
+        start = self.done
         # grown before the write and never shrunk after: HDF5 reads the edge chunk back to shrink a dataset
         # (see the module docstring)
         if self.extent < start + valid:
@@ -449,6 +429,8 @@ class ChunkColumn:
         else:
             self.dset.id.write_direct_chunk((start,), self.out[:size], 0)
             self.stored += size
+        self.chunks += 1
+        self.done += valid
 
     def finish(self) -> None:
         """Writes the partial last chunk, padded with its last row; the extent ends at the last row appended."""
@@ -457,57 +439,3 @@ class ChunkColumn:
             self._write(self.buf, self.fill)
             self.fill = 0
         self.finished = True
-
-
-class EncodeThread:
-    """One thread that encodes and writes the full chunks of :class:`ChunkColumn` s in the order they are
-    queued, so that compression runs beside decoding when a second core is free.
-
-    The chunks of a file go through one queue of ``depth`` chunks (``submit`` waits when it is full: memory
-    stays bounded) to one thread, so every column is encoded in the same order with the same state as on the
-    calling thread, and the file's bytes do not change. The kernels release the GIL. An exception on the
-    thread is raised by the next ``submit`` or by ``close``; ``abandon`` drops what is queued (the file is
-    being thrown away).
-    """
-
-    def __init__(self, *, depth: int = 8) -> None:
-        self.jobs: queue.Queue = queue.Queue(maxsize=depth)
-        self.error: BaseException | None = None
-        self.dropped = False
-        self.thread = threading.Thread(target=self._run, name="esuav-lzf", daemon=True)
-        self.thread.start()
-
-    def submit(self, col: ChunkColumn, rows: np.ndarray, valid: int, start: int, own: bool) -> None:
-        if self.error is not None:
-            raise self.error
-        self.jobs.put((col, rows, valid, start, own))
-
-    def _run(self) -> None:
-        while True:
-            job = self.jobs.get()
-            if job is None:
-                return
-            col, rows, valid, start, own = job
-            if self.error is None and not self.dropped:
-                try:
-                    col._encode_write(rows, valid, start)
-                except BaseException as e:  # handed to the caller's thread
-                    self.error = e
-            if own:
-                col.spare.append(rows)
-            del job, col, rows  # the chunk's arrays are free once written
-
-    def close(self) -> None:
-        """Waits until every queued chunk is written; raises the thread's exception if there was one."""
-        if self.thread.is_alive():
-            self.jobs.put(None)
-            self.thread.join()
-        if self.error is not None:
-            raise self.error
-
-    def abandon(self) -> None:
-        """Drops the queued chunks and stops the thread."""
-        self.dropped = True
-        if self.thread.is_alive():
-            self.jobs.put(None)
-            self.thread.join()

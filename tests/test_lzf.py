@@ -234,66 +234,6 @@ def test_failure_after_chunks_were_written_leaves_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def _chunk_bytes(path):
-    """Every stored chunk of every column: (dataset, offset) -> (filter mask, bytes)."""
-    out = {}
-    with h5py.File(path, "r") as h:
-        for group in ("events", "labels"):
-            for name, d in h[group].items():
-                for i in range(d.id.get_num_chunks()):
-                    info = d.id.get_chunk_info(i)
-                    out[(group, name, info.chunk_offset)] = d.id.read_direct_chunk(info.chunk_offset)
-    return out
-
-
-def test_encode_thread_writes_the_same_chunks(tmp_path, monkeypatch):
-    """Chunks encoded on the writer's thread are the chunks encoded inline, byte for byte, including the
-    probing state of x / y (stored raw) and the buffered partial chunks between appends."""
-    import dataset.eventfile as eventfile
-
-    monkeypatch.setattr(eventfile, "_usable_cores", lambda: 2)
-    ev = _stream("sky")
-    label = (ev.x % 5 == 0).astype(np.uint8)
-    chunks = {}
-    for threaded in (False, True):
-        path = tmp_path / f"{threaded}.h5"
-        with EventFileWriter(path, width=1280, height=720, labels=("label",), encode_thread=threaded) as w:
-            assert (w._worker is not None) == threaded
-            for s in range(0, ev.size, 70_001):
-                w.append(ev.slice(s, s + 70_001), label=label[s:s + 70_001])
-        chunks[threaded] = _chunk_bytes(path)
-    assert len(chunks[True]) == len(chunks[False]) > 20
-    assert chunks[True] == chunks[False]
-    with EventFile(tmp_path / "True.h5") as f:
-        for a, b in zip(f.read(), ev):
-            np.testing.assert_array_equal(a, b)
-
-
-def test_an_error_on_the_encode_thread_leaves_nothing(tmp_path, monkeypatch):
-    import dataset.eventfile as eventfile
-
-    monkeypatch.setattr(eventfile, "_usable_cores", lambda: 2)
-    plain = ChunkColumn._encode_write
-    calls = []
-
-    def failing(self, rows, valid, start):
-        calls.append(start)
-        if len(calls) == 5:
-            raise OSError("disk full")
-        plain(self, rows, valid, start)
-
-    monkeypatch.setattr(ChunkColumn, "_encode_write", failing)
-    ev = _stream("sky")
-    path = tmp_path / "out.h5"
-    with pytest.raises(OSError, match="disk full"):
-        with EventFileWriter(path, width=1280, height=720, encode_thread=True) as w:
-            assert w._worker is not None
-            for s in range(0, ev.size, 50_000):
-                w.append(ev.slice(s, s + 50_000))
-    assert len(calls) >= 5
-    assert list(tmp_path.iterdir()) == []
-
-
 def test_writer_largest_gap_and_refusals_match_brute_force(tmp_path):
     rng = np.random.default_rng(8)
     n = 250_000
