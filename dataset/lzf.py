@@ -153,7 +153,7 @@ def _ref_word(length, dist):
     return np.uint64(b0 | (b1 << 8) | (b2 << 16)), 2 + long
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, _nrt=False)
 def encode_rows(w, raw, n, out, pos):
     """LZF-encodes the first ``n`` elements of ``w`` (uint8/16/32/64; ``raw`` is the same memory as bytes),
     matching each element only against the one before it, a whole element at a time.
@@ -223,7 +223,7 @@ def encode_rows(w, raw, n, out, pos):
 BIT_KEY = 10  # bytes in the window of encode_bits (one bit each): a table of 2^10 positions
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, _nrt=False)
 def encode_bits(src, n, dst, htab, probe, pattern):
     """LZF-encodes ``src[:n]`` (uint8) for columns of tiny values (polarity, 0/1 labels).
 
@@ -290,7 +290,7 @@ def encode_bits(src, n, dst, htab, probe, pattern):
     return op
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, _nrt=False)
 def _encode_bits_checked(src, n, dst, htab, probe):
     """:func:`encode_bits` for any byte values: the key rolled one shift per byte, every candidate checked
     byte by byte against the input (``htab`` may hold any contents, another chunk's positions included)."""
