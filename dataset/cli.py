@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Callable
 
@@ -66,6 +67,15 @@ def resolve_handler(ref: str | Handler) -> Handler:
     return getattr(importlib.import_module(module), func)
 
 
+def one_blas_thread() -> None:
+    """For a command that does no linear algebra (its parser sets ``no_linear_algebra``): OpenBLAS, loaded with
+    NumPy, starts one thread instead of a pool of one per core, whose start-up costs 50-90 ms of CPU
+    (``python benchmarks/startup.py``). Only before NumPy is imported, and only when the user has not chosen
+    (``OPENBLAS_NUM_THREADS`` already set)."""
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -73,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     if not ref:
         parser.print_help()
         return EXIT_BAD_INPUT
+    if getattr(args, "no_linear_algebra", False):
+        one_blas_thread()
     previous = terminate_like_interrupt()  # SIGTERM unwinds like Ctrl-C: no temporaries left
     try:
         return int(resolve_handler(ref)(args) or EXIT_OK)

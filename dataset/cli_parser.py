@@ -25,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _add_reader_options(p)
     options.add_gap_options(p, DEFAULT_MAX_GAP_US / 1e6)
-    p.set_defaults(handler="dataset.commands:cmd_info")
+    p.set_defaults(handler="dataset.commands:cmd_info", no_linear_algebra=True)
 
     p = sub.add_parser("convert", help="any supported format -> the event file (.h5)")
     p.add_argument("input")
@@ -34,7 +34,7 @@ def register(sub) -> None:
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
     _add_reader_options(p)
     options.add_gap_options(p, DEFAULT_MAX_GAP_US / 1e6)
-    p.set_defaults(handler="dataset.commands:cmd_convert")
+    p.set_defaults(handler="dataset.commands:cmd_convert", no_linear_algebra=True)
 
     _register_dataset(sub)
     _register_synth(sub)

@@ -131,3 +131,29 @@ def test_cached_kernels_load_without_the_compilers_registries(tmp_path):
     assert warm["registries"] == []  # loaded from the cache: none of the compiler's registries
     assert info_warm == info_cold and info_warm["events"] == n and info_warm["t_end_us"] == int(ev.t[-1])
     assert cold["fresh"] == warm["fresh"] == 12.0
+
+
+BLAS_CHILD = """
+import json, sys
+from dataset.cli import main
+rc = main(["info", sys.argv[1], "--json"])
+from threadpoolctl import threadpool_info
+print(json.dumps({"rc": rc, "blas": sorted({p["num_threads"] for p in threadpool_info()
+                                            if p["user_api"] == "blas"})}))
+"""
+
+
+def test_info_starts_openblas_with_one_thread_unless_the_user_chose(tmp_path):
+    raw = tmp_path / "small.raw"
+    _small_raw(raw, 2000, seed=8)
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    env["PYTHONPATH"] = str(REPO)
+    got = []
+    for chosen in (None, "2"):
+        e = dict(env) if chosen is None else dict(env, OPENBLAS_NUM_THREADS=chosen)
+        r = subprocess.run([sys.executable, "-c", BLAS_CHILD, str(raw)], cwd=tmp_path, env=e,
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        got.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    assert got[0] == {"rc": 0, "blas": [1]}
+    assert got[1] == {"rc": 0, "blas": [2]}
