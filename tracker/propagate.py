@@ -11,7 +11,8 @@ Per event (internal time ``t = direction * t_us``, non-decreasing within and acr
 
 Backward propagation (``direction = -1``) feeds events in non-increasing time; negating time turns it into
 forward propagation, so velocities in the state are d/d(internal time) and samples report ``direction * v``.
-Nothing inside the loops allocates; the kernels draw no random numbers, so a run resumed from a copy of the
+Nothing inside the loops allocates (the chunk kernels are compiled without reference counting, see
+:func:`process_chunk`); the kernels draw no random numbers, so a run resumed from a copy of the
 state is bit-identical to an uninterrupted one.
 """
 
@@ -189,7 +190,7 @@ def process_event(s, prm, ex, ey, sg, t, work, slots, dist):
                    s.grid, s.bg, prm, ex, ey, sg, t, work, slots, dist)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, target, smp, work, slots, dist):
     """Advances the state over events ``start..N-1`` of a chunk and writes the per-event outputs.
 
@@ -205,7 +206,12 @@ def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, targe
 
     Speed: the state's arrays are unpacked once per chunk and the per-event kernels (the ``*_a`` functions of
     the role modules) are inlined, so that no per-event call passes (and reference-counts) the whole state
-    tuple; an event whose 3x3 grid neighbourhood holds no blob costs a few integer operations.
+    tuple; an event whose 3x3 grid neighbourhood holds no blob costs a few integer operations. The kernel is
+    compiled without Numba's reference counting (``_nrt=False``; it allocates nothing): every inlined call that
+    takes arrays would otherwise incref and decref each of them with an atomic operation, several hundred per
+    event that reaches a blob, about 60 % of the kernel's time with 16 blobs (``benchmarks/track.py``). Arrays
+    it gets from Python carry no reference count then; the functions it calls (``take_samples``, the UAV tick)
+    are compiled as usual and skip counting for them.
     """
     X = s.x
     Pc = s.P

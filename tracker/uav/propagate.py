@@ -118,12 +118,13 @@ def uav_tick(s, prm, u, tau, direction):
     u.flags[1] = n_coast
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def process_chunk_uav(s, prm, u, xs, ys, ts, ps, direction, start, assign, label, target, smp, work, slots, dist):
     """:func:`tracker.propagate.process_chunk` with the UAV layer ``u`` (:class:`tracker.uav.state.UavState`).
 
     Returns the index of the first event not processed: ``N`` when done; less when the sample buffer must grow
     or, with ``u.flags[0] = 1``, the blob state needs more slots (grow, call again with that ``start``).
+    Compiled without reference counting, as :func:`tracker.propagate.process_chunk` (it allocates nothing).
     """
     X = s.x
     Pc = s.P
