@@ -5,11 +5,12 @@ seeds; seeds at 500 ms with ``start_us``; scales ``l1 / l2`` with a backward lim
 ``params``) and the synthetic drone scenes 3 and 4 of ``dataset.synth`` (1.5 s; one seed per visible part with
 its scales, forward, and 400 ms later with a backward part), runs ``esuav label`` on each and prints
 ``name exit-code sha256``. The labelled file stores the project's absolute path, so compare two trees by
-running both on the same OUT, one after the other::
+running both on the same OUT, one after the other, each from its root (as a module: run as a file, the script's
+folder comes first on ``sys.path`` and ``benchmarks/annotator.py`` hides the ``annotator`` package)::
 
-    PYTHONPATH=/path/to/tree_a python benchmarks/label_digests.py /tmp/digests > a.txt
-    PYTHONPATH=/path/to/tree_b python benchmarks/label_digests.py /tmp/digests > b.txt
-    diff <(grep -v '^/' a.txt) <(grep -v '^/' b.txt)
+    cd /path/to/tree_a && PYTHONPATH=$PWD python -m benchmarks.label_digests /tmp/digests > /tmp/a.txt
+    cd /path/to/tree_b && PYTHONPATH=$PWD python -m benchmarks.label_digests /tmp/digests > /tmp/b.txt
+    diff <(grep -v '^/' /tmp/a.txt) <(grep -v '^/' /tmp/b.txt)
 """
 
 from __future__ import annotations

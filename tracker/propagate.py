@@ -208,10 +208,10 @@ def process_chunk(s, prm, xs, ys, ts, ps, direction, start, assign, label, targe
     the role modules) are inlined, so that no per-event call passes (and reference-counts) the whole state
     tuple; an event whose 3x3 grid neighbourhood holds no blob costs a few integer operations. The kernel is
     compiled without Numba's reference counting (``_nrt=False``; it allocates nothing): every inlined call that
-    takes arrays would otherwise incref and decref each of them with an atomic operation, several hundred per
-    event that reaches a blob, about 60 % of the kernel's time with 16 blobs (``benchmarks/track.py``). Arrays
-    it gets from Python carry no reference count then; the functions it calls (``take_samples``, the UAV tick)
-    are compiled as usual and skip counting for them.
+    takes arrays would otherwise incref and decref each of them with an atomic operation (the per-event step
+    inlines a dozen kernels of up to 25 arrays each), about 60 % of the kernel's time with 16 blobs
+    (``benchmarks/track.py``). Arrays it gets from Python carry no reference count then; the functions it calls
+    (``take_samples``, the UAV tick) are compiled as usual and skip counting for them.
     """
     X = s.x
     Pc = s.P
