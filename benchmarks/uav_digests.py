@@ -4,11 +4,12 @@ of the chunk kernels leaves the UAV mode's results byte-identical (``benchmarks/
 
 Scenes: the speed scenes of ``benchmarks/track.py`` (1280x720, ~1e6 ev/s, K = 1, 4, 16, 64 blobs seeded at
 t = 0, targets 1-4 as four UAVs, ``--duration`` s) in chunks of 65536 events, and the 16-blob one again in
-chunks of 7919 events, and its first 200k events in chunks of 16 from a tracker started with one blob slot; the ``capped`` and ``dash`` synthetic drone scenes of
-``benchmarks/annotation_effort.py`` (``dataset.synth``, seeds 11 and 21, 3 drones, clutter on) with one seed per
-visible part at its first appearance (``tracker.testing.seeds_from_parts``), forward, and backward from the
-scene's end (the seeds then track from their seed times back to the start). Per scene it prints the sha256 (16 hex digits) of
-``assign``, ``label`` and ``target`` over all events, of the trajectory samples and of the UAV rows, and the
+chunks of 7919 events, and its first 200k events in chunks of 16 from a tracker started with one blob slot; the
+``capped`` and ``dash`` synthetic drone scenes of ``benchmarks/annotation_effort.py`` (``dataset.synth``, seeds
+11 and 21, 3 drones, clutter on) with one seed per visible part at its first appearance
+(``tracker.testing.seeds_from_parts``), forward, and backward from the scene's end (the seeds then track from
+their seed times back to the start). Per scene it prints the sha256 (16 hex digits) of ``assign``, ``label`` and
+``target`` over all events, of the trajectory samples and of the UAV rows, and the
 number of automatic blobs spawned. Compare two trees::
 
     PYTHONPATH=/path/to/tree_a python benchmarks/uav_digests.py > a.txt
