@@ -1,5 +1,6 @@
-"""The chunk kernels run without Numba's reference counting (tracker.propagate.process_chunk docstring), and a
-tracker that goes through them leaves the arrays it passes with the reference counts they had."""
+"""The chunk kernels (the core's and the detector's per-event loop) run without Numba's reference counting
+(tracker.propagate.process_chunk docstring), and a tracker that goes through them leaves the arrays it passes
+with the reference counts they had."""
 
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ from tracker.uav.tracker import UavTracker
 
 
 def test_chunk_kernels_are_compiled_without_reference_counting():
-    for kernel in (process_chunk, process_chunk_uav):
+    from tracker.detector.kernels import detect_events
+
+    for kernel in (process_chunk, process_chunk_uav, detect_events):
         assert kernel.targetoptions.get("_nrt") is False, kernel.__name__
 
 

@@ -106,7 +106,7 @@ def sync_cell_a(head, grid, occ, near, c):
                 near[yy * ncol + xx] -= 1
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
                   T, cell_n, cell_x, cell_y, cell_t, lut,
                   ring_x, ring_y, ring_t, ring_s, ring_head, ring_n,
@@ -116,7 +116,9 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
     The state's arrays are unpacked once and the per-event kernels inlined (as in
     :func:`tracker.propagate.process_chunk`); an event with no blob in the 3x3 grid cells around it (the only
     cells the gather looks at) goes straight to the SAE (``lut``: :class:`CellLookup`, the module's early
-    rejection).
+    rejection). Compiled without Numba's reference counting (``_nrt=False``; it allocates nothing), as the
+    core's chunk kernels are: otherwise every inlined call that takes arrays increments and decrements their
+    counts, about half of this kernel's time (``python benchmarks/detect_profile.py``).
     """
     X = s.x
     Pc = s.P
