@@ -49,7 +49,9 @@ class DetectorConfig:
     mce_cell: int = 32             # px, throttling grid: at most one MCE per cell per step          [ours]
     mce_min_events: int = 8        # 1, unassociated events a cell needs in a step to run MCE       [ours, cf. AEMOT rate 10]
     mce_max_per_step: int = 64     # 1, MCE evaluations per step at most                            [ours]
-    mce_cooldown_us: int = 10_000  # us, after an evaluation a cell waits this long for the next    [ours]
+    mce_cooldown_us: int = 20_000  # us, after an evaluation a cell waits this long for the next    [ours: chosen
+                                   #   with n_min 1 on validation seeds 300-302 (MOTA 0.402 -> 0.451, ids per
+                                   #   drone 3.24 -> 2.56, about half the MCE evaluations), docs/detector.md]
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
     mce_blob_skip_px: float = 0.0  # px, no MCE on a cell whose event lies this close to a live blob (0: the
                                    #   spawn clearance alone; a speed option, docs/detector.md)  [ours]
