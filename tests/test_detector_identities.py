@@ -58,7 +58,9 @@ def test_a_drone_lost_for_100_ms_keeps_its_uav_identity(seed):
     t0, gap = 500_000, 100_000
     events, truth = _silenced(seed, t0, gap, 1.2)
     assert not np.any((truth == 1) & (events.t >= t0) & (events.t < t0 + gap))  # the drone is silent
-    det = Detector(width=W, height=H, config=DetectorConfig(use_mt=False))
+    # the subject is the identity across the silence: the 10 ms MCE cool-down starts the toy drone within the
+    # 500 ms before it on both seeds (with the default 20 ms, seed 11's drone has no identity before it)
+    det = Detector(width=W, height=H, config=DetectorConfig(use_mt=False, mce_cooldown_us=10_000))
     cut = int(np.searchsorted(events.t, t0))
     tgt = [det.process(events.slice(0, cut))[1]]
     blobs_before = _uav_blob_ids(det)
