@@ -36,7 +36,8 @@ def fast_detector(w, h):
     from tracker.detector.config import DetectorConfig
     from tracker.detector.pipeline import Detector
 
-    return Detector(width=w, height=h, config=DetectorConfig(use_mt=False))
+    # the 10 ms MCE cool-down: with the default 20 ms the detector proposes no track on seq_a's toy drone in 0.8 s
+    return Detector(width=w, height=h, config=DetectorConfig(use_mt=False, mce_cooldown_us=10_000))
 
 
 def test_dataset_proposals_accept_propagate_export_next(tmp_path):
