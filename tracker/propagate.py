@@ -71,14 +71,23 @@ def new_work(capacity: int):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def tick_background_a(clock, bg, prm):
+def tick_background_dt_a(clock, bg, prm, dt_us):
+    """One tick of the background density estimate, ``dt_us`` us after the last: ``bg[0]`` (ev/px/s) =
+    a bg[0] + (1 - a) bg[1] / (dt W H), a = min(exp(-dt / bg_tau_us), 1 - 1/n) with n the ticks so far
+    (``clock[1]``; a plain mean while warming up), from the unassociated events counted in ``bg[1]`` since the
+    last tick (then reset)."""
     clock[1] += 1
-    a = math.exp(-TICK_US / prm[I_BG_TAU_US])
+    a = math.exp(-dt_us / prm[I_BG_TAU_US])
     warm = 1.0 - 1.0 / clock[1]
     if warm < a:
         a = warm
-    bg[0] = a * bg[0] + (1.0 - a) * bg[1] / (TICK_US * 1e-6 * prm[I_WIDTH] * prm[I_HEIGHT])
+    bg[0] = a * bg[0] + (1.0 - a) * bg[1] / (dt_us * 1e-6 * prm[I_WIDTH] * prm[I_HEIGHT])
     bg[1] = 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def tick_background_a(clock, bg, prm):
+    tick_background_dt_a(clock, bg, prm, TICK_US)
 
 
 @njit(cache=True, nogil=True)

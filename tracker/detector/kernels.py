@@ -34,8 +34,8 @@ from numba import njit
 
 from typing import NamedTuple
 
-from tracker.params import I_BG_TAU_US, I_GATE, I_HEIGHT, I_WIDTH
-from tracker.propagate import event_a
+from tracker.params import I_GATE
+from tracker.propagate import event_a, tick_background_dt_a
 from tracker.state import AMBIGUOUS, UNASSOCIATED
 
 
@@ -223,18 +223,10 @@ def detect_events(s, prm, xs, ys, ts, ps, i0, i1, work, slots, dist,
 
 @njit(cache=True, nogil=True)
 def tick_background_step(clock, bg, prm, dt_us):
-    """The core's background density estimate (:func:`tracker.propagate.tick_background`) on the detector's
-    control clock: every ``dt_us`` us, ``bg[0]`` (ev/px/s) = a bg[0] + (1 - a) bg[1] / (dt W H), a = min(exp(-dt /
-    bg_tau_us), 1 - 1/n) with n the ticks so far (a plain mean while warming up; ``clock[1]`` counts them), from the
-    unassociated events counted in ``bg[1]`` since the last tick (then reset). The EKF's background weight beta
-    (:func:`tracker.update.update_a`) reads ``bg[0]`` when ``BlobParams.bg_density`` is -1."""
-    clock[1] += 1
-    a = np.exp(-dt_us / prm[I_BG_TAU_US])
-    warm = 1.0 - 1.0 / clock[1]
-    if warm < a:
-        a = warm
-    bg[0] = a * bg[0] + (1.0 - a) * bg[1] / (dt_us * 1e-6 * prm[I_WIDTH] * prm[I_HEIGHT])
-    bg[1] = 0.0
+    """The core's background density estimate (:func:`tracker.propagate.tick_background_dt_a`) on the detector's
+    control clock, every ``dt_us`` us; the EKF's background weight beta (:func:`tracker.update.update_a`) reads
+    ``bg[0]`` when ``BlobParams.bg_density`` is -1."""
+    tick_background_dt_a(clock, bg, prm, dt_us)
 
 
 @njit(cache=True, nogil=True)
