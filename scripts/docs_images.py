@@ -25,7 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests"))
 
-from annotator_walkthrough import CHROMIUM, SHOTS, demo_copy, walkthrough  # noqa: E402
+from annotator_walkthrough import SHOTS, demo_copy, walkthrough  # noqa: E402
+from browser_page import CHROMIUM  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,10 +24,8 @@ from annotator.app import AnnotatorApp, start_pose
 from annotator.model import Annotation
 from dataset.eventfile import EventFile
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]
-PAGE = {"width": 1280, "height": 720}
+from browser_page import ARGS, CHROMIUM, PAGE
+
 SHOTS = ("annotator_view.png", "annotator_propagated.png", "annotator_trackers.png", "annotator_zoom.png",
          "annotator_export.png")
 

@@ -7,16 +7,10 @@ The session is ``tests/annotator_walkthrough.py``; its screenshots go to a tempo
 
 from __future__ import annotations
 
-import os
+from annotator_walkthrough import SHOTS, demo_copy, walkthrough
+from browser_page import NEEDS_CHROMIUM, PAGE
 
-import pytest
-
-from annotator_walkthrough import CHROMIUM, PAGE, SHOTS, demo_copy, walkthrough
-
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
+pytestmark = NEEDS_CHROMIUM
 
 
 def test_demo_click_propagate_export(tmp_path):

@@ -6,30 +6,14 @@ sleep. Screenshots go to a temporary folder."""
 from __future__ import annotations
 
 import json
-import os
-import time
 
 import numpy as np
-import pytest
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]
+from browser_page import NEEDS_CHROMIUM, open_page, wait_until
+
 W, H = 480, 320
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
-
-
-def wait_until(cond, timeout=60.0, what="condition"):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+pytestmark = NEEDS_CHROMIUM
 
 
 def fast_detector(w, h):
@@ -61,11 +45,7 @@ def test_dataset_proposals_accept_propagate_export_next(tmp_path):
     try:
         assert browser.session.current == "seq_a"
         with sync_playwright() as p:
-            chrome = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-            page = chrome.new_page(viewport={"width": 1280, "height": 720})
-            page.goto(browser.url)
-            wait_until(lambda: len(browser.server.get_clients()) > 0, what="the page to connect")
-            page.wait_for_selector("canvas")
+            chrome, page = open_page(p, browser.url, browser.server)
             page.get_by_role("tab", name="Dataset").click()
             page.get_by_text("seq_b").first.wait_for()
             page.screenshot(path=str(shots / "1_dataset.png"))

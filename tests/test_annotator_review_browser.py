@@ -9,58 +9,22 @@ on; the first problem of the queue points at that moment, and a re-seed on the d
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
-import pytest
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]
+from browser_page import NEEDS_CHROMIUM, click_until, open_page, screen_of, wait_until
+
 W, H = 1280, 720
 JUMP_US = 600_000
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
+pytestmark = NEEDS_CHROMIUM
 
 
 def drone_xy(t_us: float) -> tuple[float, float]:
     if t_us < JUMP_US:
         return 300 + 150 * t_us * 1e-6, 350.0
     return 300 + 150 * (t_us - JUMP_US) * 1e-6, 360.0
-
-
-def wait_until(cond, timeout=60.0, what="condition"):
-    """Polls ``cond`` until it holds (deadline ``timeout`` s)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def screen_of(app, x: float, y: float) -> tuple[float, float]:
-    """Screen point of sensor pixel (x, y) under the camera the tab reported (the app's own projection)."""
-    cams = list(app.cameras.values())
-    return app.screen_of_pixel(x, y, cams[0] if cams else None)
-
-
-def click_until(page, app, x, y, cond, what):
-    """Clicks the canvas at sensor (x, y) until ``cond`` holds (the first clicks may land before the scene is
-    ready in the page)."""
-    end = time.monotonic() + 60
-    while time.monotonic() < end:
-        page.mouse.click(*screen_of(app, x, y))
-        t = time.monotonic() + 3
-        while time.monotonic() < t:
-            if cond():
-                return
-            time.sleep(0.05)
-    raise AssertionError(f"clicking never gave {what}")
 
 
 def test_seed_propagate_review_reseed_export(tmp_path):
@@ -84,11 +48,7 @@ def test_seed_propagate_review_reseed_export(tmp_path):
     app = AnnotatorApp(ann, port=0)
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-            page = browser.new_page(viewport={"width": 1280, "height": 720})
-            page.goto(app.url)
-            wait_until(lambda: len(app.server.get_clients()) > 0 and app.cameras, what="the page to connect")
-            page.wait_for_selector("canvas")
+            browser, page = open_page(p, app.url, app.server, ready=lambda: app.cameras)
 
             # 0. the timeline strip under the sensor image takes clicks: its middle is the middle of the recording
             from annotator import timeline as TL

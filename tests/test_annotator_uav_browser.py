@@ -10,17 +10,13 @@ comes back 10 px off its course; the UAV layer re-acquires it with an automatic 
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 
-from test_annotator_review_browser import ARGS, CHROMIUM, click_until, wait_until
+from browser_page import NEEDS_CHROMIUM, click_until, open_page, wait_until
 from test_uav import fade_scene
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
+pytestmark = NEEDS_CHROMIUM
 
 
 def drone_xy(t_us: float) -> tuple[float, float]:
@@ -49,11 +45,7 @@ def test_second_click_delete_auto_blob_and_uav_switch(tmp_path):
 
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-            page = browser.new_page(viewport={"width": 1280, "height": 720})
-            page.goto(app.url)
-            wait_until(lambda: len(app.server.get_clients()) > 0 and app.cameras, what="the page to connect")
-            page.wait_for_selector("canvas")
+            browser, page = open_page(p, app.url, app.server, ready=lambda: app.cameras)
             t0 = ann.source.t_start_us
 
             # 1. seed the drone at 100 ms
