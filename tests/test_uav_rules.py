@@ -13,7 +13,10 @@ from tracker.uav.tracker import UavTracker
 W, H = 640, 480
 
 
-def _run(trk, ev):
+def _run(ev, x, y, **options):
+    """(assign, label, target) of one UAV seeded at (x, y) px at t 0 with ``options``, over ``ev`` in chunks."""
+    trk = UavTracker(width=W, height=H, uavs={1: UavOptions(**options)})
+    trk.seed(blob_id=1, target=1, t_us=0, x=x, y=y)
     cuts = list(range(0, ev.size, 30_000)) + [ev.size]
     outs = [trk.step(ev.slice(a, b)) for a, b in zip(cuts[:-1], cuts[1:])]
     return tuple(np.concatenate([getattr(o, f) for o in outs]) for f in ("assign", "label", "target"))
@@ -31,11 +34,7 @@ def test_a_drone_that_comes_back_where_it_left_is_reacquired_under_its_uav():
     ev, src = exit_scene()
     back = (ev.t >= 720_000) & (src == 1)  # blob_scene's source: the index of the emitting blob
     gone = (ev.t >= 200_000) & (ev.t < 700_000)
-    res = {}
-    for reentry_us in (3_000_000, 0):
-        trk = UavTracker(width=W, height=H, uavs={1: UavOptions(reentry_us=reentry_us)})
-        trk.seed(blob_id=1, target=1, t_us=0, x=40.0, y=200.0)
-        res[reentry_us] = _run(trk, ev)
+    res = {reentry_us: _run(ev, 40.0, 200.0, reentry_us=reentry_us) for reentry_us in (3_000_000, 0)}
     assign, lab, tgt = res[3_000_000]
     assert float(np.mean(lab[back] > 0)) > 0.8
     ids = np.unique(assign[back & (assign > 0)])
@@ -57,11 +56,7 @@ def test_a_hovering_uav_spawns_no_sibling_on_static_clutter_beside_it():
     ev, src = hover_scene()
     drone = (ev.t >= 150_000) & (src == 0)  # blob_scene's source: the index of the emitting blob
     clutter = (ev.t >= 150_000) & (src == 1)
-    res = {}
-    for v_min in (75.0, 0.0):
-        trk = UavTracker(width=W, height=H, uavs={1: UavOptions(fragment_min_speed_px_s=v_min)})
-        trk.seed(blob_id=1, target=1, t_us=0, x=300.0, y=240.0)
-        res[v_min] = _run(trk, ev)
+    res = {v_min: _run(ev, 300.0, 240.0, fragment_min_speed_px_s=v_min) for v_min in (75.0, 0.0)}
     assign, lab, _ = res[75.0]
     assert float(np.mean(lab[drone] > 0)) > 0.95
     assert float(np.mean(lab[clutter] > 0)) < 0.05
