@@ -18,11 +18,7 @@ from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 from tracker.detector.verifier import Verifier
 
-# Known failure, kept visible (strict: it must start passing when fixed): the shipped verifier promotes the
-# N-CARS car (once it has been seen for about a second) to UAV tracks (docs/detector.md, "The real recordings").
-_NCARS_FAILS = pytest.mark.xfail(strict=True, reason="shipped weights give a UAV track on the replayed N-CARS car")
-CASES = [pytest.param("ncars_obj_004397_td.dat", 20, marks=_NCARS_FAILS),
-         ("spinner_evt2.raw", 4), ("driving_evt3_1280x720.raw", 4)]
+CASES = [("ncars_obj_004397_td.dat", 20), ("spinner_evt2.raw", 4), ("driving_evt3_1280x720.raw", 4)]
 
 
 def _replayed(path, reps: int) -> tuple[Events, int, int]:

@@ -43,6 +43,8 @@ def cmd_train(args) -> int:
     options.count(args.threads, "--threads")
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
+    if not 1 <= args.width <= 64:
+        raise EsuavError(f"--width must lie in [1, 64], got {args.width}")
     if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
         raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
     lo, hi = args.scale_aug
@@ -52,7 +54,7 @@ def cmd_train(args) -> int:
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
                             seed=args.seed, lr=args.lr, neg_ratio=args.neg_ratio,
                             scale_aug=(float(lo), float(hi)), polarity_aug=bool(args.polarity_aug),
-                            log=lambda m: print(m, file=sys.stderr))
+                            width=int(args.width), log=lambda m: print(m, file=sys.stderr))
     print(f"{meta['pt']} and {meta['npz']}: verifier trained on {meta['n_patches']} patches from "
           f"{len(args.inputs)} file(s)")
     return 0

@@ -33,5 +33,7 @@ def register(sub) -> None:
     q.add_argument("--scale-aug", type=float, nargs=2, default=(1.0, 1.0), metavar=("LO", "HI"),
                    help="zoom each training patch by a factor drawn log-uniformly from [LO, HI] (default 1 1: none)")
     q.add_argument("--polarity-aug", action="store_true", help="flip each training patch's polarity with p 1/2")
+    q.add_argument("--width", type=int, default=8,
+                   help="channels of the network's stem (the blocks have 1x, 2x, 4x this; default 8)")
     q.add_argument("--threads", type=int, default=1)
     q.set_defaults(handler="tracker.detector.cli:cmd_train")

@@ -52,6 +52,15 @@ class DetectorConfig:
     mce_cooldown_us: int = 20_000  # us, after an evaluation a cell waits this long for the next    [ours: chosen
                                    #   with n_min 1 on validation seeds 300-302 (MOTA 0.402 -> 0.451, ids per
                                    #   drone 3.24 -> 2.56, about half the MCE evaluations), docs/detector.md]
+    clutter_cooldown_us: int = 500_000  # us, cool-down of a cell whose candidates keep failing (the clutter map,
+                                   #   tracker.detector.clutter; 0: off) [ours: chosen on validation seeds 300-302
+                                   #   of the training families (MOTA 0.451 -> 0.493, ids per drone 2.56 -> 1.83,
+                                   #   Pd 0.675 -> 0.654, about half the verifier patches), docs/detector.md]
+    clutter_tau_us: int = 1_000_000  # us, forgetting time of the clutter map's failure count          [ours]
+    clutter_min_fails: float = 1.0   # 1, decayed failure count from which a cell is cluttered (1: one failed
+                                   #   candidate silences its cell for clutter_cooldown_us)             [ours, ibid.]
+    clutter_miss_weight: float = 0.0  # 1, what an MCE evaluation that does not trigger adds to the count (0.25
+                                   #   on validation: 0.06 Pd less, docs/detector.md)                   [ours]
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
     mce_blob_skip_px: float = 0.0  # px, no MCE on a cell whose event lies this close to a live blob (0: the
                                    #   spawn clearance alone; a speed option, docs/detector.md)  [ours]

@@ -10,9 +10,10 @@ Once per control step at time t_b (us), over the cells g of the SAE's ``mce_cell
              candidate spawned this step, d = d_clear)
     evaluate MCE at xi_g, the cell's latest unassociated event, for at most ``mce_max_per_step`` cells
     spawn    a CANDIDATE at xi_g when the MCE triggers (C_k > tau_c and |K_k| > n_min, :mod:`.mce`)
-    after:   quiet_until(g) = t_b + mce_cooldown_us, last_eval(g) = t_b for every evaluated cell; cell_n = 0
+    after:   quiet_until(g) = t_b + cooldown(g), last_eval(g) = t_b for every evaluated cell; cell_n = 0
 
-(d_clear = ``mce_spawn_clearance`` px, d_skip = ``mce_blob_skip_px`` px, 0 by default: a cell a live blob already
+(cooldown(g) = ``mce_cooldown_us``, or ``clutter_cooldown_us`` in a cell whose candidates keep failing: the
+clutter map, :mod:`tracker.detector.clutter`; d_clear = ``mce_spawn_clearance`` px, d_skip = ``mce_blob_skip_px`` px, 0 by default: a cell a live blob already
 explains; a cell skipped for being near a blob costs no evaluation.) ASUMOT-Tiny
 evaluates on one step in ``tiny_mce_every`` only, at most ``tiny_max_per_step`` cells. The candidate is the
 core's blob (:func:`tracker.lifecycle.initiate_slot`: zero velocity, l1 = l2 = ``lambda_init`` px, rate
@@ -30,6 +31,7 @@ from numba import njit
 
 from dataset.errors import EsuavError
 from tracker.blobs import BlobTracker
+from tracker.detector.clutter import ClutterMap, set_cooldowns
 from tracker.detector.config import DetectorConfig
 from tracker.detector.mce import MceResult, MotionConsistencyEstimator
 from tracker.detector.sae import NEVER, Sae
@@ -90,8 +92,9 @@ def near_blobs(order, k0, k1, ex, ey, bx, by, clear2, out):
         out[j] = (not nan) and m < clear2
 
 
-def reset_slot(ds: DetectorState, i: int, *, t_us: int, result: MceResult, cfg: DetectorConfig) -> None:
-    """The detector state of a candidate that has just taken slot ``i`` at ``t_us`` us from MCE ``result``."""
+def reset_slot(ds: DetectorState, i: int, *, t_us: int, result: MceResult, cfg: DetectorConfig, cell: int) -> None:
+    """The detector state of a candidate that has just taken slot ``i`` at ``t_us`` us from MCE ``result`` in
+    the grid cell of flat index ``cell``."""
     ds.ring_head[i] = ds.ring_n[i] = 0
     ds.n_conf[i] = 0
     ds.y_hat[i] = 0.0 if cfg.use_mt else 1.0
@@ -101,13 +104,14 @@ def reset_slot(ds: DetectorState, i: int, *, t_us: int, result: MceResult, cfg: 
     ds.verified_t[i] = t_us
     ds.dir_set[i] = False
     ds.uav_of[i] = 0
+    ds.spawn_cell[i] = cell
 
 
-def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnGrid,
+def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnGrid, clutter: ClutterMap,
                      mce: MotionConsistencyEstimator, cfg: DetectorConfig, *, t_b: int, step_index: int,
                      next_blob: int) -> tuple[int, int, int]:
     """One initiation step at ``t_b`` us (the module's rule), in place on the core's state, ``ds``, ``sae``
-    (its step counters are cleared) and ``grid``. New blobs take the ids ``next_blob``, ``next_blob + 1``, ...;
+    (its step counters are cleared) and ``grid`` (cool-downs from ``clutter``). New blobs take the ids ``next_blob``, ``next_blob + 1``, ...;
     at capacity the step stops spawning (the state does not grow inside a run).
 
     Returns ``(next_blob, evaluations, candidates)``."""
@@ -138,6 +142,7 @@ def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnG
         chunk = 2 * cap
         spawned: list[tuple[int, int]] = []
         evaluated: list[int] = []   # the cells evaluated (their cooldown and last evaluation are set below)
+        triggered: list[bool] = []
         evaluate = mce.evaluate
         lam, rate = float(trk.params.lambda_init), float(trk.params.rate_init)
         for k, j in enumerate(order):
@@ -152,6 +157,7 @@ def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnG
                 continue
             evaluated.append(j)
             r = evaluate(T, ex, ey, et)
+            triggered.append(r.trigger)
             if not r.trigger:
                 continue
             i = seed_candidate(s, trk.prm, next_blob, int(et), float(ex), float(ey), lam, rate, trk.width,
@@ -161,14 +167,15 @@ def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnG
             if i < 0:
                 raise EsuavError(f"cannot seed blob {next_blob} at ({ex}, {ey})")
             next_blob += 1
-            reset_slot(ds, i, t_us=et, result=r, cfg=cfg)
+            reset_slot(ds, i, t_us=et, result=r, cfg=cfg, cell=int(gy[j]) * cell_n.shape[1] + int(gx[j]))
             n_new += 1
             spawned.append((ex, ey))
         if evaluated:
             n_eval = len(evaluated)
             ev = np.asarray(evaluated, np.int64)
-            ey_, ex_ = gy[ev], gx[ev]
-            grid.quiet_until[ey_, ex_] = t_b + cfg.mce_cooldown_us
-            grid.last_eval[ey_, ex_] = t_b
+            set_cooldowns(gy[ev], gx[ev], np.asarray(triggered, np.bool_), clutter.fails, clutter.t_fail,
+                          grid.quiet_until, grid.last_eval, np.int64(t_b), float(cfg.clutter_tau_us),
+                          float(cfg.clutter_min_fails), float(cfg.clutter_miss_weight),
+                          np.int64(cfg.mce_cooldown_us), np.int64(cfg.clutter_cooldown_us))
     cell_n[:] = 0
     return next_blob, n_eval, n_new

@@ -10,7 +10,9 @@ Control step at t_b (us), each line one role module (first, the core's backgroun
 step's unassociated events, :func:`tracker.detector.kernels.tick_background_step`, unless ``bg_density`` >= 0):
 
 1. deletion by the lifecycle rules (:mod:`tracker.detector.promotion`, :func:`~.promotion.lifecycle_kernel`);
-2. initiation: MCE on the throttling grid, CANDIDATE spawn (:mod:`tracker.detector.initiation`);
+2. initiation: the clutter map settles the candidates that left CANDIDATE since the last step
+   (:mod:`tracker.detector.clutter`), then MCE on the throttling grid, CANDIDATE spawn
+   (:mod:`tracker.detector.initiation`);
 3. promotion / deletion: verification and the promotion buffer, or the no-MT rule (:mod:`.promotion`);
 4. the UAV layer: MCC, GM-PHD, identities (:mod:`tracker.detector.uav`);
 5. reporting: the frames of ``uav_tracks`` due by t_b (:mod:`tracker.detector.reporting`).
@@ -29,6 +31,7 @@ import numpy as np
 from dataset.errors import EsuavError
 from dataset.events import Events
 from tracker.blobs import BlobTracker
+from tracker.detector.clutter import account_candidates, new_clutter_map
 from tracker.detector.config import DetectorConfig
 from tracker.detector.initiation import new_spawn_grid, spawn_candidates
 from tracker.detector.kernels import detect_events, new_cell_lookup, tick_background_step, time_ordered
@@ -84,6 +87,7 @@ class Detector:
         self.state = new_detector_state(self.trk.capacity, ring_len=cfg.ring_len, verify_buffer=cfg.verify_buffer)
         self.sae = new_sae(width, height, cell=cfg.mce_cell)
         self.spawn_grid = new_spawn_grid(self.sae)
+        self.clutter = new_clutter_map(self.spawn_grid.quiet_until.shape)
         self.mce = MotionConsistencyEstimator(cfg)
         self.verifier = None
         if cfg.use_mt:
@@ -147,8 +151,9 @@ class Detector:
         if self.cfg.bg_density < 0:
             tick_background_step(self.trk.state.clock, self.trk.state.bg, self.trk.prm, float(self.cfg.step_us))
         self._lifecycle(t_b)
+        self._settle_candidates(t_b)
         self._next_blob, n_eval, n_new = spawn_candidates(
-            self.trk, self.state, self.sae, self.spawn_grid, self.mce, self.cfg, t_b=t_b,
+            self.trk, self.state, self.sae, self.spawn_grid, self.clutter, self.mce, self.cfg, t_b=t_b,
             step_index=self.step_index, next_blob=self._next_blob)
         st.mce_calls += n_eval
         st.candidates += n_new
@@ -167,6 +172,13 @@ class Detector:
     def _lifecycle(self, t_b: int) -> None:
         lifecycle_kernel(self.trk.state, np.int64(t_b), self.trk.prm, np.int64(self.cfg.candidate_timeout_us),
                          float(self.cfg.max_lambda), self.state.uav_of)
+
+    def _settle_candidates(self, t_b: int) -> None:
+        cfg = self.cfg
+        self.stats.failed += account_candidates(
+            self.trk.state.status, self.state.spawn_cell, self.clutter.fails, self.clutter.t_fail,
+            self.spawn_grid.quiet_until, self.spawn_grid.last_eval, np.int64(t_b), float(cfg.clutter_tau_us),
+            float(cfg.clutter_min_fails), np.int64(cfg.clutter_cooldown_us if cfg.clutter_cooldown_us > 0 else 0))
 
     def render(self, act: np.ndarray, t_b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The verifier patches of slots ``act`` at ``t_b`` us: ``(patches, cx, cy)`` (a view of a buffer that the

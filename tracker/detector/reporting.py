@@ -32,6 +32,7 @@ class DetectorStats:
     candidates: int = 0
     promoted: int = 0
     rejected: int = 0
+    failed: int = 0               # candidates that left CANDIDATE without promotion (the clutter map's count)
     patches: int = 0
     unstable_groups: int = 0      # MCC groups with omega <= tau_omega (not UAV measurements), summed over steps
     unconfirmed_groups: int = 0   # stable groups whose label the GM-PHD did not extract, summed over steps

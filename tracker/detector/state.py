@@ -20,6 +20,8 @@ Fields:
     verified_t      int64[C]       us, time of the last verification
     dir_set         bool[C]        the velocity direction was set from the verifier's phi_hat
     uav_of          int64[C]       the UAV identity of the blob (0: none)
+    spawn_cell      int64[C]       flat index of the MCE cell that spawned the candidate, until the clutter map
+                                   has settled it (promoted or failed, :mod:`tracker.detector.clutter`); -1: none
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class DetectorState(NamedTuple):
     verified_t: np.ndarray
     dir_set: np.ndarray
     uav_of: np.ndarray
+    spawn_cell: np.ndarray
 
 
 def new_detector_state(capacity: int, *, ring_len: int, verify_buffer: int) -> DetectorState:
@@ -68,4 +71,5 @@ def new_detector_state(capacity: int, *, ring_len: int, verify_buffer: int) -> D
         verified_t=np.zeros(c, np.int64),
         dir_set=np.zeros(c, bool),
         uav_of=np.zeros(c, np.int64),
+        spawn_cell=np.full(c, -1, np.int64),
     )

@@ -270,7 +270,7 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
     meta = {"files": [Path(p).name for p in paths], "n_patches": int(P.shape[0]), "epochs": int(epochs),
             "seed": int(seed), "neg_ratio": float(neg_ratio),
             "scale_aug": [float(v) for v in kw.get("scale_aug", (1.0, 1.0))],
-            "polarity_aug": bool(kw.get("polarity_aug", False))}
+            "polarity_aug": bool(kw.get("polarity_aug", False)), "width": int(kw.get("width", 8))}
     pt, npz = out.with_suffix(".pt"), out.with_suffix(".npz")
     save_weights(net, pt, **meta)
     save_arrays(export_arrays(net.eval()), npz, **meta)
