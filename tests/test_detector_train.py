@@ -121,3 +121,28 @@ def test_train_verifier_rejects_an_impossible_zoom_range(tmp_path, lo_hi):
                         "--out", str(out), "--scale-aug", *lo_hi], capture_output=True, text=True)
     assert r.returncode == 2 and "--scale-aug" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists() and not out.with_suffix(".npz").exists()
+
+
+@pytest.mark.parametrize("width", ["0", "65"])
+def test_train_verifier_rejects_an_impossible_width(tmp_path, width):
+    import subprocess
+    import sys
+
+    out = tmp_path / "w.pt"
+    r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
+                        "--out", str(out), "--width", width], capture_output=True, text=True)
+    assert r.returncode == 2 and "--width" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists() and not out.with_suffix(".npz").exists()
+
+
+def test_width_reaches_the_trained_network_and_its_arrays():
+    from tracker.detector.verifier_forward import ArrayVerifierNet, forward_dense
+    from tracker.detector.verifier_net import export_arrays
+
+    rng = np.random.default_rng(3)
+    P = (rng.random((16, 128, 128)) < 0.01).astype(np.float32)
+    net = train_verifier(P, np.r_[np.ones(8), np.zeros(8)].astype(np.float32), np.zeros(16, np.float32),
+                         epochs=1, width=4, log=lambda m: None)
+    arrays = export_arrays(net)
+    assert arrays.stem_b.size == 4 and arrays.head_w.shape == (3, 16)
+    np.testing.assert_allclose(ArrayVerifierNet(arrays)(P), forward_dense(arrays, P), atol=1e-4)

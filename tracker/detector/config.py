@@ -77,7 +77,8 @@ class DetectorConfig:
     # -- verifier (MT) -------------------------------------------------------------------------------------
     patch_tau_us: float = 20_000.0 # us, exponential decay time constant of the event patch          [ours; AEMOT alpha=50/s]
     ring_len: int = 512            # events per blob kept to render its patch                       [ours]
-    tau_y: float = 0.5             # 1, promotion threshold on the UAV confidence y_hat              [ours; AEMOT 0.9]
+    tau_y: float = 0.6             # 1, promotion threshold on the UAV confidence y_hat [ours; AEMOT 0.9: chosen with
+                                   #   the shipped weights on validation seeds 300-302, docs/detector.md]
     verify_min_events: int = 50    # 1, events between two verifications of a blob                  [AEMOT events_between_classification]
     reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
     verify_buffer: int = 2         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]

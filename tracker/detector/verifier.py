@@ -9,13 +9,14 @@ The patch is accumulated in the blob's local frame, centred on its current centr
 
 so the decayed trail behind a moving blob shows where it came from (the direction head learns from it).
 
-Network ``f_phi`` (about 26 k parameters, ~15 MFLOPs per patch, see :func:`tracker.detector.verifier_net.flops_per_patch`)::
+Network ``f_phi`` of width w (the stem's channels; the packaged weights have w = 4: 9.7 k parameters, 4.6 MFLOPs
+per patch, see :func:`tracker.detector.verifier_net.flops_per_patch`; ``esuav train-verifier --width``)::
 
-    stem  conv3x3/2 (1->8) BN ReLU                   128 -> 64
-    res   [conv3x3/2 BN ReLU conv3x3 BN] + conv1x1/2  8 -> 16, 64 -> 32
-    res   16 -> 32, 32 -> 16
-    res   32 -> 32, 16 -> 8
-    global average pool, linear 32 -> 3: (logit, a, b);  y_hat = sigmoid(logit), phi_hat = atan2(b, a)
+    stem  conv3x3/2 (1->w) BN ReLU                   128 -> 64
+    res   [conv3x3/2 BN ReLU conv3x3 BN] + conv1x1/2  w -> 2w, 64 -> 32
+    res   2w -> 4w, 32 -> 16
+    res   4w -> 4w, 16 -> 8
+    global average pool, linear 4w -> 3: (logit, a, b);  y_hat = sigmoid(logit), phi_hat = atan2(b, a)
 
 Loss (the paper's)::
 

@@ -100,10 +100,11 @@ def load_weights(path: str | os.PathLike) -> tuple[VerifierNet, dict]:
 
 
 def flops_per_patch(net: VerifierNet | None = None) -> int:
-    """FLOPs of one forward pass on one 128x128 patch (torch.utils.flop_counter; a multiply-add = 2 FLOPs)."""
+    """FLOPs of one forward pass on one 128x128 patch (torch.utils.flop_counter; a multiply-add = 2 FLOPs) of
+    ``net``, by default the packaged network (:data:`DEFAULT_TORCH_WEIGHTS`, whose width sets the count)."""
     from torch.utils.flop_counter import FlopCounterMode
 
-    net = net or VerifierNet()
+    net = net or load_weights(DEFAULT_TORCH_WEIGHTS)[0]
     net.eval()
     with FlopCounterMode(display=False) as fc, torch.inference_mode():
         net(torch.zeros(1, 1, PATCH, PATCH))
