@@ -12,6 +12,9 @@ run first). Printed per scene, variant and tree:
 
 * RTF: seconds of recording per CPU second of the detector (``time.process_time`` over the whole recording fed in
   1 ms slices, after the first slice), and the same as Mev/s;
+* steady RTF: the same for a second, fresh detector on the same recording in the same process, once every kernel
+  has been loaded from the Numba cache (the first run pays those loads: kernels that the first 1 ms slice does not
+  reach, such as MCE, verifier and UAV layer, load when first called);
 * start-up: wall seconds from the process start (before any import) to the labels of the first 1 ms slice
   (imports, weights, Numba cache, first control step);
 * peak RSS of the process (MiB).
@@ -51,10 +54,20 @@ for k in range(1, edges.size - 1):
         det.process(ev.slice(a, b))
 det.finish()
 cpu = time.process_time() - c0
+# the same recording again through a fresh detector: every kernel is loaded now (steady state)
+det = Detector(width=W, height=H, config=DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4])))
+det.process(ev.slice(int(idx[0]), int(idx[1])))
+c0 = time.process_time()
+for k in range(1, edges.size - 1):
+    a, b = int(idx[k]), int(idx[k + 1])
+    if b > a:
+        det.process(ev.slice(a, b))
+det.finish()
+cpu_steady = time.process_time() - c0
 dur = (int(ev.t[-1]) - int(ev.t[0])) * 1e-6
 n = int(ev.size - idx[1])
-print(json.dumps({"events": n, "dur": dur, "cpu": cpu, "startup": startup, "input": ev.size / dur,
-                  "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+print(json.dumps({"events": n, "dur": dur, "cpu": cpu, "cpu_steady": cpu_steady, "startup": startup,
+                  "input": ev.size / dur, "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
 RATES = ((0.75, "0.3"), (1.45, "0.6"), (2.5, "1.0"))
@@ -106,9 +119,11 @@ def main() -> int:
                     res.setdefault(tn, []).append(run(root, scene, v))
             for tn, ds in res.items():
                 cpu = statistics.median(d["cpu"] for d in ds)
+                cpu_s = statistics.median(d["cpu_steady"] for d in ds)
                 d = ds[0]
                 print(f"~{name} Mev/s (input {d['input'] / 1e6:.2f}) {v:>4} {tn:>9}: RTF {d['dur'] / cpu:5.2f}, "
-                      f"{d['events'] / cpu / 1e6:.3f} Mev/s, start-up {statistics.median(x['startup'] for x in ds):.2f} s, "
+                      f"{d['events'] / cpu / 1e6:.3f} Mev/s, steady RTF {d['dur'] / cpu_s:5.2f}, "
+                      f"{d['events'] / cpu_s / 1e6:.3f} Mev/s, start-up {statistics.median(x['startup'] for x in ds):.2f} s, "
                       f"peak RSS {max(x['rss'] for x in ds):.0f} MiB; load {os.getloadavg()[0]:.1f}", flush=True)
     return 0
 

@@ -1,11 +1,12 @@
 """Verifier inference speed: the Numba forward pass (``tracker.detector.verifier_forward``) against the PyTorch
 network it was folded from, one thread each, on the patches the detector really scores.
 
-    python benchmarks/verifier.py [--seed 301] [--duration 1.0] [--repeat 3]
+    python benchmarks/verifier.py [--seed 301] [--duration 1.0] [--repeat 3] [--compare OTHER.npz ...]
 
 The patches come from running the detector on an ``esuav synth`` scene (``--seed``) and recording every batch
 the verifier scores; both paths then replay the same batches. Prints ms per patch (process CPU time, so a
 busy machine disturbs it less than wall time), patches/s, the largest logit difference, and peak RSS.
+``--compare`` adds a Numba row for each other weights file (e.g. a network of another width) on the same batches.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=301)
     ap.add_argument("--duration", type=float, default=1.0, help="scene length, s")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--compare", nargs="*", default=[], help="other verifier arrays files (.npz) to time")
     args = ap.parse_args()
     batches = record_batches(args.seed, args.duration)
     n = sum(b.shape[0] for b in batches)
@@ -62,6 +64,12 @@ def main() -> int:
     v(batches[0])                                     # compile
     best_np = min(_cpu(lambda: [v.net(b) for b in batches]) for _ in range(args.repeat))
     rss_np = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    others = []
+    for w in args.compare:
+        from tracker.detector.verifier_forward import ArrayVerifierNet, load_arrays
+        o = ArrayVerifierNet(load_arrays(w)[0])
+        o(batches[0])
+        others.append((w, min(_cpu(lambda: [o(b) for b in batches]) for _ in range(args.repeat))))
 
     import torch
     from tracker.detector.verifier_net import DEFAULT_TORCH_WEIGHTS, load_weights
@@ -77,6 +85,8 @@ def main() -> int:
     print(f"{'path':<34}{'ms/patch':>10}{'patches/s':>12}")
     print(f"{'numba, sparse maps (no torch)':<34}{best_np / n * 1e3:>10.3f}{n / best_np:>12.0f}")
     print(f"{'torch eager, 1 thread (baseline)':<34}{best_t / n * 1e3:>10.3f}{n / best_t:>12.0f}")
+    for w, b in others:
+        print(f"{'numba, ' + os.path.basename(w):<34}{b / n * 1e3:>10.3f}{n / b:>12.0f}")
     print(f"max |logit difference| {diff:.2e}; peak RSS {rss_np:.0f} MiB before importing torch, "
           f"{rss_t:.0f} MiB after")
     return 0
