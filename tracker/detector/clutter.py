@@ -4,14 +4,15 @@ less often.
 A candidate *fails* when it leaves the CANDIDATE status without becoming VALID (the verifier rejected it, it
 timed out, it grew degenerate; :mod:`tracker.detector.promotion`). Per cell g of the grid
 (:class:`tracker.detector.initiation.SpawnGrid`, ``mce_cell`` px), the map keeps an exponentially forgotten
-count of the failures of the candidates spawned in g::
+count of the failures of the candidates spawned in g, and of its MCE evaluations that did not trigger::
 
-    n_g(t) = n_g(t_f) exp(-(t - t_f) / tau) + 1        at each failure, t_f the time of the previous one
+    n_g(t) = n_g(t_f) exp(-(t - t_f) / tau) + 1        at each failure, t_f the time of the previous update
+    n_g(t) = n_g(t_f) exp(-(t - t_f) / tau) + w        at each MCE evaluation of g that does not trigger
     cluttered(g, t)  <=>  n_g(t_f) exp(-(t - t_f) / tau) >= n_fail
     cooldown(g, t)   =   clutter_cooldown_us if cluttered(g, t) else mce_cooldown_us
 
-(tau = ``clutter_tau_us``, n_fail = ``clutter_min_fails``). A failure that makes g cluttered also pushes its
-next evaluation to ``last_eval(g) + clutter_cooldown_us``. The map is the per-cell, exponentially averaged
+(tau = ``clutter_tau_us``, n_fail = ``clutter_min_fails``, w = ``clutter_miss_weight``). A failure that makes
+g cluttered also pushes its next evaluation to ``last_eval(g) + clutter_cooldown_us``. The map is the per-cell, exponentially averaged
 clutter estimate of radar detection (clutter-map CFAR; Nitzberg, IEEE Trans. AES 22(4), 1986) applied to the
 verifier's verdicts: stationary clutter (foliage, facades, hot pixels) fails at the same cells again and again,
 a drone crosses a cell in a fraction of a second and, once a blob holds it, its events no longer reach the grid.

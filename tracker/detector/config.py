@@ -59,8 +59,9 @@ class DetectorConfig:
     clutter_tau_us: int = 1_000_000  # us, forgetting time of the clutter map's failure count          [ours]
     clutter_min_fails: float = 1.0   # 1, decayed failure count from which a cell is cluttered (1: one failed
                                    #   candidate silences its cell for clutter_cooldown_us)             [ours, ibid.]
-    clutter_miss_weight: float = 0.0  # 1, what an MCE evaluation that does not trigger adds to the count (0.25
-                                   #   on validation: 0.06 Pd less, docs/detector.md)                   [ours]
+    clutter_miss_weight: float = 0.1  # 1, what an MCE evaluation that does not trigger adds to the count [ours:
+                                   #   chosen with the shipped weights on validation seeds 300-302 (0.2 lost Pd),
+                                   #   docs/detector.md "The clutter map"]
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
     mce_blob_skip_px: float = 0.0  # px, no MCE on a cell whose event lies this close to a live blob (0: the
                                    #   spawn clearance alone; a speed option, docs/detector.md)  [ours]
