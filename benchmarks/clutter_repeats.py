@@ -36,7 +36,8 @@ def main() -> int:
 
     cfg = DetectorConfig(**config_changes(args.set))
     seed_candidate, apply_verification = ini.seed_candidate, pl.apply_verification
-    print("| scene | candidates | near a drone | promoted | in a cell with a failure in the last 1 s | of them near a drone |")
+    print("| scene | candidates | near a drone | promoted | in a cell with a failure in the last 1 s "
+          "| of them near a drone |")
     print("|---|---|---|---|---|---|")
     for path in args.scenes:
         with h5py.File(path, "r") as f:

@@ -123,7 +123,8 @@ def main() -> int:
                 d = ds[0]
                 print(f"~{name} Mev/s (input {d['input'] / 1e6:.2f}) {v:>4} {tn:>9}: RTF {d['dur'] / cpu:5.2f}, "
                       f"{d['events'] / cpu / 1e6:.3f} Mev/s, steady RTF {d['dur'] / cpu_s:5.2f}, "
-                      f"{d['events'] / cpu_s / 1e6:.3f} Mev/s, start-up {statistics.median(x['startup'] for x in ds):.2f} s, "
+                      f"{d['events'] / cpu_s / 1e6:.3f} Mev/s, "
+                      f"start-up {statistics.median(x['startup'] for x in ds):.2f} s, "
                       f"peak RSS {max(x['rss'] for x in ds):.0f} MiB; load {os.getloadavg()[0]:.1f}", flush=True)
     return 0
 

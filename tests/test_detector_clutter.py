@@ -103,3 +103,15 @@ def test_map_spends_fewer_evaluations_and_candidates_on_stationary_clutter_and_k
     assert on.candidates < 0.8 * off.candidates
     assert np.count_nonzero(lab_on[~drone]) < np.count_nonzero(lab_off[~drone])
     assert np.mean(lab_on[drone] == 1) >= 0.75 * np.mean(lab_off[drone] == 1) > 0.3
+
+
+def test_a_map_that_is_off_never_delays_a_cell_and_a_map_without_forgetting_is_refused():
+    cmap, quiet, last = _grid()
+    quiet[0, 0], last[0, 0] = 30_000, 10_000
+    account_candidates(np.array([LOST], np.int8), np.array([0], np.int64), cmap.fails, cmap.t_fail, quiet, last,
+                       np.int64(40_000), TAU, 1.0, np.int64(0))
+    assert cmap.fails[0, 0] == 1.0 and quiet[0, 0] == 30_000      # counted, but the plain cool-down stands
+    from dataset.errors import EsuavError
+    with pytest.raises(EsuavError, match="clutter_tau_us"):
+        Detector(width=64, height=64, config=DetectorConfig(clutter_tau_us=0))
+    Detector(width=64, height=64, config=DetectorConfig(clutter_tau_us=0, clutter_cooldown_us=0))  # map off: fine

@@ -11,9 +11,9 @@ count of the failures of the candidates spawned in g, and of its MCE evaluations
     cluttered(g, t)  <=>  n_g(t_f) exp(-(t - t_f) / tau) >= n_fail
     cooldown(g, t)   =   clutter_cooldown_us if cluttered(g, t) else mce_cooldown_us
 
-(tau = ``clutter_tau_us``, n_fail = ``clutter_min_fails``, w = ``clutter_miss_weight``). A failure that makes
-g cluttered also pushes its next evaluation to ``last_eval(g) + clutter_cooldown_us``. The map is the per-cell, exponentially averaged
-clutter estimate of radar detection (clutter-map CFAR; Nitzberg, IEEE Trans. AES 22(4), 1986) applied to the
+(tau = ``clutter_tau_us`` > 0, n_fail = ``clutter_min_fails``, w = ``clutter_miss_weight``). A failure that
+makes g cluttered also pushes its next evaluation to ``last_eval(g) + clutter_cooldown_us``. The map is the
+per-cell, exponentially averaged clutter estimate of radar detection (clutter-map CFAR; Nitzberg, IEEE Trans. AES 22(4), 1986) applied to the
 verifier's verdicts: stationary clutter (foliage, facades, hot pixels) fails at the same cells again and again,
 a drone crosses a cell in a fraction of a second and, once a blob holds it, its events no longer reach the grid.
 ``clutter_cooldown_us`` = 0 turns the map off. The accounting runs once per control step on event time only, so
@@ -77,7 +77,7 @@ def account_candidates(status, spawn_cell, fails, t_fail, quiet_until, last_eval
         fails[gy, gx] = c
         t_fail[gy, gx] = t
         n += 1
-        if c >= min_fails:
+        if clutter_cooldown_us > 0 and c >= min_fails:
             q = last_eval[gy, gx] + clutter_cooldown_us
             if q > quiet_until[gy, gx]:
                 quiet_until[gy, gx] = q

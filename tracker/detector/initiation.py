@@ -13,8 +13,9 @@ Once per control step at time t_b (us), over the cells g of the SAE's ``mce_cell
     after:   quiet_until(g) = t_b + cooldown(g), last_eval(g) = t_b for every evaluated cell; cell_n = 0
 
 (cooldown(g) = ``mce_cooldown_us``, or ``clutter_cooldown_us`` in a cell whose candidates keep failing: the
-clutter map, :mod:`tracker.detector.clutter`; d_clear = ``mce_spawn_clearance`` px, d_skip = ``mce_blob_skip_px`` px, 0 by default: a cell a live blob already
-explains; a cell skipped for being near a blob costs no evaluation.) ASUMOT-Tiny
+clutter map, :mod:`tracker.detector.clutter`; d_clear = ``mce_spawn_clearance`` px, d_skip =
+``mce_blob_skip_px`` px, 0 by default: a cell a live blob already explains; a cell skipped for being near a
+blob costs no evaluation.) ASUMOT-Tiny
 evaluates on one step in ``tiny_mce_every`` only, at most ``tiny_max_per_step`` cells. The candidate is the
 core's blob (:func:`tracker.lifecycle.initiate_slot`: zero velocity, l1 = l2 = ``lambda_init`` px, rate
 ``rate_init``); its detector state (:class:`tracker.detector.state.DetectorState`) starts from the MCE result:
@@ -111,8 +112,8 @@ def spawn_candidates(trk: BlobTracker, ds: DetectorState, sae: Sae, grid: SpawnG
                      mce: MotionConsistencyEstimator, cfg: DetectorConfig, *, t_b: int, step_index: int,
                      next_blob: int) -> tuple[int, int, int]:
     """One initiation step at ``t_b`` us (the module's rule), in place on the core's state, ``ds``, ``sae``
-    (its step counters are cleared) and ``grid`` (cool-downs from ``clutter``). New blobs take the ids ``next_blob``, ``next_blob + 1``, ...;
-    at capacity the step stops spawning (the state does not grow inside a run).
+    (its step counters are cleared) and ``grid`` (cool-downs from ``clutter``). New blobs take the ids
+    ``next_blob``, ``next_blob + 1``, ...; at capacity the step stops spawning (the state does not grow inside a run).
 
     Returns ``(next_blob, evaluations, candidates)``."""
     T, cell_n, cell_x, cell_y, cell_t = sae

@@ -87,6 +87,8 @@ class Detector:
         self.state = new_detector_state(self.trk.capacity, ring_len=cfg.ring_len, verify_buffer=cfg.verify_buffer)
         self.sae = new_sae(width, height, cell=cfg.mce_cell)
         self.spawn_grid = new_spawn_grid(self.sae)
+        if cfg.clutter_cooldown_us > 0 and not cfg.clutter_tau_us > 0:
+            raise EsuavError(f"clutter_tau_us must be > 0 us with the clutter map on, got {cfg.clutter_tau_us}")
         self.clutter = new_clutter_map(self.spawn_grid.quiet_until.shape)
         self.mce = MotionConsistencyEstimator(cfg)
         self.verifier = None
@@ -178,7 +180,7 @@ class Detector:
         self.stats.failed += account_candidates(
             self.trk.state.status, self.state.spawn_cell, self.clutter.fails, self.clutter.t_fail,
             self.spawn_grid.quiet_until, self.spawn_grid.last_eval, np.int64(t_b), float(cfg.clutter_tau_us),
-            float(cfg.clutter_min_fails), np.int64(cfg.clutter_cooldown_us if cfg.clutter_cooldown_us > 0 else 0))
+            float(cfg.clutter_min_fails), np.int64(cfg.clutter_cooldown_us))
 
     def render(self, act: np.ndarray, t_b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The verifier patches of slots ``act`` at ``t_b`` us: ``(patches, cx, cy)`` (a view of a buffer that the
