@@ -42,31 +42,28 @@ from dataset.eventfile import EventFile
 from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 ef = EventFile(sys.argv[1]); ev = ef.read(); W, H = ef.info.width, ef.info.height
-det = Detector(width=W, height=H, config=DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4])))
+cfg = DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4]))
 edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
 idx = np.searchsorted(ev.t, edges)
-det.process(ev.slice(int(idx[0]), int(idx[1])))
-startup = time.time() - t_spawn
-c0 = time.process_time()
-for k in range(1, edges.size - 1):
-    a, b = int(idx[k]), int(idx[k + 1])
-    if b > a:
-        det.process(ev.slice(a, b))
-det.finish()
-cpu = time.process_time() - c0
-# the same recording again through a fresh detector: every kernel is loaded now (steady state)
-det = Detector(width=W, height=H, config=DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4])))
-det.process(ev.slice(int(idx[0]), int(idx[1])))
-c0 = time.process_time()
-for k in range(1, edges.size - 1):
-    a, b = int(idx[k]), int(idx[k + 1])
-    if b > a:
-        det.process(ev.slice(a, b))
-det.finish()
-cpu_steady = time.process_time() - c0
+
+def run():
+    # a fresh detector: the first 1 ms slice untimed, then CPU seconds for the rest of the recording
+    det = Detector(width=W, height=H, config=cfg)
+    det.process(ev.slice(int(idx[0]), int(idx[1])))
+    t_first = time.time()
+    c0 = time.process_time()
+    for k in range(1, edges.size - 1):
+        a, b = int(idx[k]), int(idx[k + 1])
+        if b > a:
+            det.process(ev.slice(a, b))
+    det.finish()
+    return time.process_time() - c0, t_first
+
+cpu, t_first = run()
+cpu_steady, _ = run()   # every kernel is loaded now (steady state)
 dur = (int(ev.t[-1]) - int(ev.t[0])) * 1e-6
 n = int(ev.size - idx[1])
-print(json.dumps({"events": n, "dur": dur, "cpu": cpu, "cpu_steady": cpu_steady, "startup": startup,
+print(json.dumps({"events": n, "dur": dur, "cpu": cpu, "cpu_steady": cpu_steady, "startup": t_first - t_spawn,
                   "input": ev.size / dur, "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
