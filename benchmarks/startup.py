@@ -6,7 +6,9 @@ Each figure is the median over ``--repeat`` fresh processes (trees alternate, so
   ``python -m dataset.cli info SMALL.h5`` (an event file of 1000 events written to a temporary folder), of
   ``python -m dataset.cli info SMALL.raw`` (the same events in EVT 3.0: the decoder's Numba start-up) and of
   ``python -m dataset.cli convert SMALL.h5 OUT.h5`` (lzf; its 1000 events cost nothing: what remains is the
-  start-up, Numba's cache loads and the output file), with the tree on ``PYTHONPATH``; peak RSS of that
+  start-up, Numba's cache loads and the output file) and of ``python -m dataset.cli detect SMALL.h5 --out
+  PRED.h5`` (the ASUMOT detector's start-up: imports, verifier weights, its kernels' cache loads; one untimed
+  run per tree first fills a cold cache), with the tree on ``PYTHONPATH``; peak RSS of that
   process from ``os.wait4`` (it cannot read below this script's own ~19 MiB: a forked child's maximum counts
   the pages it was forked with). CPU time is the figure to compare on a loaded machine.
 - ``to handler``: wall time from just before the process is spawned to the moment ``esuav info``'s handler
@@ -181,13 +183,17 @@ def main() -> int:
         trees = {f"baseline ({args.baseline})": base, "this tree": REPO}
         figs: dict[str, dict[str, list[float]]] = {name: {} for name in trees}
         notes: dict[str, dict] = {}
+        detect = ["-m", "dataset.cli", "detect", str(small), "--out", str(tmp / "pred.h5")]
+        for tree in trees.values():
+            run(tree, detect)   # compiles the detector's kernels into a cold cache
         for _ in range(args.repeat):
             for name, tree in trees.items():
                 f = figs[name]
                 for key, cmd in (("python -c pass", ["-c", "pass"]), ("--help", ["-m", "dataset.cli", "--help"]),
                                  ("info", ["-m", "dataset.cli", "info", str(small)]),
                                  ("info RAW", ["-m", "dataset.cli", "info", str(small.with_suffix(".raw"))]),
-                                 ("convert", ["-m", "dataset.cli", "convert", str(small), str(tmp / "out.h5")])):
+                                 ("convert", ["-m", "dataset.cli", "convert", str(small), str(tmp / "out.h5")]),
+                                 ("detect", detect)):
                     wall, cpu, rss, _ = run(tree, cmd)
                     f.setdefault(f"{key} wall s", []).append(wall)
                     f.setdefault(f"{key} CPU s", []).append(cpu)

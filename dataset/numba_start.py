@@ -1,5 +1,6 @@
 """Numba's start-up in the ``esuav info`` and ``esuav convert`` processes: without SciPy's linear algebra, and
-kernels loaded from the on-disk cache without initialising the compiler's registries.
+kernels loaded from the on-disk cache without initialising the compiler's registries (``esuav detect`` uses the
+second alone: its verifier multiplies with BLAS).
 
 The first call of any ``@njit`` function, even one loaded from the on-disk cache, initialises Numba's CPU
 target: it imports Numba's NumPy implementations, and one of them (``numba.np.arraymath``) probes for BLAS by

@@ -157,3 +157,41 @@ def test_info_starts_openblas_with_one_thread_unless_the_user_chose(tmp_path):
         got.append(json.loads(r.stdout.strip().splitlines()[-1]))
     assert got[0] == {"rc": 0, "blas": [1]}
     assert got[1] == {"rc": 0, "blas": [2]}
+
+
+DETECT_CHILD = """
+import json, sys
+from dataset.cli import main
+rc = main(["detect", sys.argv[1], "--out", sys.argv[2]])
+print(json.dumps({"rc": rc, "registries": sorted(m for m in ("numba.np.random.generator_methods",
+                                                             "numba.typed.dictimpl") if m in sys.modules)}))
+"""
+
+
+def test_detect_loads_cached_kernels_without_the_compilers_registries_and_labels_the_same(tmp_path):
+    """``esuav detect`` loads its cached kernels leanly (the second run: the first fills a cold cache) and writes
+    the labels and tracks that the detector's API gives in this process, where nothing is lean."""
+    import h5py
+
+    from tracker.detector.api import detect_file
+    from tracker.detector.toyscene import toy_scene
+
+    sc = toy_scene(seed=11, duration_s=0.6, drones=2, clutter=2)
+    src = tmp_path / "toy.h5"
+    write_event_file(src, sc.events, width=sc.width, height=sc.height)
+    ref = tmp_path / "ref.h5"
+    detect_file(src, ref)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    for k in range(2):
+        out = tmp_path / f"cli{k}.h5"
+        r = subprocess.run([sys.executable, "-c", DETECT_CHILD, str(src), str(out)], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=900)
+        assert r.returncode == 0, r.stderr
+        res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res == {"rc": 0, "registries": []}
+    with h5py.File(ref, "r") as a, h5py.File(out, "r") as b:
+        for k in ("label", "target", "score"):
+            np.testing.assert_array_equal(a["labels"][k][:], b["labels"][k][:])
+        for k in a["tracks/uav_tracks"]:
+            np.testing.assert_array_equal(a["tracks/uav_tracks"][k][:], b["tracks/uav_tracks"][k][:])
+        assert b["labels/label"][:].any()   # the scene does give UAV labels to compare

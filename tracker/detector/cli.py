@@ -7,6 +7,7 @@ import sys
 
 from dataset import options
 from dataset.errors import EsuavError
+from dataset.numba_start import lean_cache_loads
 from tracker.detector.api import detect_file
 
 
@@ -24,9 +25,10 @@ def cmd_detect(args) -> int:
     if os.path.abspath(args.out) == os.path.abspath(args.input):
         raise EsuavError("--out would overwrite the input", path=args.out)
     cfg = detector_config(args)
-    res = detect_file(args.input, args.out, cfg, weights=args.weights, chunk_size=args.chunk,
-                      compression=None if args.compression == "none" else args.compression,
-                      show_progress=args.progress, threads=args.threads)
+    with lean_cache_loads():   # cached kernels load without Numba's compiler registries (dataset/numba_start.py)
+        res = detect_file(args.input, args.out, cfg, weights=args.weights, chunk_size=args.chunk,
+                          compression=None if args.compression == "none" else args.compression,
+                          show_progress=args.progress, threads=args.threads)
     st = res["stats"]
     print(f"{res['path']}: {res['events']} events in {res['seconds']:.2f} s "
           f"({res['events'] / max(res['seconds'], 1e-9) / 1e6:.2f} Mev/s), {res['uav_tracks']} UAV tracks, "
