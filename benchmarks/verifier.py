@@ -2,11 +2,15 @@
 network it was folded from, one thread each, on the patches the detector really scores.
 
     python benchmarks/verifier.py [--seed 301] [--duration 1.0] [--repeat 3] [--compare OTHER.npz ...]
+                                  [--baseline-tree DIR]
 
 The patches come from running the detector on an ``esuav synth`` scene (``--seed``) and recording every batch
 the verifier scores; both paths then replay the same batches. Prints ms per patch (process CPU time, so a
 busy machine disturbs it less than wall time), patches/s, the largest logit difference, and peak RSS.
-``--compare`` adds a Numba row for each other weights file (e.g. a network of another width) on the same batches.
+``--compare`` adds a Numba row for each other weights file (e.g. a network of another width) on the same batches;
+``--baseline-tree`` adds a row for the Numba forward pass of another source tree (e.g. a ``git archive`` of
+main: its ``tracker/detector/verifier_forward.py``, loaded as a module of its own) with the same weights, and
+the largest difference of its logits from this tree's.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=1.0, help="scene length, s")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--compare", nargs="*", default=[], help="other verifier arrays files (.npz) to time")
+    ap.add_argument("--baseline-tree", default=None, help="another tree whose Numba forward pass to time")
     args = ap.parse_args()
     batches = record_batches(args.seed, args.duration)
     n = sum(b.shape[0] for b in batches)
@@ -70,6 +75,23 @@ def main() -> int:
         o = ArrayVerifierNet(load_arrays(w)[0])
         o(batches[0])
         others.append((w, min(_cpu(lambda: [o(b) for b in batches]) for _ in range(args.repeat))))
+    base_diff = None
+    if args.baseline_tree:
+        import importlib.util
+        path = os.path.join(args.baseline_tree, "tracker", "detector", "verifier_forward.py")
+        spec = importlib.util.spec_from_file_location("baseline_verifier_forward", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        o = mod.ArrayVerifierNet(v.arrays)
+        o(batches[0])
+        base_diff = max(float(np.abs(o(b) - v.net(b)).max()) for b in batches)
+        # alternate with this tree's forward, so that both see the same load
+        t_this, t_base = [], []
+        for _ in range(args.repeat):
+            t_base.append(_cpu(lambda: [o(b) for b in batches]))
+            t_this.append(_cpu(lambda: [v.net(b) for b in batches]))
+        best_np = min(best_np, min(t_this))
+        others.append(("baseline tree", min(t_base)))
 
     import torch
     from tracker.detector.verifier_net import DEFAULT_TORCH_WEIGHTS, load_weights
@@ -87,6 +109,8 @@ def main() -> int:
     print(f"{'torch eager, 1 thread (baseline)':<34}{best_t / n * 1e3:>10.3f}{n / best_t:>12.0f}")
     for w, b in others:
         print(f"{'numba, ' + os.path.basename(w):<34}{b / n * 1e3:>10.3f}{n / b:>12.0f}")
+    if base_diff is not None:
+        print(f"baseline tree's forward against this tree's: max |logit difference| {base_diff:.2e}")
     print(f"max |logit difference| {diff:.2e}; peak RSS {rss_np:.0f} MiB before importing torch, "
           f"{rss_t:.0f} MiB after")
     return 0

@@ -11,8 +11,11 @@ Activations are channels-last float32 ``[H, W, C]``. An event patch is almost al
 feature map equals one *background* vector: the value the layer gives where its whole receptive field is
 background (for the stem relu(b0); for a 3x3 convolution relu(b + sum_{ky,kx} w[ky,kx]^T bg_in)). Each layer
 keeps a mask of the pixels that differ from its background (those whose receptive field reaches a pixel the
-mask marks, or the zero padding) and computes only those; the rest take the background vector. The result is
-the dense network's up to float rounding (summation order), which :func:`forward_dense` checks in the tests.
+mask marks, or the zero padding) and computes only those; the rest are the background vector, which is never
+written into the map: every reader takes the background where the mask is 0, and each layer's loops over a
+map test only the pixels near the bounding box of its marked input, so a nearly empty patch costs little more
+than its non-zero pixels. The result is the dense network's up to float rounding (summation order), which
+:func:`forward_dense` checks in the tests.
 
 Weights on disk: an ``.npz`` of the folded arrays (:func:`save_arrays` / :func:`load_arrays`), written by
 ``esuav train-verifier`` beside the ``.pt`` it trains, so the detector never imports torch.
@@ -115,29 +118,40 @@ def _check_shapes(a: VerifierArrays, path) -> None:
 # kernels
 
 
-@njit(cache=True, nogil=True)
-def _fill_background(out, mask, bg):
-    """Writes ``bg`` into every pixel of ``out`` that ``mask`` does not mark."""
-    H, W, C = out.shape
-    for i in range(H):
-        for j in range(W):
-            if mask[i, j] == 0:
-                for c in range(C):
-                    out[i, j, c] = bg[c]
+@njit(cache=True, nogil=True, inline="always")
+def _grow(box, i, j):
+    """Grows the bounding box ``box`` = [i0, i1, j0, j1] (inclusive; empty when i1 < i0) by pixel (i, j)."""
+    if i < box[0]:
+        box[0] = i
+    if i > box[1]:
+        box[1] = i
+    if j < box[2]:
+        box[2] = j
+    if j > box[3]:
+        box[3] = j
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _reset(mask, box):
+    """Clears ``mask`` and empties ``box``."""
+    mask[:, :] = 0
+    box[0] = mask.shape[0]
+    box[1] = -1
+    box[2] = mask.shape[1]
+    box[3] = -1
 
 
 @njit(cache=True, nogil=True)
-def _stem(img, w, b, out, mask, bg):
+def _stem(img, w, b, out, mask, box, bg):
     """Stem on one patch: conv3x3 stride 2 pad 1 (1 -> C) + ReLU into ``out`` [64,64,C], scattering each
-    non-zero input pixel into the at most 2x2 outputs it reaches; ``mask`` marks the outputs reached, the others
-    hold the background relu(b)."""
+    non-zero input pixel into the at most 2x2 outputs it reaches; ``mask`` marks the outputs reached (``box``
+    their bounding box); an unmarked output is the background relu(b), ``bg`` (its entries in ``out`` are not
+    written)."""
     hin, win = img.shape
     ho, wo, nc = out.shape
     for c in range(nc):
         bg[c] = b[c] if b[c] > 0.0 else 0.0
-    for i in range(ho):
-        for j in range(wo):
-            mask[i, j] = 0
+    _reset(mask, box)
     for y in range(hin):
         row = img[y]
         for x in range(win):
@@ -150,26 +164,28 @@ def _stem(img, w, b, out, mask, bg):
                     kx = x + 1 - 2 * j
                     if mask[i, j] == 0:
                         mask[i, j] = 1
+                        _grow(box, i, j)
                         for c in range(nc):
                             out[i, j, c] = b[c]
                     for c in range(nc):
                         out[i, j, c] += v * w[ky, kx, c]
-    for i in range(ho):
-        for j in range(wo):
+    for i in range(box[0], box[1] + 1):
+        for j in range(box[2], box[3] + 1):
             if mask[i, j] != 0:
                 for c in range(nc):
                     if out[i, j, c] < 0.0:
                         out[i, j, c] = 0.0
-    _fill_background(out, mask, bg)
 
 
 @njit(cache=True, nogil=True)
-def _conv3x3(h, hmask, hbg, w, b, st, relu, out, omask, obg, cols, res, pix):
-    """3x3 convolution, pad 1, stride ``st`` (+ ReLU) of a map ``h`` [H,W,Ci] whose unmarked pixels equal
-    ``hbg``; ``w`` [9*Ci, Co] (rows ordered ky, kx, ci). ``obg`` = the output where the receptive field is all
-    background; only outputs whose receptive field touches a marked input or the padding are computed (and
-    marked in ``omask``), as one matrix product of their gathered receptive fields (``cols``) with ``w``; the
-    others take ``obg``. ``cols`` [>=Ho*Wo*9*Ci], ``res`` [>=Ho*Wo*Co] and ``pix`` [>=Ho*Wo] are flat scratch."""
+def _conv3x3(h, hmask, hbox, hbg, w, b, st, relu, out, omask, obox, obg, cols, res, pix):
+    """3x3 convolution, pad 1, stride ``st`` (+ ReLU) of a map ``h`` [H,W,Ci] whose unmarked pixels (``hmask``
+    0; all of them outside the bounding box ``hbox``) are ``hbg``; ``w`` [9*Ci, Co] (rows ordered ky, kx, ci).
+    ``obg`` = the output where the receptive field is all background; only outputs whose receptive field
+    touches a marked input or the padding are computed (and marked in ``omask``, bounding box ``obox``), as one
+    matrix product of their gathered receptive fields (``cols``) with ``w``, in row-major order; the others are
+    ``obg`` (not written). ``cols`` [>=Ho*Wo*9*Ci], ``res`` [>=Ho*Wo*Co] and ``pix`` [>=Ho*Wo] are flat
+    scratch."""
     H, W, ci = h.shape
     Ho, Wo, co = out.shape
     k9 = 9 * ci
@@ -180,30 +196,35 @@ def _conv3x3(h, hmask, hbg, w, b, st, relu, out, omask, obg, cols, res, pix):
         for k in range(k9):
             s += hbg[k % ci] * w[k, c]
         obg[c] = s if (s > 0.0 or not relu) else 0.0
+    _reset(omask, obox)
     n = 0
     for i in range(Ho):
         y0 = i * st - 1
+        pad_row = y0 < 0 or y0 + 2 >= H
+        rows_hit = y0 <= hbox[1] and y0 + 2 >= hbox[0]
         for j in range(Wo):
             x0 = j * st - 1
-            need = y0 < 0 or x0 < 0 or y0 + 2 >= H or x0 + 2 >= W
-            if not need:
+            need = pad_row or x0 < 0 or x0 + 2 >= W
+            if not need and rows_hit and x0 <= hbox[3] and x0 + 2 >= hbox[2]:
                 for y in range(y0, y0 + 3):
                     for x in range(x0, x0 + 3):
                         if hmask[y, x] != 0:
                             need = True
             if not need:
-                omask[i, j] = 0
-                for c in range(co):
-                    out[i, j, c] = obg[c]
                 continue
             omask[i, j] = 1
+            _grow(obox, i, j)
             pix[n] = i * Wo + j
             k = 0
             for y in range(y0, y0 + 3):
                 for x in range(x0, x0 + 3):
                     if 0 <= y < H and 0 <= x < W:
-                        for q in range(ci):
-                            cm[n, k + q] = h[y, x, q]
+                        if hmask[y, x] != 0:
+                            for q in range(ci):
+                                cm[n, k + q] = h[y, x, q]
+                        else:
+                            for q in range(ci):
+                                cm[n, k + q] = hbg[q]
                     else:
                         for q in range(ci):
                             cm[n, k + q] = 0.0
@@ -224,30 +245,37 @@ def _conv3x3(h, hmask, hbg, w, b, st, relu, out, omask, obg, cols, res, pix):
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _shortcut_add_relu(h, hmask, hbg, wst, bs, st, o, omask, obg):
-    """o <- relu(o + ws h[::st, ::st] + bs) in place (``wst`` [Co,Ci]); ``omask`` grows by the shortcut's
-    marked pixels and ``obg`` becomes the background of the sum."""
+def _shortcut_add_relu(h, hmask, hbg, wst, bs, st, o, omask, obox, obg):
+    """o <- relu(o + ws h[::st, ::st] + bs) in place (``wst`` [Co,Ci]; unmarked pixels of ``h`` are ``hbg``, of
+    ``o`` ``obg``); ``omask`` and ``obox`` grow by the shortcut's marked pixels and ``obg`` becomes the
+    background of the sum."""
     Ho, Wo, co = o.shape
     ci = h.shape[2]
+    for i in range(Ho):
+        for j in range(Wo):
+            hm = hmask[i * st, j * st] != 0
+            om = omask[i, j] != 0
+            if not om and not hm:
+                continue
+            for c in range(co):
+                s = bs[c]
+                if hm:
+                    for q in range(ci):
+                        s += h[i * st, j * st, q] * wst[c, q]
+                else:
+                    for q in range(ci):
+                        s += hbg[q] * wst[c, q]
+                v = (o[i, j, c] if om else obg[c]) + s
+                o[i, j, c] = v if v > 0.0 else 0.0
+            if not om:
+                omask[i, j] = 1
+                _grow(obox, i, j)
     for c in range(co):
         s = bs[c]
         for q in range(ci):
             s += hbg[q] * wst[c, q]
         v = obg[c] + s
         obg[c] = v if v > 0.0 else 0.0
-    for i in range(Ho):
-        for j in range(Wo):
-            if omask[i, j] == 0 and hmask[i * st, j * st] == 0:
-                for c in range(co):
-                    o[i, j, c] = obg[c]
-                continue
-            for c in range(co):
-                s = bs[c]
-                for q in range(ci):
-                    s += h[i * st, j * st, q] * wst[c, q]
-                v = o[i, j, c] + s
-                o[i, j, c] = v if v > 0.0 else 0.0
-            omask[i, j] = 1
 
 
 @njit(cache=True, nogil=True)
@@ -257,29 +285,30 @@ def forward_kernel(patches, stem_w, stem_b,
                    w1c, b1c, w2c, b2c, wsc, bsc, sc,
                    head_w, head_b,
                    h0, m0, g0, a1, am1, ag1, h1, m1, g1, a2, am2, ag2, h2, m2, g2, a3, am3, ag3, h3, m3, g3,
-                   cols, res, pix, out):
+                   boxes, cols, res, pix, out):
     """(logit, a, b) of each patch ``patches`` float32[B,128,128] into ``out`` float64[B,3]; the other arrays
-    are the folded weights and preallocated scratch maps
+    are the folded weights and preallocated scratch maps, with one bounding box per map in ``boxes`` int64[7, 4]
     (:class:`ArrayVerifierNet` owns them)."""
     H3, W3, C3 = h3.shape
+    x0, x1, x2, x3, x4, x5, x6 = boxes[0], boxes[1], boxes[2], boxes[3], boxes[4], boxes[5], boxes[6]
     for n in range(patches.shape[0]):
-        _stem(patches[n], stem_w, stem_b, h0, m0, g0)
-        _conv3x3(h0, m0, g0, w1a, b1a, sa, True, a1, am1, ag1, cols, res, pix)
-        _conv3x3(a1, am1, ag1, w2a, b2a, 1, False, h1, m1, g1, cols, res, pix)
-        _shortcut_add_relu(h0, m0, g0, wsa, bsa, sa, h1, m1, g1)
-        _conv3x3(h1, m1, g1, w1b, b1b, sb, True, a2, am2, ag2, cols, res, pix)
-        _conv3x3(a2, am2, ag2, w2b, b2b, 1, False, h2, m2, g2, cols, res, pix)
-        _shortcut_add_relu(h1, m1, g1, wsb, bsb, sb, h2, m2, g2)
-        _conv3x3(h2, m2, g2, w1c, b1c, sc, True, a3, am3, ag3, cols, res, pix)
-        _conv3x3(a3, am3, ag3, w2c, b2c, 1, False, h3, m3, g3, cols, res, pix)
-        _shortcut_add_relu(h2, m2, g2, wsc, bsc, sc, h3, m3, g3)
+        _stem(patches[n], stem_w, stem_b, h0, m0, x0, g0)
+        _conv3x3(h0, m0, x0, g0, w1a, b1a, sa, True, a1, am1, x1, ag1, cols, res, pix)
+        _conv3x3(a1, am1, x1, ag1, w2a, b2a, 1, False, h1, m1, x2, g1, cols, res, pix)
+        _shortcut_add_relu(h0, m0, g0, wsa, bsa, sa, h1, m1, x2, g1)
+        _conv3x3(h1, m1, x2, g1, w1b, b1b, sb, True, a2, am2, x3, ag2, cols, res, pix)
+        _conv3x3(a2, am2, x3, ag2, w2b, b2b, 1, False, h2, m2, x4, g2, cols, res, pix)
+        _shortcut_add_relu(h1, m1, g1, wsb, bsb, sb, h2, m2, x4, g2)
+        _conv3x3(h2, m2, x4, g2, w1c, b1c, sc, True, a3, am3, x5, ag3, cols, res, pix)
+        _conv3x3(a3, am3, x5, ag3, w2c, b2c, 1, False, h3, m3, x6, g3, cols, res, pix)
+        _shortcut_add_relu(h2, m2, g2, wsc, bsc, sc, h3, m3, x6, g3)
         for r in range(head_w.shape[0]):
             s = np.float64(head_b[r])
             for k in range(C3):
                 m = 0.0
                 for i in range(H3):
                     for j in range(W3):
-                        m += np.float64(h3[i, j, k])
+                        m += np.float64(h3[i, j, k] if m3[i, j] != 0 else g3[k])
                 s += np.float64(head_w[r, k]) * (m / (H3 * W3))
             out[n, r] = s
 
@@ -308,8 +337,8 @@ class ArrayVerifierNet:
         n_out = max(m[0].shape[0] * m[0].shape[1] for m in maps[1:])
         k_max = 9 * max(max(blk.w1.shape[2], blk.w2.shape[2]) for blk in arrays.blocks)
         c_max = max(blk.b1.size for blk in arrays.blocks)
-        self._scratch = [np.zeros(n_out * k_max, np.float32), np.zeros(n_out * c_max, np.float32),
-                         np.zeros(n_out, np.int64)]
+        self._scratch = [np.zeros((7, 4), np.int64), np.zeros(n_out * k_max, np.float32),
+                         np.zeros(n_out * c_max, np.float32), np.zeros(n_out, np.int64)]
         self._wargs = [arrays.stem_w, arrays.stem_b]
         for blk in arrays.blocks:
             self._wargs += [_as_matrix(blk.w1), blk.b1, _as_matrix(blk.w2), blk.b2,
