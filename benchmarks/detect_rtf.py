@@ -12,7 +12,7 @@ run first). Printed per scene, variant and tree:
 
 * RTF: seconds of recording per CPU second of the detector (``time.process_time`` over the whole recording fed in
   1 ms slices, after the first slice), and the same as Mev/s;
-* steady RTF: the same for a second, fresh detector on the same recording in the same process, once every kernel
+* steady RTF: the same (median, and the range over the repeats) for a second, fresh detector on the same recording in the same process, once every kernel
   has been loaded from the Numba cache (the first run pays those loads: kernels that the first 1 ms slice does not
   reach, such as MCE, verifier and UAV layer, load when first called);
 * start-up: wall seconds from the process start (before any import) to the labels of the first 1 ms slice
@@ -119,7 +119,9 @@ def main() -> int:
                 cpu_s = statistics.median(d["cpu_steady"] for d in ds)
                 d = ds[0]
                 print(f"~{name} Mev/s (input {d['input'] / 1e6:.2f}) {v:>4} {tn:>9}: RTF {d['dur'] / cpu:5.2f}, "
-                      f"{d['events'] / cpu / 1e6:.3f} Mev/s, steady RTF {d['dur'] / cpu_s:5.2f}, "
+                      f"{d['events'] / cpu / 1e6:.3f} Mev/s, steady RTF {d['dur'] / cpu_s:5.2f} "
+                      f"({min(d['dur'] / x['cpu_steady'] for x in ds):.2f}-"
+                      f"{max(d['dur'] / x['cpu_steady'] for x in ds):.2f}), "
                       f"{d['events'] / cpu_s / 1e6:.3f} Mev/s, "
                       f"start-up {statistics.median(x['startup'] for x in ds):.2f} s, "
                       f"peak RSS {max(x['rss'] for x in ds):.0f} MiB; load {os.getloadavg()[0]:.1f}", flush=True)
