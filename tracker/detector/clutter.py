@@ -31,8 +31,8 @@ from tracker.state import CANDIDATE, VALID
 
 
 class ClutterMap(NamedTuple):
-    """Per cell of the throttling grid: ``fails`` float64[GH, GW], the decayed failure count at ``t_fail``
-    int64[GH, GW] (us, time of the cell's latest failure)."""
+    """Per cell of the throttling grid: ``fails`` float64[GH, GW], the decayed count n_g at ``t_fail``
+    int64[GH, GW] (us, time of the count's latest update: a failure or an evaluation that did not trigger)."""
 
     fails: np.ndarray
     t_fail: np.ndarray
