@@ -13,8 +13,8 @@ count of the failures of the candidates spawned in g, and of its MCE evaluations
 
 (tau = ``clutter_tau_us`` > 0, n_fail = ``clutter_min_fails``, w = ``clutter_miss_weight``). A failure that
 makes g cluttered also pushes its next evaluation to ``last_eval(g) + clutter_cooldown_us``. The map is the
-per-cell, exponentially averaged clutter estimate of radar detection (clutter-map CFAR; Nitzberg, IEEE Trans. AES 22(4), 1986) applied to the
-verifier's verdicts: stationary clutter (foliage, facades, hot pixels) fails at the same cells again and again,
+per-cell, exponentially averaged clutter estimate of radar detection (clutter-map CFAR; Nitzberg, IEEE Trans.
+AES 22(4), 1986) applied to the verifier's verdicts: stationary clutter (foliage, facades, hot pixels) fails at the same cells again and again,
 a drone crosses a cell in a fraction of a second and, once a blob holds it, its events no longer reach the grid.
 ``clutter_cooldown_us`` = 0 turns the map off. The accounting runs once per control step on event time only, so
 its result does not depend on chunking.
@@ -52,6 +52,15 @@ def decayed_fails(fails, t_fail, gy, gx, t, tau_us):
     return c
 
 
+@njit(cache=True, nogil=True, inline="always")
+def add_to_count(fails, t_fail, gy, gx, t, tau_us, w):
+    """n_g(t) + ``w`` stored as cell (gy, gx)'s count at ``t`` us (the module's update); returns it."""
+    c = decayed_fails(fails, t_fail, gy, gx, t, tau_us) + w
+    fails[gy, gx] = c
+    t_fail[gy, gx] = t
+    return c
+
+
 @njit(cache=True, nogil=True)
 def account_candidates(status, spawn_cell, fails, t_fail, quiet_until, last_eval, t, tau_us, min_fails,
                        clutter_cooldown_us):
@@ -73,9 +82,7 @@ def account_candidates(status, spawn_cell, fails, t_fail, quiet_until, last_eval
             continue
         gy = g // gw
         gx = g - gy * gw
-        c = decayed_fails(fails, t_fail, gy, gx, t, tau_us) + 1.0
-        fails[gy, gx] = c
-        t_fail[gy, gx] = t
+        c = add_to_count(fails, t_fail, gy, gx, t, tau_us, 1.0)
         n += 1
         if clutter_cooldown_us > 0 and c >= min_fails:
             q = last_eval[gy, gx] + clutter_cooldown_us
@@ -95,11 +102,10 @@ def set_cooldowns(gy, gx, trig, fails, t_fail, quiet_until, last_eval, t, tau_us
         a, b = gy[k], gx[k]
         q = cooldown_us
         if clutter_cooldown_us > 0:
-            c = decayed_fails(fails, t_fail, a, b, t, tau_us)
             if miss_weight > 0.0 and not trig[k]:
-                c += miss_weight
-                fails[a, b] = c
-                t_fail[a, b] = t
+                c = add_to_count(fails, t_fail, a, b, t, tau_us, miss_weight)
+            else:
+                c = decayed_fails(fails, t_fail, a, b, t, tau_us)
             if c >= min_fails:
                 q = clutter_cooldown_us
         quiet_until[a, b] = t + q
