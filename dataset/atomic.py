@@ -31,7 +31,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Iterator
 
-from dataset.errors import EsuavError
+from dataset.errors import EsuavError, raise_if_terminated
 
 TEMP_SUFFIX = ".part"
 TEMP_GLOB = ".*" + TEMP_SUFFIX  # matches every temporary made with the default suffix
@@ -89,6 +89,7 @@ class PendingFile:
         if self.committed or self.discarded:
             raise RuntimeError(f"{self.path}: temporary already committed or discarded")
         try:
+            raise_if_terminated()  # a terminated command commits nothing, even when the signal's raise was lost
             if self.fsync:
                 _fsync_path(self.tmp)
             os.replace(self.tmp, self.path)

@@ -21,7 +21,7 @@ import sys
 from typing import Callable
 
 from dataset.errors import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, EsuavError, Terminated,
-                            terminate_like_interrupt)
+                            raise_if_terminated, terminate_like_interrupt)
 
 PARSER_MODULES = (
     "dataset.cli_parser",  # info, convert, dataset build | check, synth
@@ -87,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         one_blas_thread()
     previous = terminate_like_interrupt()  # SIGTERM unwinds like Ctrl-C: no temporaries left
     try:
-        return int(resolve_handler(ref)(args) or EXIT_OK)
+        status = int(resolve_handler(ref)(args) or EXIT_OK)
+        raise_if_terminated()  # a SIGTERM whose raise was lost still ends as "terminated"
+        return status
     except EsuavError as e:
         print(f"esuav {args.command}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

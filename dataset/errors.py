@@ -28,9 +28,18 @@ class Terminated(KeyboardInterrupt):
     """Raised in the main thread on SIGTERM, so a terminated command unwinds like Ctrl-C (temporaries removed)."""
 
 
+_terminated = False  # set by the SIGTERM handler; stays set for the rest of the process
+
+
 def terminate_like_interrupt():
     """Makes SIGTERM raise :class:`Terminated` in the main thread; returns the previous handler (None when
-    not in the main thread, where Python cannot install one)."""
+    not in the main thread, where Python cannot install one).
+
+    Python runs a signal handler between two bytecodes of whatever the main thread is doing; when that is a
+    weak-reference callback or a ``__del__`` the handler's exception is printed and dropped. The handler
+    therefore also sets a flag that :func:`raise_if_terminated` turns into the exception again at the
+    next safe point (each chunk of a stream, each commit of an output, the end of a command).
+    """
     import signal
     import threading
 
@@ -38,6 +47,14 @@ def terminate_like_interrupt():
         return None
 
     def handler(signum, frame):
+        global _terminated
+        _terminated = True
         raise Terminated()
 
     return signal.signal(signal.SIGTERM, handler)
+
+
+def raise_if_terminated() -> None:
+    """Raises :class:`Terminated` when SIGTERM arrived earlier in this process (even if that raise was lost)."""
+    if _terminated:
+        raise Terminated()

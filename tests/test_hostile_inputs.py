@@ -542,3 +542,39 @@ def test_mutated_eval_inputs_give_one_line(tmp_path):
                 assert rc == 0 or (len(lines) == 1 and lines[0].startswith("esuav eval: error:")), (base, case, err)
                 outcomes[rc] += 1
     assert outcomes[0] > 0 and outcomes[2] > 0, outcomes
+
+
+_LOST_RAISE = r"""
+import os, signal, sys
+from dataset.atomic import atomic_path
+from dataset.errors import Terminated, terminate_like_interrupt
+
+terminate_like_interrupt()
+
+class SignalledWhileCollected:
+    def __del__(self):  # Python prints and drops an exception raised here
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(1000):
+            pass
+
+out = sys.argv[1]
+try:
+    with atomic_path(out) as tmp:
+        open(tmp, "wb").write(b"x")
+        SignalledWhileCollected()  # collected at once: the handler runs inside __del__
+        print("survived the lost raise", flush=True)
+except Terminated:
+    print("terminated at commit", flush=True)
+print(sorted(os.listdir(os.path.dirname(out))))
+"""
+
+
+def test_sigterm_whose_raise_is_lost_still_commits_nothing(tmp_path):
+    """A SIGTERM handled inside a finaliser (where Python drops the exception) still stops the commit."""
+    out = tmp_path / "out" / "x.h5"
+    out.parent.mkdir()
+    p = subprocess.run([sys.executable, "-c", _LOST_RAISE, str(out)], env=env(), capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "Exception ignored" in p.stderr and "Terminated" in p.stderr  # the raise really was lost
+    assert p.stdout.splitlines() == ["survived the lost raise", "terminated at commit", "[]"]
