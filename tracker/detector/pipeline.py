@@ -45,6 +45,7 @@ from tracker.detector.uav import UavLayer
 from tracker.detector.verifier import PATCH, Verifier
 from tracker.params import BlobParams
 from tracker.propagate import new_work
+from tracker.specialisation import specialisation
 from tracker.state import CANDIDATE, VALID
 
 __all__ = ["Detector", "DetectorStats", "TABLE_COLUMNS", "detector_blob_params"]
@@ -103,6 +104,27 @@ class Detector:
         self._next_blob = 1
         self._next_step: int | None = None
         self._t_last: int | None = None
+        self._bind_kernels()
+
+    def _bind_kernels(self) -> None:
+        """The per-slice and per-step kernels that take the core's state, bound to their specialisation for this
+        detector's argument types (:mod:`tracker.specialisation`: no type dispatch per call). The event arrays
+        of the fast path are aligned, writeable and in the contract's dtypes (:meth:`process` checks)."""
+        one = Events.from_arrays(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1))
+        out = np.zeros(1, np.uint8), np.zeros(1, np.int32), np.zeros(1, np.float32)
+        self._detect_events = specialisation(detect_events, self._event_args(*one, 0, 0, *out))
+        self._lifecycle_kernel = specialisation(lifecycle_kernel, self._lifecycle_args(0))
+
+    def _event_args(self, x, y, t, p, i0, i1, label, target, score) -> tuple:
+        ds = self.state
+        work, slots, dist = self._work
+        return (self.trk.state, self.trk.prm, x, y, t, p, i0, i1, work, slots, dist, *self.sae, self._lut,
+                ds.ring_x, ds.ring_y, ds.ring_t, ds.ring_s, ds.ring_head, ds.ring_n, self.uav.ids,
+                self.uav.scores, label, target, score)
+
+    def _lifecycle_args(self, t_b: int) -> tuple:
+        return (self.trk.state, np.int64(t_b), self.trk.prm, np.int64(self.cfg.candidate_timeout_us),
+                float(self.cfg.max_lambda), self.state.uav_of)
 
     # -- streaming ---------------------------------------------------------------------------------------
     def process(self, events: Events) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -121,17 +143,15 @@ class Detector:
             self._next_step = (int(t[0]) // cfg.step_us + 1) * cfg.step_us
             self.tracks.start(int(t[0]))
             self.uav.start(int(t[0]))
-        s = self.trk.state
-        prm = self.trk.prm
-        work, slots, dist = self._work
-        ds = self.state
+        # the bound kernel for aligned, writeable arrays (what Events.coerce gives unless the caller's arrays are
+        # read-only or unaligned); Numba's dispatcher for anything else
+        fast = x.flags.behaved and y.flags.behaved and t.flags.behaved and p.flags.behaved
+        run = self._detect_events if fast else detect_events
         i0 = 0
         while i0 < n:
             i1 = int(t.searchsorted(self._next_step, side="left"))
             if i1 > i0:
-                detect_events(s, prm, x, y, t, p, i0, i1, work, slots, dist, *self.sae, self._lut,
-                              ds.ring_x, ds.ring_y, ds.ring_t, ds.ring_s, ds.ring_head, ds.ring_n,
-                              self.uav.ids, self.uav.scores, label, target, score)
+                run(*self._event_args(x, y, t, p, i0, i1, label, target, score))
             if i1 >= n:
                 break
             self._control(self._next_step)
@@ -172,8 +192,7 @@ class Detector:
         self.tracks.emit_until(t_b, self.trk.state, self.uav.blobs, self.uav.score)
 
     def _lifecycle(self, t_b: int) -> None:
-        lifecycle_kernel(self.trk.state, np.int64(t_b), self.trk.prm, np.int64(self.cfg.candidate_timeout_us),
-                         float(self.cfg.max_lambda), self.state.uav_of)
+        self._lifecycle_kernel(*self._lifecycle_args(t_b))
 
     def _settle_candidates(self, t_b: int) -> None:
         cfg = self.cfg
