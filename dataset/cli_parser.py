@@ -8,7 +8,7 @@ import argparse
 from dataset import options
 from dataset.defaults import DEFAULT_CHUNK, DEFAULT_MAX_GAP_US
 from dataset.errors import EXIT_BAD_INPUT
-from dataset.synth.defaults import DEFAULT_SEED, FAMILY_NAMES
+from dataset.synth.defaults import DEFAULT_SEED, FAMILY_NAMES, SENSOR_NAMES
 
 
 def _add_reader_options(p: argparse.ArgumentParser) -> None:
@@ -89,6 +89,9 @@ def _register_synth(sub) -> None:
     p.add_argument("--family", default=None, choices=FAMILY_NAMES, metavar="NAME",
                    help="a scene family: drone models, sizes, rotor rates, background, clutter and sensor ranges "
                         f"(docs/synth.md; one of {', '.join(FAMILY_NAMES)}; default: the default scene)")
+    p.add_argument("--sensor", default=None, choices=SENSOR_NAMES,
+                   help="replace the family's sensor: clean (the default scene's) or noisy (noise 0.6 Hz/px, threshold "
+                        "sigma 0.06, refractory spread 60 us, 60 hot pixels per Mpx; docs/synth.md)")
     p.add_argument("--compression", choices=["lzf", "gzip", "none"], default="lzf")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(handler="dataset.synth_cli:cmd_synth")

@@ -42,7 +42,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
                               width=args.width, height=args.height, clutter=not args.no_clutter,
                               event_rate_scale=args.event_rate_scale, render_hz=args.render_hz,
                               compression=None if args.compression == "none" else args.compression,
-                              on_chunk=on_chunk, family=args.family)
+                              on_chunk=on_chunk, family=args.family, sensor_name=args.sensor)
     finally:
         if bar is not None:
             bar.close()

@@ -70,3 +70,31 @@ def test_demo_recording_is_generated_once_and_cached(tmp_path, monkeypatch):
     with EventFile(p1) as f:
         assert (f.info.width, f.info.height) == (1280, 720)
         assert "gt_drones" in f.tables
+
+
+def test_synth_sensor_replaces_the_familys_sensor_and_changes_only_the_noise(tmp_path, capsys):
+    """``--sensor clean`` on a noisy family: the recorded sensor is the clean one, the drones are the same
+    (same seed), and the scene has fewer background events; an unknown name is refused by the parser."""
+    from dataset.synth.families import SENSORS
+
+    runs = {}
+    for name, extra in (("family", []), ("clean", ["--sensor", "clean"])):
+        out = tmp_path / f"{name}.h5"
+        args = ["synth", "--out", str(out), "--duration", "0.1", "--drones", "2", "--seed", "5", "--width", "320",
+                "--height", "180", "--family", "fixed-wing-buildings", "--json", *extra]
+        assert main(args) == 0
+        capsys.readouterr()
+        with EventFile(out) as f:
+            cfg = json.loads(f.info.extra["synth_config"])
+            lab = f.read_labels("label")
+            runs[name] = (cfg, f.n_events, int((lab == 0).sum()), f.tables["gt_drones"])
+    fam, clean = runs["family"], runs["clean"]
+    assert fam[0]["sensor"]["noise_hz"] == SENSORS["noisy"].noise_hz
+    assert clean[0]["sensor"]["noise_hz"] == SENSORS["clean"].noise_hz
+    assert clean[0]["family"] == "fixed-wing-buildings"
+    assert clean[2] < fam[2]  # less background: no hot pixels, less noise
+    for k in ("t_us", "target", "cx", "cy"):  # the same drones on the same paths
+        assert np.array_equal(fam[3][k], clean[3][k])
+    with pytest.raises(SystemExit):
+        main(["synth", "--out", str(tmp_path / "x.h5"), "--sensor", "grainy"])
+    assert not (tmp_path / "x.h5").exists()

@@ -54,7 +54,8 @@ class Scene:
 
 def _config(seed: int, duration_s: float, drones: int, width: int, height: int, clutter: bool,
             event_rate_scale: float, render_hz: int, drone_span_px: tuple[float, float],
-            sensor: SensorConfig | None, family: str | None = None, **motion) -> SceneConfig:
+            sensor: SensorConfig | None, family: str | None = None, sensor_name: str | None = None,
+            **motion) -> SceneConfig:
     cfg = SceneConfig(seed=int(seed), duration_s=float(duration_s), drones=int(drones), width=int(width),
                       height=int(height), clutter=bool(clutter), event_rate_scale=float(event_rate_scale),
                       render_hz=int(render_hz), drone_span_px=(float(drone_span_px[0]), float(drone_span_px[1])),
@@ -65,6 +66,12 @@ def _config(seed: int, duration_s: float, drones: int, width: int, height: int, 
         from dataset.synth.families import family_overrides
 
         cfg = replace(cfg, **family_overrides(family))
+    if sensor_name is not None:
+        from dataclasses import replace
+
+        from dataset.synth.families import sensor_preset
+
+        cfg = replace(cfg, sensor=sensor_preset(sensor_name))
     return cfg.validate()
 
 
@@ -72,7 +79,8 @@ def generate_scene(*, seed: int, duration_s: float, drones: int, width: int = 12
                    clutter: bool = True, event_rate_scale: float = 1.0, render_hz: int = 1000,
                    drone_span_px: tuple[float, float] = (16.0, 36.0), sensor: SensorConfig | None = None,
                    drone_speed_px_s: tuple[float, float] = (40.0, 260.0), dash_prob: float = 0.0,
-                   dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0), family: str | None = None) -> Scene:
+                   dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0), family: str | None = None,
+                   sensor_name: str | None = None) -> Scene:
     """Simulates a scene in memory (for short scenes; use :func:`write_scene` for long ones).
 
     Args:
@@ -88,9 +96,11 @@ def generate_scene(*, seed: int, duration_s: float, drones: int, width: int = 12
         drone_speed_px_s, dash_prob, dash_speed_px_s: drone flight speeds and dashes (:class:`SceneConfig`).
         family: a scene family (:data:`dataset.synth.families.FAMILIES`); its values replace those given here
             (drone models, sizes, speeds, rotor rates, background, clutter amounts, sensor), the others apply.
+        sensor_name: a named sensor (:data:`dataset.synth.families.SENSORS`: ``"clean"``, ``"noisy"``) that
+            replaces ``sensor`` and the family's sensor.
     """
     cfg = _config(seed, duration_s, drones, width, height, clutter, event_rate_scale, render_hz, drone_span_px, sensor,
-                  family,
+                  family, sensor_name,
                   drone_speed_px_s=tuple(map(float, drone_speed_px_s)), dash_prob=float(dash_prob),
                   dash_speed_px_s=tuple(map(float, dash_speed_px_s)))
     chunks = list(Simulator(cfg).chunks())
@@ -122,7 +132,8 @@ def write_scene(out_h5: str | os.PathLike, *, raw_out: str | os.PathLike | None 
                 drone_span_px: tuple[float, float] = (16.0, 36.0), sensor: SensorConfig | None = None,
                 compression: str | None = "lzf", on_chunk: Callable[[int, int], None] | None = None,
                 drone_speed_px_s: tuple[float, float] = (40.0, 260.0), dash_prob: float = 0.0,
-                dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0), family: str | None = None) -> dict:
+                dash_speed_px_s: tuple[float, float] = (2000.0, 20000.0), family: str | None = None,
+                sensor_name: str | None = None) -> dict:
     """Simulates a scene straight into an event file (and optionally a RAW EVT 3.0 file), in time chunks.
 
     Memory stays bounded by one chunk (100 ms of events) plus the truth tables. Both outputs appear only when
@@ -141,7 +152,7 @@ def write_scene(out_h5: str | os.PathLike, *, raw_out: str | os.PathLike | None 
     from dataset.eventfile import EventFileWriter
 
     cfg = _config(seed, duration_s, drones, width, height, clutter, event_rate_scale, render_hz, drone_span_px, sensor,
-                  family,
+                  family, sensor_name,
                   drone_speed_px_s=tuple(map(float, drone_speed_px_s)), dash_prob=float(dash_prob),
                   dash_speed_px_s=tuple(map(float, dash_speed_px_s)))
     out_h5 = os.fspath(out_h5)

@@ -40,6 +40,8 @@ from dataset.errors import EsuavError
 from dataset.synth.sensor import SensorConfig
 
 _NOISY = SensorConfig(noise_hz=0.6, threshold_sigma=0.06, refractory_sigma_us=60.0, hot_pixels_per_mpx=60.0)
+# the sensors a scene can be given by name after its family (``esuav synth --sensor``): the families' two
+SENSORS: dict[str, SensorConfig] = {"clean": SensorConfig(), "noisy": _NOISY}
 
 FAMILIES: dict[str, dict] = {
     "quad-urban": dict(drone_models=("quad",), drone_span_px=(8.0, 40.0), background="urban"),
@@ -63,6 +65,17 @@ FAMILIES: dict[str, dict] = {
 }
 TRAIN = ("quad-urban", "hexa-buildings", "mixed-streets", "clutter-foliage", "fixed-wing-buildings", "small-sky")
 HELD_OUT = ("fixed-wing-sky", "tiny-drones", "flock", "windy-noisy")
+
+
+def sensor_preset(name: str) -> SensorConfig:
+    """The sensor called ``name`` in :data:`SENSORS`.
+
+    Raises:
+        EsuavError: unknown name.
+    """
+    if name not in SENSORS:
+        raise EsuavError(f"unknown sensor {name!r} (sensors: {', '.join(SENSORS)})")
+    return SENSORS[name]
 
 
 def family_overrides(name: str) -> dict:
