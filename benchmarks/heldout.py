@@ -15,6 +15,10 @@ file exists), then these detectors run in this process on it through the same AP
   them ``asumot-no-*`` (docs/bench.md);
 * the baselines of ``esuav bench``: ``blob`` (the blob-level tracker) and ``frame`` (event-frame CC + IoU).
 
+``--sensor clean|noisy`` gives every scene that sensor instead of its family's (``esuav synth --sensor``; scene
+files named ``FAMILY-SENSOR_...``): the same scenes with one factor changed, a probe of what the verifier leans
+on (docs/detector.md, "Sensor randomisation").
+
 ``--split train`` runs the same on the training families (:data:`dataset.synth.families.TRAIN`) instead: with
 validation seeds (docs/detector.md uses 300 and up) it is where thresholds and training choices are made, so
 that the held-out families stay untouched.
@@ -117,6 +121,8 @@ def main() -> int:
     ap.add_argument("--families", nargs="+", default=None, choices=list(FAMILIES),
                     help="these families instead of the split's")
     ap.add_argument("--seeds", type=int, nargs="+", default=[9101])
+    ap.add_argument("--sensor", choices=("clean", "noisy"), default=None,
+                    help="replace each family's sensor (esuav synth --sensor; a probe of what the verifier leans on)")
     ap.add_argument("--duration", type=float, default=2.0, help="scene length, s")
     ap.add_argument("--drones", type=int, default=3)
     ap.add_argument("--only", nargs="+", default=None, help="run only these variants (names as printed)")
@@ -143,14 +149,16 @@ def main() -> int:
     for fam in args.families:
         per_family[fam] = {v: [] for v in vs}
         for seed in args.seeds:
-            scene = os.path.join(args.dir, f"{fam}_{seed}_{args.duration:g}s_{args.drones}d.h5")
+            stem = fam if args.sensor is None else f"{fam}-{args.sensor}"
+            scene = os.path.join(args.dir, f"{stem}_{seed}_{args.duration:g}s_{args.drones}d.h5")
             if not os.path.exists(scene):
-                s = write_scene(scene, seed=seed, duration_s=args.duration, drones=args.drones, family=fam)
+                s = write_scene(scene, seed=seed, duration_s=args.duration, drones=args.drones, family=fam,
+                                sensor_name=args.sensor)
                 print(f"{fam} seed {seed}: {s['events']} events ({s['rate_ev_per_s'] / 1e6:.2f} Mev/s), "
                       f"{s['labelled']} on drones of {[d['span_px'] for d in s['drones']]} px", flush=True)
             for name, (kind, sw, w) in vs.items():
                 slug = name.replace(" ", "_").replace("(", "").replace(")", "")
-                pred = os.path.join(args.dir, f"pred_{fam}_{seed}_{slug}.h5")
+                pred = os.path.join(args.dir, f"pred_{stem}_{seed}_{slug}.h5")
                 secs = run_one(kind, {**sw, **changes} if kind == "asumot" else sw, w, scene, pred)
                 ev = evaluate_pair(scene, pred, **({"field": "label"} if kind == "asumot" else {}))
                 n_id, n_gt = identities(scene, pred)

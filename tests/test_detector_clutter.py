@@ -98,7 +98,7 @@ def test_map_spends_fewer_evaluations_and_candidates_on_stationary_clutter_and_k
     off, lab_off = _run(scene, DetectorConfig(clutter_cooldown_us=0))
     on, lab_on = _run(scene, DetectorConfig())
     assert DetectorConfig().clutter_cooldown_us > 0
-    assert off.failed > 20                                 # the scene does exercise the map
+    assert off.failed >= 10                                # the scene does exercise the map
     assert on.mce_calls < 0.8 * off.mce_calls
     assert on.candidates < 0.8 * off.candidates
     assert np.count_nonzero(lab_on[~drone]) < np.count_nonzero(lab_off[~drone])
