@@ -19,6 +19,10 @@ run first). Printed per scene, variant and tree:
   (imports, weights, Numba cache, first control step);
 * peak RSS of the process (MiB).
 
+``--warm-up``: this tree's runs first call :func:`tracker.detector.warmup.warm_up` (the weights loaded once and
+shared, as a live user would), inside the start-up time; "RTF" is then what a live stream sees from its first
+slice on. The baseline's runs do not warm up.
+
 ``--set`` changes fields of ``DetectorConfig`` (numbers or true/false) in this tree's runs only, e.g. ``--set
 mce_cooldown_us=50000``: the baseline tree runs its defaults, so the rows compare an option with the baseline.
 """
@@ -43,12 +47,19 @@ from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 ef = EventFile(sys.argv[1]); ev = ef.read(); W, H = ef.info.width, ef.info.height
 cfg = DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4]))
+verifier = None
+if sys.argv[5] == "warm":
+    # what a live user does before the stream: load the weights once, then every kernel (tracker.detector.warmup)
+    from tracker.detector.verifier import Verifier
+    from tracker.detector.warmup import warm_up
+    verifier = Verifier() if cfg.use_mt else None
+    warm_up(cfg, verifier=verifier)
 edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
 idx = np.searchsorted(ev.t, edges)
 
 def run():
     # a fresh detector: the first 1 ms slice untimed, then CPU seconds for the rest of the recording
-    det = Detector(width=W, height=H, config=cfg)
+    det = Detector(width=W, height=H, config=cfg, verifier=verifier)
     det.process(ev.slice(int(idx[0]), int(idx[1])))
     t_first = time.time()
     c0 = time.process_time()
@@ -78,6 +89,9 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                     help="DetectorConfig fields to change in this tree's runs (not the baseline's)")
+    ap.add_argument("--warm-up", action="store_true",
+                    help="this tree's runs call tracker.detector.warmup.warm_up before the first detector (start-up "
+                         "includes it); the baseline's do not")
     args = ap.parse_args()
     from tracker.detector.config import config_changes
 
@@ -90,14 +104,15 @@ def main() -> int:
     from dataset.synth import write_scene
 
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; CPU-time RTF (one thread)"
-          + "".join(f"; this tree with {k}={v}" for k, v in changes.items()))
+          + ("; this tree warms up first" if args.warm_up else "") + "".join(f"; this tree with {k}={v}" for k, v in changes.items()))
 
     def run(root, scene, v):
         env = dict(os.environ, PYTHONPATH=root, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
                    OPENBLAS_NUM_THREADS="1", NUMBA_CACHE_DIR="/tmp/numba_rtf" + root.replace("/", "_"))
         ch = json.dumps(changes if root == here else {})
-        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time()), ch], capture_output=True,
-                             text=True, env=env, cwd=root)
+        warm = "warm" if args.warm_up and root == here else "cold"
+        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time()), ch, warm],
+                             capture_output=True, text=True, env=env, cwd=root)
         if out.returncode:
             print(out.stderr, file=sys.stderr)
             raise SystemExit(1)
