@@ -114,6 +114,10 @@ class DetectorConfig:
     tau_a: float = 1.0             # 1, affinity threshold (> lambda_v + lambda_eta: position must agree) [ours]
     tau_omega: float = 0.15        # 1, stability threshold on omega                                  [ours]
     uav_termination_us: int = 300_000  # us, a UAV track with no blob group for this long ends      [ours]
+    track_min_span_us: int = 100_000  # us, a UAV identity is reported in uav_tracks only when its rows span
+                                   #   at least this long (track confirmation; 0: every identity) [ours: chosen on
+                                   #   validation seeds 300-302: MOTA 0.589 -> 0.604, ids per drone 1.76 -> 1.19,
+                                   #   docs/detector.md "Track confirmation"]
 
     # -- re-identification of UAV tracks (tracker.detector.uav) ---------------------------------------------
     reid_us: int = 1_000_000       # us, an identity last seen this recently may pass to a new UAV track (0: off) [ours]

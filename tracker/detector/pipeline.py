@@ -163,7 +163,7 @@ class Detector:
 
     def finish(self) -> dict[str, np.ndarray]:
         """The ``uav_tracks`` table (one row per UAV per frame, :mod:`tracker.detector.reporting`)."""
-        return self.tracks.table()
+        return self.tracks.table(min_span_us=self.cfg.track_min_span_us)
 
     # -- control step ------------------------------------------------------------------------------------
     def _control(self, t_b: int) -> None:

@@ -8,7 +8,9 @@ predicted to t_f, c_i = x_i + (t_f - t_pred,i) v_i, and the union of their 2-sig
     x0 = max(0, min_i c_x,i - h_x,i),   x1 = min(W - 1, max_i c_x,i + h_x,i)        (y0, y1 alike, H - 1)
     row = (t_f, target, cx = (x0 + x1) / 2, cy = (y0 + y1) / 2, x0, y0, x1, y1, score)
 
-A frame's rows are written at the first control step at or after t_f (the blobs as they are then).
+A frame's rows are written at the first control step at or after t_f (the blobs as they are then). The table
+keeps the identities whose rows span at least ``min_span_us`` (track confirmation: max t_f - min t_f over the
+identity's rows; ``DetectorConfig.track_min_span_us``), with all of their rows from the first.
 """
 
 from __future__ import annotations
@@ -80,13 +82,22 @@ class TrackTable:
             r["x0"].append(x0); r["y0"].append(y0); r["x1"].append(x1); r["y1"].append(y1)
             r["score"].append(score.get(lab, 0.0))
 
-    def table(self) -> dict[str, np.ndarray]:
-        """The ``uav_tracks`` table: ``t_us`` int64, ``target`` int32, the other columns float32."""
+    def table(self, *, min_span_us: float = 0.0) -> dict[str, np.ndarray]:
+        """The ``uav_tracks`` table: ``t_us`` int64, ``target`` int32, the other columns float32; only the
+        identities whose rows span at least ``min_span_us`` us (0: all)."""
         r = self._rows
-        return {
-            "t_us": np.asarray(r["t_us"], np.int64), "target": np.asarray(r["target"], np.int32),
-            **{k: np.asarray(r[k], np.float32) for k in TABLE_COLUMNS[2:]},
-        }
+        t = np.asarray(r["t_us"], np.int64)
+        target = np.asarray(r["target"], np.int32)
+        keep = np.ones(t.size, np.bool_)
+        if min_span_us > 0 and t.size:
+            ids, inv = np.unique(target, return_inverse=True)
+            first = np.full(ids.size, np.iinfo(np.int64).max)
+            last = np.full(ids.size, np.iinfo(np.int64).min)
+            np.minimum.at(first, inv, t)
+            np.maximum.at(last, inv, t)
+            keep = (last - first >= min_span_us)[inv]
+        return {"t_us": t[keep], "target": target[keep],
+                **{k: np.asarray(r[k], np.float32)[keep] for k in TABLE_COLUMNS[2:]}}
 
 
 def boxes_table(tracks: dict, frame_us: float) -> dict:
