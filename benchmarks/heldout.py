@@ -17,7 +17,7 @@ file exists), then these detectors run in this process on it through the same AP
 
 ``--sensor clean|noisy`` gives every scene that sensor instead of its family's (``esuav synth --sensor``; scene
 files named ``FAMILY-SENSOR_...``): the same scenes with one factor changed, a probe of what the verifier leans
-on (docs/detector.md, "Sensor randomisation").
+on (docs/detector.md, "Sensor randomisation: measured, not adopted").
 
 ``--split train`` runs the same on the training families (:data:`dataset.synth.families.TRAIN`) instead: with
 validation seeds (docs/detector.md uses 300 and up) it is where thresholds and training choices are made, so

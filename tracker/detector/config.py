@@ -116,7 +116,7 @@ class DetectorConfig:
     uav_termination_us: int = 300_000  # us, a UAV track with no blob group for this long ends      [ours]
     track_min_span_us: int = 100_000  # us, a UAV identity is reported in uav_tracks only when its rows span
                                    #   at least this long (track confirmation; 0: every identity) [ours: chosen on
-                                   #   validation seeds 300-302: MOTA 0.589 -> 0.604, ids per drone 1.76 -> 1.19,
+                                   #   validation seeds 300-302: MOTA 0.569 -> 0.583, ids per drone 1.76 -> 1.31,
                                    #   docs/detector.md "Track confirmation"]
 
     # -- re-identification of UAV tracks (tracker.detector.uav) ---------------------------------------------
