@@ -6,7 +6,9 @@ verification or first UAV half a second into a live stream therefore stalls ther
 before the stream: it runs a throwaway detector with the same configuration (and verifier) on a small built-in
 scene (:func:`tracker.detector.toyscene.toy_scene`: one drone, oscillating edges, uniform noise) that reaches
 every role: MCE, spawn, verification, promotion and deletion, the clutter map, MCC and GM-PHD, the track table.
-The detector that then runs the stream starts with every kernel loaded (tested: it loads none).
+The detector that then runs the stream starts with every kernel loaded (tested: it loads none). The cached
+kernels load as ``esuav detect`` loads them, without the compiler's registry refresh
+(:func:`dataset.numba_start.lean_cache_loads`; a kernel missing from the cache compiles as usual).
 """
 
 from __future__ import annotations
@@ -31,10 +33,14 @@ def warm_up(config: DetectorConfig | None = None, *, verifier: Verifier | None =
 
     ``verifier``: the verifier the live detector will use (its patch counter is left as it was); default: the
     packaged weights (loaded here and dropped). Nothing else is shared with later detectors."""
+    from dataset.numba_start import lean_cache_loads
     from tracker.detector.toyscene import toy_scene
 
-    config = config or DetectorConfig()
-    sc = toy_scene(**WARM_SCENE)
+    with lean_cache_loads():  # cached kernels load without the compiler's registry refresh (dataset/numba_start.py)
+        _run_warm_scene(config or DetectorConfig(), verifier, toy_scene(**WARM_SCENE))
+
+
+def _run_warm_scene(config: DetectorConfig, verifier: Verifier | None, sc) -> None:
     n_before = verifier.n_patches if verifier is not None else 0
     det = Detector(width=sc.width, height=sc.height, config=config, verifier=verifier)
     ev = sc.events
