@@ -60,18 +60,15 @@ def _config(seed: int, duration_s: float, drones: int, width: int, height: int, 
                       height=int(height), clutter=bool(clutter), event_rate_scale=float(event_rate_scale),
                       render_hz=int(render_hz), drone_span_px=(float(drone_span_px[0]), float(drone_span_px[1])),
                       sensor=sensor or SensorConfig(), **motion)
-    if family is not None:
+    if family is not None or sensor_name is not None:
         from dataclasses import replace
 
-        from dataset.synth.families import family_overrides
+        from dataset.synth.families import family_overrides, sensor_preset
 
-        cfg = replace(cfg, **family_overrides(family))
-    if sensor_name is not None:
-        from dataclasses import replace
-
-        from dataset.synth.families import sensor_preset
-
-        cfg = replace(cfg, sensor=sensor_preset(sensor_name))
+        if family is not None:
+            cfg = replace(cfg, **family_overrides(family))
+        if sensor_name is not None:
+            cfg = replace(cfg, sensor=sensor_preset(sensor_name))
     return cfg.validate()
 
 

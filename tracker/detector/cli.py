@@ -45,8 +45,7 @@ def cmd_train(args) -> int:
     options.count(args.threads, "--threads")
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
-    if not 1 <= args.width <= 64:
-        raise EsuavError(f"--width must lie in [1, 64], got {args.width}")
+    options.count(args.width, "--width", maximum=64)
     if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
         raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
     lo, hi = args.scale_aug

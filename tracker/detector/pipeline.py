@@ -110,9 +110,8 @@ class Detector:
         """The per-slice and per-step kernels that take the core's state, bound to their specialisation for this
         detector's argument types (:mod:`tracker.specialisation`: no type dispatch per call). The event arrays
         of the fast path are aligned, writeable and in the contract's dtypes (:meth:`process` checks)."""
-        one = Events.from_arrays(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1))
-        out = np.zeros(1, np.uint8), np.zeros(1, np.int32), np.zeros(1, np.float32)
-        self._detect_events = specialisation(detect_events, self._event_args(*one, 0, 0, *out))
+        out = np.zeros(0, np.uint8), np.zeros(0, np.int32), np.zeros(0, np.float32)
+        self._detect_events = specialisation(detect_events, self._event_args(*Events.empty(), 0, 0, *out))
         self._lifecycle_kernel = specialisation(lifecycle_kernel, self._lifecycle_args(0))
 
     def _event_args(self, x, y, t, p, i0, i1, label, target, score) -> tuple:
