@@ -63,6 +63,7 @@ def main() -> int:
 
     def make():
         det = pl.Detector(width=W, height=H, config=cfg)
+        det._detect_events = timed("per-event kernel", det._detect_events)
         det.mce = MotionConsistencyEstimator(cfg, backend=args.mce_backend)
         det.mce.evaluate = timed("MCE evaluations", det.mce.evaluate)
         if det.verifier is not None:
@@ -73,7 +74,6 @@ def main() -> int:
         det.tracks.emit_until = timed("reporting", det.tracks.emit_until)
         return det
 
-    pl.detect_events = timed("per-event kernel", pl.detect_events)
     pl.spawn_candidates = timed("initiation (incl. MCE)", pl.spawn_candidates)
     make().process(ev.slice(0, 200_000))
     spent.clear()

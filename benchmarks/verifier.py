@@ -81,6 +81,7 @@ def main() -> int:
         path = os.path.join(args.baseline_tree, "tracker", "detector", "verifier_forward.py")
         spec = importlib.util.spec_from_file_location("baseline_verifier_forward", path)
         mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod          # Numba's cache finds a function's module by name
         spec.loader.exec_module(mod)
         o = mod.ArrayVerifierNet(v.arrays)
         o(batches[0])

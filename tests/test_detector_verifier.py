@@ -197,6 +197,23 @@ def test_numba_forward_equals_the_torch_network():
     assert v.n_patches == x.shape[0]
 
 
+def test_numba_forward_of_a_patch_does_not_depend_on_the_patches_before_it():
+    # the maps keep only the pixels that differ from the empty patch's and are cleared by bounding box, so a
+    # patch scored after a dense one, a border one or an empty one must give what it gives alone
+    arrays, _ = load_arrays(DEFAULT_WEIGHTS)
+    rng = np.random.default_rng(5)
+    small = _event_patches(rng, 3, 4.0)
+    dense = rng.uniform(-1, 1, (1, 128, 128)).astype(np.float32)
+    corner = np.zeros((1, 128, 128), np.float32)
+    corner[0, 127, 0] = corner[0, 0, 127] = 1.0
+    alone = np.concatenate([ArrayVerifierNet(arrays)(small[i:i + 1]) for i in range(3)])
+    net = ArrayVerifierNet(arrays)
+    for before in (dense, corner, np.zeros_like(corner), small[::-1]):
+        got = net(np.concatenate([before, small]))[before.shape[0]:]
+        np.testing.assert_array_equal(got, alone)
+    np.testing.assert_allclose(alone, forward_dense(arrays, small), atol=1e-5)
+
+
 def test_detect_runs_without_importing_torch(tmp_path):
     import subprocess
     import sys

@@ -8,14 +8,14 @@ convolution (w' = w * g / sqrt(var + eps), b' = beta - mean * g / sqrt(var + eps
     out = W_head . mean_xy(h3) + b_head                               (logit, a, b)
 
 Activations are channels-last float32 ``[H, W, C]``. An event patch is almost all zero, so most of every
-feature map equals one *background* vector: the value the layer gives where its whole receptive field is
-background (for the stem relu(b0); for a 3x3 convolution relu(b + sum_{ky,kx} w[ky,kx]^T bg_in)). Each layer
-keeps a mask of the pixels that differ from its background (those whose receptive field reaches a pixel the
-mask marks, or the zero padding) and computes only those; the rest are the background vector, which is never
-written into the map: every reader takes the background where the mask is 0, and each layer's loops over a
-map test only the pixels near the bounding box of its marked input, so a nearly empty patch costs little more
-than its non-zero pixels. The result is the dense network's up to float rounding (summation order), which
-:func:`forward_dense` checks in the tests.
+feature map equals the map the network gives for the *empty* patch (all zeros), computed once per network
+(:func:`dense_maps`): it is relu(b0) everywhere for the stem and, deeper, a fixed map whose border differs from
+its interior through the zero padding. Each layer keeps a mask of the pixels that differ from the empty
+patch's map (those whose receptive field reaches a pixel the input's mask marks) and computes only those; the
+rest are read from the empty patch's map and never written. Masks are cleared, and every loop runs, only over
+the bounding box of the marked pixels (grown by the receptive field), so a patch costs about what its non-zero
+pixels reach, wherever it lies. The result is the dense network's up to float rounding (summation order),
+which :func:`forward_dense` checks in the tests.
 
 Weights on disk: an ``.npz`` of the folded arrays (:func:`save_arrays` / :func:`load_arrays`), written by
 ``esuav train-verifier`` beside the ``.pt`` it trains, so the detector never imports torch.
@@ -133,8 +133,10 @@ def _grow(box, i, j):
 
 @njit(cache=True, nogil=True, inline="always")
 def _reset(mask, box):
-    """Clears ``mask`` and empties ``box``."""
-    mask[:, :] = 0
+    """Clears ``mask`` (every marked pixel lies in ``box``, so only the box is cleared) and empties ``box``."""
+    for i in range(max(box[0], 0), min(box[1], mask.shape[0] - 1) + 1):
+        for j in range(max(box[2], 0), min(box[3], mask.shape[1] - 1) + 1):
+            mask[i, j] = 0
     box[0] = mask.shape[0]
     box[1] = -1
     box[2] = mask.shape[1]
@@ -142,18 +144,21 @@ def _reset(mask, box):
 
 
 @njit(cache=True, nogil=True)
-def _stem(img, w, b, out, mask, box, bg):
+def _stem(img, w, b, out, mask, box):
     """Stem on one patch: conv3x3 stride 2 pad 1 (1 -> C) + ReLU into ``out`` [64,64,C], scattering each
     non-zero input pixel into the at most 2x2 outputs it reaches; ``mask`` marks the outputs reached (``box``
-    their bounding box); an unmarked output is the background relu(b), ``bg`` (its entries in ``out`` are not
-    written)."""
+    their bounding box); an unmarked output is the empty patch's, relu(b) (not written into ``out``)."""
     hin, win = img.shape
     ho, wo, nc = out.shape
-    for c in range(nc):
-        bg[c] = b[c] if b[c] > 0.0 else 0.0
     _reset(mask, box)
+    bits = img.view(np.uint32)
     for y in range(hin):
         row = img[y]
+        any_bits = np.uint32(0)
+        for x in range(win):              # a branch-free test of the row first: most rows are empty
+            any_bits |= bits[y, x]
+        if (any_bits & np.uint32(0x7FFFFFFF)) == 0:
+            continue
         for x in range(win):
             v = row[x]
             if v == 0.0:
@@ -177,39 +182,38 @@ def _stem(img, w, b, out, mask, box, bg):
                         out[i, j, c] = 0.0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _first_reaching(lo, st):
+    """The first output index (stride ``st``, pad 1, 3 taps) whose receptive field reaches input index ``lo``."""
+    return max(0, (lo - 1 + st - 1) // st)
+
+
 @njit(cache=True, nogil=True)
-def _conv3x3(h, hmask, hbox, hbg, w, b, st, relu, out, omask, obox, obg, cols, res, pix):
+def _conv3x3(h, hmask, hbox, hbg, w, b, st, relu, out, omask, obox, cols, res, pix):
     """3x3 convolution, pad 1, stride ``st`` (+ ReLU) of a map ``h`` [H,W,Ci] whose unmarked pixels (``hmask``
-    0; all of them outside the bounding box ``hbox``) are ``hbg``; ``w`` [9*Ci, Co] (rows ordered ky, kx, ci).
-    ``obg`` = the output where the receptive field is all background; only outputs whose receptive field
-    touches a marked input or the padding are computed (and marked in ``omask``, bounding box ``obox``), as one
-    matrix product of their gathered receptive fields (``cols``) with ``w``, in row-major order; the others are
-    ``obg`` (not written). ``cols`` [>=Ho*Wo*9*Ci], ``res`` [>=Ho*Wo*Co] and ``pix`` [>=Ho*Wo] are flat
+    0; all of them outside the bounding box ``hbox``) equal the empty patch's map ``hbg`` [H,W,Ci]; ``w``
+    [9*Ci, Co] (rows ordered ky, kx, ci). Only outputs whose receptive field reaches a marked input differ from
+    the empty patch's output (the caller's background map of ``out``); they alone are computed (and marked in
+    ``omask``, bounding box ``obox``), as one matrix product of their gathered receptive fields (``cols``) with
+    ``w``, in row-major order. ``cols`` [>=Ho*Wo*9*Ci], ``res`` [>=Ho*Wo*Co] and ``pix`` [>=Ho*Wo] are flat
     scratch."""
     H, W, ci = h.shape
     Ho, Wo, co = out.shape
     k9 = 9 * ci
-    m_max = Ho * Wo
-    cm = cols[:m_max * k9].reshape(m_max, k9)
-    for c in range(co):
-        s = b[c]
-        for k in range(k9):
-            s += hbg[k % ci] * w[k, c]
-        obg[c] = s if (s > 0.0 or not relu) else 0.0
     _reset(omask, obox)
+    if hbox[1] < hbox[0]:
+        return
+    cm = cols[:Ho * Wo * k9].reshape(Ho * Wo, k9)
     n = 0
-    for i in range(Ho):
+    for i in range(_first_reaching(hbox[0], st), min(Ho - 1, (hbox[1] + 1) // st) + 1):
         y0 = i * st - 1
-        pad_row = y0 < 0 or y0 + 2 >= H
-        rows_hit = y0 <= hbox[1] and y0 + 2 >= hbox[0]
-        for j in range(Wo):
+        for j in range(_first_reaching(hbox[2], st), min(Wo - 1, (hbox[3] + 1) // st) + 1):
             x0 = j * st - 1
-            need = pad_row or x0 < 0 or x0 + 2 >= W
-            if not need and rows_hit and x0 <= hbox[3] and x0 + 2 >= hbox[2]:
-                for y in range(y0, y0 + 3):
-                    for x in range(x0, x0 + 3):
-                        if hmask[y, x] != 0:
-                            need = True
+            need = False
+            for y in range(max(y0, hbox[0]), min(y0 + 2, hbox[1]) + 1):
+                for x in range(max(x0, hbox[2]), min(x0 + 2, hbox[3]) + 1):
+                    if hmask[y, x] != 0:
+                        need = True
             if not need:
                 continue
             omask[i, j] = 1
@@ -224,7 +228,7 @@ def _conv3x3(h, hmask, hbox, hbg, w, b, st, relu, out, omask, obox, obg, cols, r
                                 cm[n, k + q] = h[y, x, q]
                         else:
                             for q in range(ci):
-                                cm[n, k + q] = hbg[q]
+                                cm[n, k + q] = hbg[y, x, q]
                     else:
                         for q in range(ci):
                             cm[n, k + q] = 0.0
@@ -245,14 +249,21 @@ def _conv3x3(h, hmask, hbox, hbg, w, b, st, relu, out, omask, obox, obg, cols, r
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _shortcut_add_relu(h, hmask, hbg, wst, bs, st, o, omask, obox, obg):
-    """o <- relu(o + ws h[::st, ::st] + bs) in place (``wst`` [Co,Ci]; unmarked pixels of ``h`` are ``hbg``, of
-    ``o`` ``obg``); ``omask`` and ``obox`` grow by the shortcut's marked pixels and ``obg`` becomes the
-    background of the sum."""
+def _shortcut_add_relu(h, hmask, hbox, hbg, wst, bs, st, o, omask, obox, opre):
+    """o <- relu(o + ws h[::st, ::st] + bs) in place (``wst`` [Co,Ci]; unmarked pixels of ``h`` are the empty
+    patch's ``hbg``, of ``o`` its pre-activation map ``opre``); ``omask`` and ``obox`` grow by the shortcut's
+    marked pixels; the pixels marked by neither equal the empty patch's block output and are not written."""
     Ho, Wo, co = o.shape
     ci = h.shape[2]
-    for i in range(Ho):
-        for j in range(Wo):
+    i_lo, i_hi, j_lo, j_hi = Ho, -1, Wo, -1
+    if hbox[1] >= hbox[0]:
+        i_lo, i_hi = (hbox[0] + st - 1) // st, hbox[1] // st
+        j_lo, j_hi = (hbox[2] + st - 1) // st, hbox[3] // st
+    if obox[1] >= obox[0]:
+        i_lo, i_hi = min(i_lo, obox[0]), max(i_hi, obox[1])
+        j_lo, j_hi = min(j_lo, obox[2]), max(j_hi, obox[3])
+    for i in range(i_lo, min(i_hi, Ho - 1) + 1):
+        for j in range(j_lo, min(j_hi, Wo - 1) + 1):
             hm = hmask[i * st, j * st] != 0
             om = omask[i, j] != 0
             if not om and not hm:
@@ -264,18 +275,12 @@ def _shortcut_add_relu(h, hmask, hbg, wst, bs, st, o, omask, obox, obg):
                         s += h[i * st, j * st, q] * wst[c, q]
                 else:
                     for q in range(ci):
-                        s += hbg[q] * wst[c, q]
-                v = (o[i, j, c] if om else obg[c]) + s
+                        s += hbg[i * st, j * st, q] * wst[c, q]
+                v = (o[i, j, c] if om else opre[i, j, c]) + s
                 o[i, j, c] = v if v > 0.0 else 0.0
             if not om:
                 omask[i, j] = 1
                 _grow(obox, i, j)
-    for c in range(co):
-        s = bs[c]
-        for q in range(ci):
-            s += hbg[q] * wst[c, q]
-        v = obg[c] + s
-        obg[c] = v if v > 0.0 else 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -284,31 +289,34 @@ def forward_kernel(patches, stem_w, stem_b,
                    w1b, b1b, w2b, b2b, wsb, bsb, sb,
                    w1c, b1c, w2c, b2c, wsc, bsc, sc,
                    head_w, head_b,
-                   h0, m0, g0, a1, am1, ag1, h1, m1, g1, a2, am2, ag2, h2, m2, g2, a3, am3, ag3, h3, m3, g3,
+                   h0, m0, g0, a1, am1, ag1, h1, m1, p1, g1, a2, am2, ag2, h2, m2, p2, g2,
+                   a3, am3, ag3, h3, m3, p3, g3, head_bg,
                    boxes, cols, res, pix, out):
     """(logit, a, b) of each patch ``patches`` float32[B,128,128] into ``out`` float64[B,3]; the other arrays
-    are the folded weights and preallocated scratch maps, with one bounding box per map in ``boxes`` int64[7, 4]
-    (:class:`ArrayVerifierNet` owns them)."""
+    are the folded weights, preallocated maps with their masks, the empty patch's maps (``g*``; ``p*`` a
+    block's output before the shortcut and ReLU; ``head_bg`` [C] the sum over pixels of ``g3``) and scratch,
+    with one bounding box per map in ``boxes`` int64[7, 4] (:class:`ArrayVerifierNet` owns them)."""
     H3, W3, C3 = h3.shape
     x0, x1, x2, x3, x4, x5, x6 = boxes[0], boxes[1], boxes[2], boxes[3], boxes[4], boxes[5], boxes[6]
     for n in range(patches.shape[0]):
-        _stem(patches[n], stem_w, stem_b, h0, m0, x0, g0)
-        _conv3x3(h0, m0, x0, g0, w1a, b1a, sa, True, a1, am1, x1, ag1, cols, res, pix)
-        _conv3x3(a1, am1, x1, ag1, w2a, b2a, 1, False, h1, m1, x2, g1, cols, res, pix)
-        _shortcut_add_relu(h0, m0, g0, wsa, bsa, sa, h1, m1, x2, g1)
-        _conv3x3(h1, m1, x2, g1, w1b, b1b, sb, True, a2, am2, x3, ag2, cols, res, pix)
-        _conv3x3(a2, am2, x3, ag2, w2b, b2b, 1, False, h2, m2, x4, g2, cols, res, pix)
-        _shortcut_add_relu(h1, m1, g1, wsb, bsb, sb, h2, m2, x4, g2)
-        _conv3x3(h2, m2, x4, g2, w1c, b1c, sc, True, a3, am3, x5, ag3, cols, res, pix)
-        _conv3x3(a3, am3, x5, ag3, w2c, b2c, 1, False, h3, m3, x6, g3, cols, res, pix)
-        _shortcut_add_relu(h2, m2, g2, wsc, bsc, sc, h3, m3, x6, g3)
+        _stem(patches[n], stem_w, stem_b, h0, m0, x0)
+        _conv3x3(h0, m0, x0, g0, w1a, b1a, sa, True, a1, am1, x1, cols, res, pix)
+        _conv3x3(a1, am1, x1, ag1, w2a, b2a, 1, False, h1, m1, x2, cols, res, pix)
+        _shortcut_add_relu(h0, m0, x0, g0, wsa, bsa, sa, h1, m1, x2, p1)
+        _conv3x3(h1, m1, x2, g1, w1b, b1b, sb, True, a2, am2, x3, cols, res, pix)
+        _conv3x3(a2, am2, x3, ag2, w2b, b2b, 1, False, h2, m2, x4, cols, res, pix)
+        _shortcut_add_relu(h1, m1, x2, g1, wsb, bsb, sb, h2, m2, x4, p2)
+        _conv3x3(h2, m2, x4, g2, w1c, b1c, sc, True, a3, am3, x5, cols, res, pix)
+        _conv3x3(a3, am3, x5, ag3, w2c, b2c, 1, False, h3, m3, x6, cols, res, pix)
+        _shortcut_add_relu(h2, m2, x4, g2, wsc, bsc, sc, h3, m3, x6, p3)
         for r in range(head_w.shape[0]):
             s = np.float64(head_b[r])
             for k in range(C3):
-                m = 0.0
-                for i in range(H3):
-                    for j in range(W3):
-                        m += np.float64(h3[i, j, k] if m3[i, j] != 0 else g3[k])
+                m = np.float64(head_bg[k])
+                for i in range(x6[0], x6[1] + 1):
+                    for j in range(x6[2], x6[3] + 1):
+                        if m3[i, j] != 0:
+                            m += np.float64(h3[i, j, k]) - np.float64(g3[i, j, k])
                 s += np.float64(head_w[r, k]) * (m / (H3 * W3))
             out[n, r] = s
 
@@ -320,24 +328,29 @@ def _as_matrix(w: np.ndarray) -> np.ndarray:
 
 class ArrayVerifierNet:
     """The verifier network from :class:`VerifierArrays`: ``__call__(patches float32[B,128,128]) -> float64[B,3]``
-    (logit, a, b), one patch at a time in Numba (scratch maps allocated once here)."""
+    (logit, a, b), one patch at a time in Numba (scratch maps and the empty patch's maps made once here)."""
 
     def __init__(self, arrays: VerifierArrays) -> None:
         self.arrays = arrays
-        c0 = arrays.stem_b.size
-        side = PATCH // 2
-        maps = [(np.zeros((side, side, c0), np.float32), np.zeros((side, side), np.uint8), np.zeros(c0, np.float32))]
-        for blk in arrays.blocks:
-            side //= blk.stride
-            co = blk.b1.size
-            for _ in range(2):   # a (after conv1) and h (block output)
-                maps.append((np.zeros((side, side, co), np.float32), np.zeros((side, side), np.uint8),
-                             np.zeros(co, np.float32)))
-        self._maps = [m for trio in maps for m in trio]
-        n_out = max(m[0].shape[0] * m[0].shape[1] for m in maps[1:])
+        dense = dense_maps(arrays, np.zeros((1, PATCH, PATCH), np.float32))
+        empty = [np.ascontiguousarray(m[0], np.float32) for m in dense]
+
+        def zeros(g):
+            return np.zeros_like(g), np.zeros(g.shape[:2], np.uint8)
+
+        h0 = empty[0]
+        maps = [*zeros(h0), h0]
+        for a, pre, h in zip(empty[1::3], empty[2::3], empty[3::3]):
+            maps += [*zeros(a), a, *zeros(h), pre, h]
+        maps.append(dense[-1][0].sum(axis=(0, 1)))      # head_bg, float64
+        self._maps = maps
+        shapes = [g.shape for g in empty[1:]]
+        n_out = max(s[0] * s[1] for s in shapes)
         k_max = 9 * max(max(blk.w1.shape[2], blk.w2.shape[2]) for blk in arrays.blocks)
         c_max = max(blk.b1.size for blk in arrays.blocks)
-        self._scratch = [np.zeros((7, 4), np.int64), np.zeros(n_out * k_max, np.float32),
+        boxes = np.zeros((7, 4), np.int64)
+        boxes[:, 1] = boxes[:, 3] = PATCH     # the first reset clears every mask
+        self._scratch = [boxes, np.zeros(n_out * k_max, np.float32),
                          np.zeros(n_out * c_max, np.float32), np.zeros(n_out, np.int64)]
         self._wargs = [arrays.stem_w, arrays.stem_b]
         for blk in arrays.blocks:
@@ -353,25 +366,34 @@ class ArrayVerifierNet:
         return out
 
 
+def _conv_dense(h: np.ndarray, w: np.ndarray, b: np.ndarray, st: int) -> np.ndarray:
+    """Dense 3x3 convolution, pad 1, stride ``st``, float64: ``h`` [B,H,W,Ci], ``w`` [3,3,Ci,Co]."""
+    bsz, hh, ww, ci = h.shape
+    hp = np.zeros((bsz, hh + 2, ww + 2, ci))
+    hp[:, 1:-1, 1:-1] = h
+    ho = (hh - 1) // st + 1
+    acc = np.zeros((bsz, ho, ho, w.shape[-1])) + b
+    for ky in range(3):
+        for kx in range(3):
+            acc += hp[:, ky:ky + st * (ho - 1) + 1:st, kx:kx + st * (ho - 1) + 1:st] @ w[ky, kx]
+    return acc
+
+
+def dense_maps(arrays: VerifierArrays, patches: np.ndarray) -> list[np.ndarray]:
+    """Every feature map of the network, dense and float64 (``[B,H,W,C]`` each): the stem's output, then per
+    block the first convolution's output, the second's before the shortcut, and the block's output."""
+    x = np.asarray(patches, np.float64)[..., None]                        # [B,128,128,1]
+    h = np.maximum(_conv_dense(x, arrays.stem_w.astype(np.float64)[:, :, None, :], arrays.stem_b, 2), 0)
+    maps = [h]
+    for blk in arrays.blocks:
+        a = np.maximum(_conv_dense(h, blk.w1.astype(np.float64), blk.b1, blk.stride), 0)
+        pre = _conv_dense(a, blk.w2.astype(np.float64), blk.b2, 1)
+        h = np.maximum(pre + h[:, ::blk.stride, ::blk.stride] @ blk.ws.astype(np.float64) + blk.bs, 0)
+        maps += [a, pre, h]
+    return maps
+
+
 def forward_dense(arrays: VerifierArrays, patches: np.ndarray) -> np.ndarray:
     """The same function as :class:`ArrayVerifierNet`, dense and in plain NumPy (an independent reference for
     the tests): every pixel of every map computed, float64."""
-    x = np.asarray(patches, np.float64)[..., None]                        # [B,128,128,1]
-
-    def conv(h, w, b, st):
-        bsz, hh, ww, ci = h.shape
-        hp = np.zeros((bsz, hh + 2, ww + 2, ci))
-        hp[:, 1:-1, 1:-1] = h
-        ho = (hh - 1) // st + 1
-        acc = np.zeros((bsz, ho, ho, w.shape[-1])) + b
-        for ky in range(3):
-            for kx in range(3):
-                acc += hp[:, ky:ky + st * (ho - 1) + 1:st, kx:kx + st * (ho - 1) + 1:st] @ w[ky, kx]
-        return acc
-
-    h = np.maximum(conv(x, arrays.stem_w.astype(np.float64)[:, :, None, :], arrays.stem_b, 2), 0)
-    for blk in arrays.blocks:
-        a = np.maximum(conv(h, blk.w1.astype(np.float64), blk.b1, blk.stride), 0)
-        o = conv(a, blk.w2.astype(np.float64), blk.b2, 1)
-        h = np.maximum(o + h[:, ::blk.stride, ::blk.stride] @ blk.ws.astype(np.float64) + blk.bs, 0)
-    return h.mean(axis=(1, 2)) @ arrays.head_w.T.astype(np.float64) + arrays.head_b
+    return dense_maps(arrays, patches)[-1].mean(axis=(1, 2)) @ arrays.head_w.T.astype(np.float64) + arrays.head_b
