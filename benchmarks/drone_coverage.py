@@ -1,0 +1,84 @@
+"""Where a detector's missed drone bins lie in time: before each drone's first detection (latency), after it
+(drop-outs), or on drones never found; per scene family, from prediction files already written.
+
+    python benchmarks/drone_coverage.py --dir DIR [--variant full_new_w] [--bin-ms 50]
+
+``DIR`` holds scenes ``FAMILY_SEED_*.h5`` and the predictions ``benchmarks/heldout.py`` writes beside them
+(``pred_FAMILY_SEED_VARIANT.h5``). Per true drone, the (drone, bin) pairs of Pd's denominator (bins of
+``--bin-ms`` from the scene's first event that hold events of the drone) split into: detected (one predicted
+UAV event of the drone in the bin, Pd's rule with ``min_fraction`` 1e-4), missed before the drone's first
+detected bin, missed after it, and missed on a drone with no detected bin. Printed per family and pooled:
+the four fractions of all pairs (the first is Pd), and the median delay from a drone's first event to its
+first detected event, ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import re
+import sys
+from collections import defaultdict
+
+import numpy as np
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+
+from dataset.eventfile import EventFile  # noqa: E402
+
+
+def coverage(scene: str, pred: str, bin_us: int) -> list[tuple[int, int, int, int, float]]:
+    """Per true drone of ``scene``: (detected, missed before, missed after, missed never, delay ms)."""
+    with EventFile(scene) as ef:
+        t = ef.read().t
+        target = ef.read_labels("target")
+    with EventFile(pred) as pf:
+        hit = pf.read_labels("label") == 1
+    b = (t - t[0]) // bin_us
+    rows = []
+    for d in np.unique(target[target > 0]):
+        m = target == d
+        bins = np.unique(b[m])
+        det_bins = np.unique(b[m & hit])
+        if det_bins.size == 0:
+            rows.append((0, 0, 0, int(bins.size), float("nan")))
+            continue
+        first = det_bins[0]
+        before = int(np.count_nonzero(bins < first))
+        after = int(bins.size - before - det_bins.size)
+        delay = (int(t[m & hit][0]) - int(t[m][0])) / 1000
+        rows.append((int(det_bins.size), before, after, 0, delay))
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dir", required=True)
+    ap.add_argument("--variant", default="full_new_w", help="the prediction files' suffix (heldout.py's slug)")
+    ap.add_argument("--bin-ms", type=float, default=50.0)
+    args = ap.parse_args()
+    per: dict[str, list] = defaultdict(list)
+    for pred in sorted(glob.glob(os.path.join(args.dir, f"pred_*_{args.variant}.h5"))):
+        m = re.match(rf"pred_(.+)_(\d+)_{re.escape(args.variant)}\.h5$", os.path.basename(pred))
+        scenes = glob.glob(os.path.join(args.dir, f"{m.group(1)}_{m.group(2)}_*.h5")) if m else []
+        if len(scenes) != 1:
+            print(f"{pred}: no single scene file beside it; skipped")
+            continue
+        per[m.group(1)] += coverage(scenes[0], pred, int(args.bin_ms * 1000))
+    if not per:
+        print(f"no prediction files pred_*_{args.variant}.h5 in {args.dir}")
+        return 1
+    print(f"{'family':>22} {'drones':>6} {'detected':>8} {'before':>7} {'after':>7} {'never':>7} {'delay ms':>8}")
+    for name, rows in [*sorted(per.items()), ("pooled", [r for v in per.values() for r in v])]:
+        a = np.array([r[:4] for r in rows], float)
+        tot = a.sum()
+        delays = [r[4] for r in rows if r[4] == r[4]]
+        med = f"{np.median(delays):8.0f}" if delays else f"{'-':>8}"
+        print(f"{name:>22} {len(rows):6d} " + " ".join(f"{v / tot:7.3f} " for v in a.sum(axis=0)) + med)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
