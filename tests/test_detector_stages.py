@@ -192,6 +192,12 @@ def test_fused_sae_blur_equals_opencv_gaussian_blur():
             n = sae_image_blur(T, cx, cy, 30_000, lut, size, kq, pad, hbuf, acc, out, 0)
             assert n == n_ref
             np.testing.assert_array_equal(out, cv2.GaussianBlur(img, (0, 0), sigma))
+        # every pixel at 255: the largest sums the blur accumulates (255 * 2^16)
+        full = np.full_like(T, 30_000)
+        sae_image_lut(full, 60, 45, 30_000, lut, size, img)
+        sae_image_blur(full, 60, 45, 30_000, lut, size, kq, pad, hbuf, acc, out, 0)
+        assert img.min() == 255
+        np.testing.assert_array_equal(out, cv2.GaussianBlur(img, (0, 0), sigma))
 
 
 def _random_blobs(rng, n, m):
