@@ -1,5 +1,6 @@
 """Verifier inference speed: the Numba forward pass (``tracker.detector.verifier_forward``) against the PyTorch
-network it was folded from, one thread each, on the patches the detector really scores.
+network it was folded from, one thread each, on the patches the detector really scores. The rows time one
+network (the packaged verifier's first); one more row times the packaged verifier, all of its networks.
 
     python benchmarks/verifier.py [--seed 301] [--duration 1.0] [--repeat 3] [--compare OTHER.npz ...]
                                   [--baseline-tree DIR]
@@ -65,9 +66,12 @@ def main() -> int:
           f"mean non-zero pixels per patch {np.mean([np.count_nonzero(p) for b in batches for p in b]):.0f}")
 
     from tracker.detector.verifier import Verifier
+    from tracker.detector.verifier_forward import ArrayVerifierNet
     v = Verifier()
     v(batches[0])                                     # compile
-    best_np = min(_cpu(lambda: [v.net(b) for b in batches]) for _ in range(args.repeat))
+    one = ArrayVerifierNet(v.members[0])              # the packaged verifier's first network, alone
+    best_np = min(_cpu(lambda: [one(b) for b in batches]) for _ in range(args.repeat))
+    best_ens = min(_cpu(lambda: [v.net(b) for b in batches]) for _ in range(args.repeat))
     rss_np = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     others = []
     for w in args.compare:
@@ -83,36 +87,37 @@ def main() -> int:
         mod = importlib.util.module_from_spec(spec)
         sys.modules[spec.name] = mod          # Numba's cache finds a function's module by name
         spec.loader.exec_module(mod)
-        o = mod.ArrayVerifierNet(v.arrays)
+        o = mod.ArrayVerifierNet(v.members[0])
         o(batches[0])
-        base_diff = max(float(np.abs(o(b) - v.net(b)).max()) for b in batches)
+        base_diff = max(float(np.abs(o(b) - one(b)).max()) for b in batches)
         # alternate with this tree's forward, so that both see the same load
         t_this, t_base = [], []
         for _ in range(args.repeat):
             t_base.append(_cpu(lambda: [o(b) for b in batches]))
-            t_this.append(_cpu(lambda: [v.net(b) for b in batches]))
+            t_this.append(_cpu(lambda: [one(b) for b in batches]))
         best_np = min(best_np, min(t_this))
         others.append(("baseline tree", min(t_base)))
 
     import torch
-    from tracker.detector.verifier_net import DEFAULT_TORCH_WEIGHTS, load_weights
+    from tracker.detector.verifier_net import DEFAULT_TORCH_WEIGHTS, load_weight_members
     torch.set_num_threads(1)
-    net, _ = load_weights(DEFAULT_TORCH_WEIGHTS)
-    net.eval()
+    nets, _ = load_weight_members(DEFAULT_TORCH_WEIGHTS)
     with torch.inference_mode():
-        run = lambda: [net(torch.from_numpy(b[:, None])) for b in batches]  # noqa: E731
+        run = lambda: [nets[0](torch.from_numpy(b[:, None])) for b in batches]  # noqa: E731
         run()
         best_t = min(_cpu(run) for _ in range(args.repeat))
-        diff = max(float(np.abs(net(torch.from_numpy(b[:, None])).numpy() - v.net(b)).max()) for b in batches)
+        mean = lambda b: sum(n(torch.from_numpy(b[:, None])).numpy().astype(np.float64) for n in nets) / len(nets)  # noqa: E731
+        diff = max(float(np.abs(mean(b) - v.net(b)).max()) for b in batches)
     rss_t = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"{'path':<34}{'ms/patch':>10}{'patches/s':>12}")
     print(f"{'numba, sparse maps (no torch)':<34}{best_np / n * 1e3:>10.3f}{n / best_np:>12.0f}")
+    print(f"{f'numba, the {len(v.members)}-network verifier':<34}{best_ens / n * 1e3:>10.3f}{n / best_ens:>12.0f}")
     print(f"{'torch eager, 1 thread (baseline)':<34}{best_t / n * 1e3:>10.3f}{n / best_t:>12.0f}")
     for w, b in others:
         print(f"{'numba, ' + os.path.basename(w):<34}{b / n * 1e3:>10.3f}{n / b:>12.0f}")
     if base_diff is not None:
         print(f"baseline tree's forward against this tree's: max |logit difference| {base_diff:.2e}")
-    print(f"max |logit difference| {diff:.2e}; peak RSS {rss_np:.0f} MiB before importing torch, "
+    print(f"max |logit difference| of the verifier from the torch networks' mean {diff:.2e}; peak RSS {rss_np:.0f} MiB before importing torch, "
           f"{rss_t:.0f} MiB after")
     return 0
 

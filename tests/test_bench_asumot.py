@@ -51,7 +51,7 @@ def test_full_asumot_reports_the_verifier_gflops(dataset, tmp_path):
     weights = Path(__file__).resolve().parents[1] / "tracker" / "detector" / "weights" / "verifier.pt"
     assert weights.exists(), f"{weights} is not in the repository"
     from eval.bench.job import load_result
-    from tracker.detector.verifier_net import flops_per_patch, load_weights
+    from tracker.detector.verifier_net import flops_per_patch, load_weight_members
 
     out = tmp_path / "out"
     res = run_bench(dataset, out, detectors=["asumot"])
@@ -60,7 +60,8 @@ def test_full_asumot_reports_the_verifier_gflops(dataset, tmp_path):
     info = r["detector_info"]
     frames = 0.3e6 / 33_333.33  # the 0.3 s scene (its events span a little less: the tolerance)
     if info["patches"]:
-        shipped = flops_per_patch(load_weights(weights)[0])   # the network the detector loaded, counted alone
+        # the networks the detector loaded, each counted alone
+        shipped = sum(flops_per_patch(n) for n in load_weight_members(weights)[0])
         assert r["gflops"] == pytest.approx(shipped * info["patches"] / frames / 1e9, rel=0.15)
     assert _rows(out, "tracking")[0]["gflops"] == pytest.approx(r["gflops"])
     assert res.results[0]["status"] == "ok"

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
+from dataset.errors import EsuavError
 from tracker.detector.toyscene import toy_scene
 from tracker.detector.train import augment, collect_patches, gt_from_labels, train_verifier, zoom_patches
 from tracker.detector.verifier import render_patch
@@ -146,3 +150,51 @@ def test_width_reaches_the_trained_network_and_its_arrays():
     arrays = export_arrays(net)
     assert arrays.stem_b.size == 4 and arrays.head_w.shape == (3, 16)
     np.testing.assert_allclose(ArrayVerifierNet(arrays)(P), forward_dense(arrays, P), atol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def small_scene(tmp_path_factory):
+    from dataset.synth import write_scene
+
+    path = tmp_path_factory.mktemp("ens") / "scene.h5"
+    write_scene(path, seed=7, duration_s=0.8, drones=3, width=480, height=320, drone_span_px=(20.0, 36.0))
+    return path
+
+
+def test_an_ensemble_trains_each_member_as_the_single_run_of_its_seed(small_scene, tmp_path):
+    from tracker.detector.train import train_from_files
+    from tracker.detector.verifier import Verifier
+    from tracker.detector.verifier_forward import forward_dense, load_arrays, load_members
+
+    kw = dict(epochs=1, max_per_class=40, width=2, log=lambda m: None)
+    meta = train_from_files([str(small_scene)], tmp_path / "ens.pt", seed=3, members=2, **kw)
+    assert meta["members"] == 2 and meta["member_seeds"] == [3, 4]
+    single = [load_arrays(train_from_files([str(small_scene)], tmp_path / f"s{s}.npz", seed=s, **kw)["npz"])[0]
+              for s in (3, 4)]
+    members, _ = load_members(tmp_path / "ens.npz")
+    assert len(members) == 2
+    for m, s in zip(members, single):
+        for a, b in zip(m[:2] + m[3:], s[:2] + s[3:]):
+            np.testing.assert_array_equal(a, b)
+        for ba, bb in zip(m.blocks, s.blocks):
+            for a, b in zip(ba, bb):
+                np.testing.assert_array_equal(a, b)
+    # the verifier scores with the members' mean logits, from the .npz and from the .pt alike
+    rng = np.random.default_rng(4)
+    P = (rng.random((5, 128, 128)) < 0.01).astype(np.float32) * rng.uniform(-1, 1, (5, 128, 128)).astype(np.float32)
+    mean = (forward_dense(single[0], P) + forward_dense(single[1], P)) / 2
+    for path in (tmp_path / "ens.npz", tmp_path / "ens.pt"):
+        v = Verifier(path)
+        y, phi = v(P)
+        np.testing.assert_allclose(y, 1 / (1 + np.exp(-mean[:, 0])), atol=1e-6)
+        np.testing.assert_allclose(phi, np.arctan2(mean[:, 2], mean[:, 1]), atol=1e-4)
+    with pytest.raises(EsuavError, match="ensemble of 2"):
+        load_arrays(tmp_path / "ens.npz")
+
+
+def test_train_verifier_rejects_an_impossible_member_count(tmp_path):
+    out = tmp_path / "w.pt"
+    r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
+                        "--out", str(out), "--members", "0"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--members" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists() and not out.with_suffix(".npz").exists()

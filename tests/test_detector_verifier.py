@@ -8,9 +8,10 @@ import torch
 
 from dataset.errors import EsuavError
 from tracker.detector.verifier import DEFAULT_WEIGHTS, Verifier, render_patch
-from tracker.detector.verifier_forward import ArrayVerifierNet, forward_dense, load_arrays, save_arrays
+from tracker.detector.verifier_forward import (ArrayVerifierNet, forward_dense, load_arrays, load_members,
+                                               save_arrays)
 from tracker.detector.verifier_net import (DEFAULT_TORCH_WEIGHTS, VerifierNet, export_arrays, flops_per_patch,
-                                           load_weights, save_weights, verifier_loss)
+                                           load_weight_members, load_weights, save_weights, verifier_loss)
 
 
 def test_loss_is_bce_plus_direction_term_on_positives_only():
@@ -109,12 +110,14 @@ def test_flop_counter_matches_layer_by_layer_count():
 def test_packaged_default_weights_load_are_small_and_the_arrays_are_the_torch_network():
     assert DEFAULT_TORCH_WEIGHTS.exists() and DEFAULT_TORCH_WEIGHTS.stat().st_size < 2 * 1024 * 1024
     assert DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.stat().st_size < 2 * 1024 * 1024
-    net, meta = load_weights(DEFAULT_TORCH_WEIGHTS)
-    arrays, meta_np = load_arrays(DEFAULT_WEIGHTS)
+    nets, meta = load_weight_members(DEFAULT_TORCH_WEIGHTS)
+    members, meta_np = load_members(DEFAULT_WEIGHTS)
     assert meta.get("n_patches", 0) > 0 and meta_np == meta
-    fresh = export_arrays(net.eval())   # the shipped .npz is exactly the shipped .pt, folded
-    for a, b in zip(_leaves(fresh), _leaves(arrays)):
-        np.testing.assert_array_equal(a, b)
+    assert len(nets) == len(members) == meta.get("members", 1)
+    for net, arrays in zip(nets, members):
+        fresh = export_arrays(net.eval())   # the shipped .npz is exactly the shipped .pt, folded
+        for a, b in zip(_leaves(fresh), _leaves(arrays)):
+            np.testing.assert_array_equal(a, b)
 
 
 def _leaves(arrays):
@@ -146,6 +149,21 @@ def test_arrays_file_round_trip_and_bad_files(tmp_path):
         load_arrays(tmp_path / "shape.npz")
     with pytest.raises(EsuavError, match="no such"):
         load_arrays(tmp_path / "missing.npz")
+    # an ensemble: every member back in order; a member count the file does not hold is a bad file
+    torch.manual_seed(4)
+    second = export_arrays(VerifierNet(width=4).eval())
+    save_arrays([arrays, second], tmp_path / "ens.npz", note="y")
+    members, meta = load_members(tmp_path / "ens.npz")
+    assert len(members) == 2 and meta == {"note": "y"}
+    for m, ref in zip(members, (arrays, second)):
+        for a, b in zip(_leaves(m), _leaves(ref)):
+            np.testing.assert_array_equal(a, b)
+    for n in (3, 1000):
+        d = dict(np.load(tmp_path / "ens.npz"))
+        d["n_members"] = np.array(n)
+        np.savez(tmp_path / "count.npz", **d)
+        with pytest.raises(EsuavError, match="not a verifier arrays file"):
+            load_members(tmp_path / "count.npz")
 
 
 def _event_patches(rng, n, spread):
@@ -185,14 +203,15 @@ def test_numba_forward_equals_the_torch_network():
         assert np.max(np.abs(got - ref)) < 1e-5
         # and the dense float64 reference (every pixel of every map) agrees with both
         assert np.max(np.abs(forward_dense(arrays, x) - ref)) < 1e-5
-    # the packaged weights, through the Verifier wrapper (no torch inside it)
+    # the packaged weights, through the Verifier wrapper (no torch inside it): the mean of its torch networks
     v = Verifier()
-    tnet, _ = load_weights(DEFAULT_TORCH_WEIGHTS)
+    tnets, _ = load_weight_members(DEFAULT_TORCH_WEIGHTS)
     x = cases[0]
     with torch.inference_mode():
-        logit = tnet.eval()(torch.from_numpy(x[:, None])).numpy().astype(np.float64)
+        logit = sum(t(torch.from_numpy(x[:, None])).numpy().astype(np.float64) for t in tnets) / len(tnets)
     y, phi = v(x)
-    np.testing.assert_allclose(y, 1 / (1 + np.exp(-logit[:, 0])), atol=1e-6)
+    assert np.max(np.abs(v.net(x) - logit)) < 1e-5
+    np.testing.assert_allclose(y, 1 / (1 + np.exp(-logit[:, 0])), atol=1e-5)
     np.testing.assert_allclose(phi, np.arctan2(logit[:, 2], logit[:, 1]), atol=1e-5)
     assert v.n_patches == x.shape[0]
 
@@ -200,7 +219,7 @@ def test_numba_forward_equals_the_torch_network():
 def test_numba_forward_of_a_patch_does_not_depend_on_the_patches_before_it():
     # the maps keep only the pixels that differ from the empty patch's and are cleared by bounding box, so a
     # patch scored after a dense one, a border one or an empty one must give what it gives alone
-    arrays, _ = load_arrays(DEFAULT_WEIGHTS)
+    arrays = load_members(DEFAULT_WEIGHTS)[0][0]
     rng = np.random.default_rng(5)
     small = _event_patches(rng, 3, 4.0)
     dense = rng.uniform(-1, 1, (1, 128, 128)).astype(np.float32)

@@ -46,6 +46,7 @@ def cmd_train(args) -> int:
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
     options.count(args.width, "--width", maximum=64)
+    options.count(args.members, "--members", maximum=16)
     if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
         raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
     lo, hi = args.scale_aug
@@ -55,9 +56,11 @@ def cmd_train(args) -> int:
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
                             seed=args.seed, lr=args.lr, neg_ratio=args.neg_ratio,
                             scale_aug=(float(lo), float(hi)), polarity_aug=bool(args.polarity_aug),
-                            width=int(args.width), log=lambda m: print(m, file=sys.stderr))
-    print(f"{meta['pt']} and {meta['npz']}: verifier trained on {meta['n_patches']} patches from "
-          f"{len(args.inputs)} file(s)")
+                            width=int(args.width), members=int(args.members),
+                            log=lambda m: print(m, file=sys.stderr))
+    what = (f"{args.members} networks trained on {', '.join(map(str, meta['member_patches']))} patches"
+            if args.members > 1 else f"verifier trained on {meta['n_patches']} patches")
+    print(f"{meta['pt']} and {meta['npz']}: {what} from {len(args.inputs)} file(s)")
     return 0
 
 

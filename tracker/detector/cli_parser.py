@@ -35,5 +35,8 @@ def register(sub) -> None:
     q.add_argument("--polarity-aug", action="store_true", help="flip each training patch's polarity with p 1/2")
     q.add_argument("--width", type=int, default=8,
                    help="channels of the network's stem (the blocks have 1x, 2x, 4x this; default 8)")
+    q.add_argument("--members", type=int, default=1,
+                   help="networks in the verifier: member k trains as a single run with seed SEED + k does, and "
+                        "the verifier scores with their mean logits (default 1; the packaged verifier has 3)")
     q.add_argument("--threads", type=int, default=1)
     q.set_defaults(handler="tracker.detector.cli:cmd_train")

@@ -253,25 +253,36 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
 
 
 def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 8, max_per_class: int = 3000,
-                     seed: int = 0, neg_ratio: float = 1.0, log=print, **kw) -> dict:
+                     seed: int = 0, neg_ratio: float = 1.0, members: int = 1, log=print, **kw) -> dict:
     """Collects patches from every file, trains, and writes the weights twice: ``OUT.pt`` (the torch network,
     for more training and the FLOP count) and ``OUT.npz`` (its folded arrays, which the detector loads without
-    torch); ``out`` may name either. Returns the metadata stored with them (plus the two paths)."""
+    torch); ``out`` may name either. ``members`` > 1 trains an ensemble: member k collects and trains exactly as
+    a single run with seed ``seed + k`` does, and both files hold every member (the verifier's output is their
+    mean logits). Returns the metadata stored with them (plus the two paths)."""
     out = Path(out)
     if out.suffix not in (".pt", ".npz"):
         raise EsuavError("verifier weights must be written as OUT.pt or OUT.npz", path=out)
-    ps, ys, phs = [], [], []
-    for i, path in enumerate(paths):
-        p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=seed + i, neg_ratio=neg_ratio)
-        log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
-        ps.append(p); ys.append(y); phs.append(ph)
-    P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
-    net = train_verifier(P, Y, PH, epochs=epochs, seed=seed, log=log, **kw)
-    meta = {"files": [Path(p).name for p in paths], "n_patches": int(P.shape[0]), "epochs": int(epochs),
+    nets, n_patches = [], []
+    for k in range(int(members)):
+        s = seed + k
+        ps, ys, phs = [], [], []
+        for i, path in enumerate(paths):
+            p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=s + i, neg_ratio=neg_ratio)
+            log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
+            ps.append(p); ys.append(y); phs.append(ph)
+        P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
+        if members > 1:
+            log(f"member {k + 1}/{members} (seed {s})")
+        nets.append(train_verifier(P, Y, PH, epochs=epochs, seed=s, log=log, **kw))
+        n_patches.append(int(P.shape[0]))
+    meta = {"files": [Path(p).name for p in paths], "n_patches": n_patches[0], "epochs": int(epochs),
             "seed": int(seed), "neg_ratio": float(neg_ratio),
             "scale_aug": [float(v) for v in kw.get("scale_aug", (1.0, 1.0))],
             "polarity_aug": bool(kw.get("polarity_aug", False)), "width": int(kw.get("width", 8))}
+    if members > 1:
+        meta.update(members=int(members), member_seeds=[seed + k for k in range(int(members))],
+                    member_patches=n_patches)
     pt, npz = out.with_suffix(".pt"), out.with_suffix(".npz")
-    save_weights(net, pt, **meta)
-    save_arrays(export_arrays(net.eval()), npz, **meta)
+    save_weights(nets, pt, **meta)
+    save_arrays([export_arrays(n.eval()) for n in nets], npz, **meta)
     return {**meta, "pt": str(pt), "npz": str(npz)}

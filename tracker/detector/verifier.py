@@ -98,7 +98,8 @@ def render_slots(ring_x, ring_y, ring_t, ring_s, ring_n, slots, cx, cy, t_now, t
 
 class Verifier:
     """Inference wrapper: loads the folded weights and scores patches with the Numba forward pass
-    (:class:`tracker.detector.verifier_forward.ArrayVerifierNet`; PyTorch is not imported).
+    (:class:`tracker.detector.verifier_forward.EnsembleNet`: the mean logits of the file's networks, one or
+    several; PyTorch is not imported).
 
     Args:
         weights: an ``.npz`` written by ``esuav train-verifier`` (or :func:`verifier_forward.save_arrays`), or a
@@ -106,13 +107,16 @@ class Verifier:
             the packaged default.
         threads: BLAS threads while scoring (the convolutions are matrix products; 1 = one core, the
             detector's real-time budget; the limit holds only inside each call).
+
+    Attributes:
+        members: the folded arrays of each network (:class:`tracker.detector.verifier_forward.VerifierArrays`).
     """
 
     def __init__(self, weights: str | os.PathLike | None = None, *, threads: int = 1) -> None:
         from scipy.linalg import cython_blas  # noqa: F401  (the BLAS that Numba's np.dot calls, loaded first)
         from threadpoolctl import ThreadpoolController
 
-        from tracker.detector.verifier_forward import ArrayVerifierNet, load_arrays
+        from tracker.detector.verifier_forward import EnsembleNet, load_members
 
         if int(threads) < 1:
             raise EsuavError("verifier threads must be at least 1")
@@ -121,13 +125,13 @@ class Verifier:
 
         path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if path.suffix == ".pt":
-            from tracker.detector.verifier_net import export_arrays, load_weights
+            from tracker.detector.verifier_net import export_arrays, load_weight_members
 
-            net, self.meta = load_weights(path)
-            self.arrays = export_arrays(net.eval())
+            nets, self.meta = load_weight_members(path)
+            self.members = tuple(export_arrays(n) for n in nets)
         else:
-            self.arrays, self.meta = load_arrays(path)
-        self.net = ArrayVerifierNet(self.arrays)
+            self.members, self.meta = load_members(path)
+        self.net = EnsembleNet(self.members)
         self.n_patches = 0
 
     def __call__(self, patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

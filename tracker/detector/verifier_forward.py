@@ -27,7 +27,7 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from numba import njit
@@ -64,23 +64,42 @@ class VerifierArrays(NamedTuple):
     head_b: np.ndarray
 
 
-def save_arrays(arrays: VerifierArrays, path: str | os.PathLike, **meta) -> None:
-    """Writes the folded arrays as an uncompressed ``.npz`` (atomic: complete or absent)."""
-    d = {"format": np.array(ARRAYS_FORMAT), "version": np.array(ARRAYS_VERSION),
-         "stem_w": arrays.stem_w, "stem_b": arrays.stem_b, "head_w": arrays.head_w, "head_b": arrays.head_b,
-         "n_blocks": np.array(len(arrays.blocks))}
+MAX_MEMBERS = 16
+
+
+def _member_arrays(arrays: VerifierArrays, prefix: str) -> dict[str, np.ndarray]:
+    d = {f"{prefix}stem_w": arrays.stem_w, f"{prefix}stem_b": arrays.stem_b, f"{prefix}head_w": arrays.head_w,
+         f"{prefix}head_b": arrays.head_b, f"{prefix}n_blocks": np.array(len(arrays.blocks))}
     for i, blk in enumerate(arrays.blocks):
         for name in ("w1", "b1", "w2", "b2", "ws", "bs"):
-            d[f"block{i}_{name}"] = getattr(blk, name)
-        d[f"block{i}_stride"] = np.array(blk.stride)
+            d[f"{prefix}block{i}_{name}"] = getattr(blk, name)
+        d[f"{prefix}block{i}_stride"] = np.array(blk.stride)
+    return d
+
+
+def save_arrays(arrays: VerifierArrays | Sequence[VerifierArrays], path: str | os.PathLike, **meta) -> None:
+    """Writes the folded arrays of one network, or of the members of an ensemble (a sequence; their mean logits
+    are the verifier's output, :class:`EnsembleNet`), as an uncompressed ``.npz`` (atomic: complete or
+    absent). One network is stored under plain names, member k of an ensemble under ``m{k}_`` names."""
+    members = [arrays] if isinstance(arrays, VerifierArrays) else list(arrays)
+    if not 1 <= len(members) <= MAX_MEMBERS:
+        raise EsuavError(f"a verifier ensemble has 1 to {MAX_MEMBERS} members, got {len(members)}")
+    d = {"format": np.array(ARRAYS_FORMAT), "version": np.array(ARRAYS_VERSION)}
+    if len(members) == 1:
+        d.update(_member_arrays(members[0], ""))
+    else:
+        d["n_members"] = np.array(len(members))
+        for k, m in enumerate(members):
+            d.update(_member_arrays(m, f"m{k}_"))
     d["meta"] = np.array(json.dumps(meta))
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **d)
 
 
-def load_arrays(path: str | os.PathLike) -> tuple[VerifierArrays, dict]:
-    """Reads an ``.npz`` written by :func:`save_arrays` (no pickles) and checks every shape."""
+def load_members(path: str | os.PathLike) -> tuple[tuple[VerifierArrays, ...], dict]:
+    """Reads an ``.npz`` written by :func:`save_arrays` (no pickles): the members' arrays (one for a single
+    network), every shape checked, and the metadata."""
     path = Path(path)
     if not path.exists():
         raise EsuavError("no such verifier weights file", path=path)
@@ -89,16 +108,35 @@ def load_arrays(path: str | os.PathLike) -> tuple[VerifierArrays, dict]:
             if str(z["format"]) != ARRAYS_FORMAT or int(z["version"]) != ARRAYS_VERSION:
                 raise ValueError("format")
             f32 = lambda k: np.ascontiguousarray(z[k], np.float32)  # noqa: E731
-            blocks = []
-            for i in range(int(z["n_blocks"])):
-                blocks.append(ResBlockArrays(*(f32(f"block{i}_{n}") for n in ("w1", "b1", "w2", "b2", "ws", "bs")),
-                                             int(z[f"block{i}_stride"])))
-            arrays = VerifierArrays(f32("stem_w"), f32("stem_b"), tuple(blocks), f32("head_w"), f32("head_b"))
+            n_members = int(z["n_members"]) if "n_members" in z.files else 0
+            if not 0 <= n_members <= MAX_MEMBERS:
+                raise ValueError("members")
+            members = []
+            for prefix in [f"m{k}_" for k in range(n_members)] or [""]:
+                n_blocks = int(z[f"{prefix}n_blocks"])
+                if n_blocks != 3:
+                    raise ValueError("blocks")
+                blocks = []
+                for i in range(n_blocks):
+                    blocks.append(ResBlockArrays(*(f32(f"{prefix}block{i}_{n}")
+                                                   for n in ("w1", "b1", "w2", "b2", "ws", "bs")),
+                                                 int(z[f"{prefix}block{i}_stride"])))
+                members.append(VerifierArrays(f32(f"{prefix}stem_w"), f32(f"{prefix}stem_b"), tuple(blocks),
+                                              f32(f"{prefix}head_w"), f32(f"{prefix}head_b")))
             meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
     except (KeyError, ValueError, TypeError, OSError, zipfile.BadZipFile, EOFError):
         raise EsuavError("not a verifier arrays file (.npz from esuav train-verifier)", path=path) from None
-    _check_shapes(arrays, path)
-    return arrays, meta
+    for m in members:
+        _check_shapes(m, path)
+    return tuple(members), meta
+
+
+def load_arrays(path: str | os.PathLike) -> tuple[VerifierArrays, dict]:
+    """The arrays of a file that holds one network (:func:`load_members` for an ensemble)."""
+    members, meta = load_members(path)
+    if len(members) != 1:
+        raise EsuavError(f"verifier arrays file holds an ensemble of {len(members)} networks", path=path)
+    return members[0], meta
 
 
 def _check_shapes(a: VerifierArrays, path) -> None:
@@ -363,6 +401,23 @@ class ArrayVerifierNet:
         out = np.zeros((p.shape[0], 3), np.float64)
         if p.shape[0]:
             forward_kernel(p, *self._wargs, *self._maps, *self._scratch, out)
+        return out
+
+
+class EnsembleNet:
+    """The verifier's output from several networks: ``__call__(patches float32[B,128,128]) -> float64[B,3]``, the
+    mean over the members of (logit, a, b) (one member: that network's output unchanged)."""
+
+    def __init__(self, members: Sequence[VerifierArrays]) -> None:
+        self.members = tuple(members)
+        self.nets = [ArrayVerifierNet(a) for a in self.members]
+
+    def __call__(self, patches: np.ndarray) -> np.ndarray:
+        out = self.nets[0](patches)
+        for net in self.nets[1:]:
+            out += net(patches)
+        if len(self.nets) > 1:
+            out /= len(self.nets)
         return out
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -77,38 +78,62 @@ def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tens
     return w.contiguous(memory_format=torch.channels_last), b.contiguous()
 
 
-def save_weights(net: VerifierNet, path: str | os.PathLike, **meta) -> None:
-    """Writes ``{"state_dict", "width", "meta"}`` atomically (:func:`dataset.atomic.atomic_path`: a temporary
-    beside ``path``, renamed when complete; nothing is left behind on failure)."""
+def save_weights(net: VerifierNet | Sequence[VerifierNet], path: str | os.PathLike, **meta) -> None:
+    """Writes ``{"state_dict", "width", "meta"}`` for one network, ``{"members": [{"state_dict", "width"}, ...],
+    "meta"}`` for the members of an ensemble (a sequence of two or more), atomically (:func:`dataset.atomic.atomic_path`: a
+    temporary beside ``path``, renamed when complete; nothing is left behind on failure)."""
+    def entry(n: VerifierNet) -> dict:
+        return {"state_dict": {k: v.detach().cpu() for k, v in n.state_dict().items()}, "width": n.width}
+
+    nets = [net] if isinstance(net, VerifierNet) else list(net)
+    blob = ({**entry(nets[0]), "meta": dict(meta)} if len(nets) == 1
+            else {"members": [entry(n) for n in nets], "meta": dict(meta)})
     with atomic_path(path) as tmp:
-        torch.save({"state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-                    "width": net.width, "meta": dict(meta)}, tmp)
+        torch.save(blob, tmp)
 
 
-def load_weights(path: str | os.PathLike) -> tuple[VerifierNet, dict]:
-    """Reads weights written by :func:`save_weights` (``weights_only`` loading: no code runs)."""
+def load_weight_members(path: str | os.PathLike) -> tuple[list[VerifierNet], dict]:
+    """Reads weights written by :func:`save_weights` (``weights_only`` loading: no code runs): the members'
+    networks (one for a single network, in eval mode) and the metadata."""
     path = Path(path)
     if not path.exists():
         raise EsuavError("no such verifier weights file", path=path)
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-        net = VerifierNet(width=int(blob.get("width", 8)))
-        net.load_state_dict(blob["state_dict"])
+        entries = blob["members"] if "members" in blob else [blob]
+        if not 1 <= len(entries) <= 16:
+            raise ValueError("members")
+        nets = []
+        for e in entries:
+            net = VerifierNet(width=int(e.get("width", 8)))
+            net.load_state_dict(e["state_dict"])
+            nets.append(net.eval())
     except Exception as e:  # noqa: BLE001 - any failure is a bad file for the user
         raise EsuavError(f"not a verifier weights file ({e.__class__.__name__})", path=path) from None
-    return net, dict(blob.get("meta", {}))
+    return nets, dict(blob.get("meta", {}))
+
+
+def load_weights(path: str | os.PathLike) -> tuple[VerifierNet, dict]:
+    """The network of a file that holds one (:func:`load_weight_members` for an ensemble)."""
+    nets, meta = load_weight_members(path)
+    if len(nets) != 1:
+        raise EsuavError(f"verifier weights file holds an ensemble of {len(nets)} networks", path=path)
+    return nets[0], meta
 
 
 def flops_per_patch(net: VerifierNet | None = None) -> int:
     """FLOPs of one forward pass on one 128x128 patch (torch.utils.flop_counter; a multiply-add = 2 FLOPs) of
-    ``net``, by default the packaged network (:data:`DEFAULT_TORCH_WEIGHTS`, whose width sets the count)."""
+    ``net``, by default of the packaged verifier (:data:`DEFAULT_TORCH_WEIGHTS`: the sum over its members)."""
     from torch.utils.flop_counter import FlopCounterMode
 
-    net = net or load_weights(DEFAULT_TORCH_WEIGHTS)[0]
-    net.eval()
-    with FlopCounterMode(display=False) as fc, torch.inference_mode():
-        net(torch.zeros(1, 1, PATCH, PATCH))
-    return int(fc.get_total_flops())
+    nets = [net] if net is not None else load_weight_members(DEFAULT_TORCH_WEIGHTS)[0]
+    total = 0
+    for n in nets:
+        n.eval()
+        with FlopCounterMode(display=False) as fc, torch.inference_mode():
+            n(torch.zeros(1, 1, PATCH, PATCH))
+        total += int(fc.get_total_flops())
+    return total
 
 
 def export_arrays(net: VerifierNet) -> VerifierArrays:
