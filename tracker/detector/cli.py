@@ -40,13 +40,14 @@ def cmd_train(args) -> int:
     import torch
 
     from tracker.detector.train import train_from_files
+    from tracker.detector.verifier_forward import MAX_MEMBERS
 
     options.number(args.lr, "--lr", positive=True)
     options.count(args.threads, "--threads")
     if args.epochs <= 0 or args.max_per_class <= 0:
         raise EsuavError("--epochs and --max-per-class must be positive")
     options.count(args.width, "--width", maximum=64)
-    options.count(args.members, "--members", maximum=16)
+    options.count(args.members, "--members", maximum=MAX_MEMBERS)
     if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
         raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
     lo, hi = args.scale_aug

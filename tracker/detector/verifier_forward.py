@@ -64,7 +64,7 @@ class VerifierArrays(NamedTuple):
     head_b: np.ndarray
 
 
-MAX_MEMBERS = 16
+MAX_MEMBERS = 16   # networks in one verifier file at most (a bound on what a file may make the loader build)
 
 
 def _member_arrays(arrays: VerifierArrays, prefix: str) -> dict[str, np.ndarray]:

@@ -19,7 +19,7 @@ from torch.nn import functional as F
 from dataset.atomic import atomic_path
 from dataset.errors import EsuavError
 from tracker.detector.verifier import PATCH
-from tracker.detector.verifier_forward import ResBlockArrays, VerifierArrays
+from tracker.detector.verifier_forward import MAX_MEMBERS, ResBlockArrays, VerifierArrays
 
 DEFAULT_TORCH_WEIGHTS = Path(__file__).with_name("weights") / "verifier.pt"
 
@@ -101,7 +101,7 @@ def load_weight_members(path: str | os.PathLike) -> tuple[list[VerifierNet], dic
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
         entries = blob["members"] if "members" in blob else [blob]
-        if not 1 <= len(entries) <= 16:
+        if not 1 <= len(entries) <= MAX_MEMBERS:
             raise ValueError("members")
         nets = []
         for e in entries:
