@@ -8,8 +8,9 @@
 ``--bin-ms`` from the scene's first event that hold events of the drone) split into: detected (one predicted
 UAV event of the drone in the bin, Pd's rule with ``min_fraction`` 1e-4), missed before the drone's first
 detected bin, missed after it, and missed on a drone with no detected bin. Printed per family and pooled:
-the four fractions of all pairs (the first is Pd), and the median delay from a drone's first event to its
-first detected event, ms.
+the four fractions of all pairs (the first is Pd), the median delay from a drone's first event to its
+first detected event, ms, and Acc within the detected bins (the drones' events in those bins that are labelled
+UAV): what the blobs' support leaves out once a drone is found.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath
 from dataset.eventfile import EventFile  # noqa: E402
 
 
-def coverage(scene: str, pred: str, bin_us: int) -> list[tuple[int, int, int, int, float]]:
-    """Per true drone of ``scene``: (detected, missed before, missed after, missed never, delay ms)."""
+def coverage(scene: str, pred: str, bin_us: int) -> list[tuple]:
+    """Per true drone of ``scene``: (detected, missed before, missed after, missed never, delay ms, its events in
+    detected bins, how many of them are labelled)."""
     with EventFile(scene) as ef:
         t = ef.read().t
         target = ef.read_labels("target")
@@ -43,13 +45,14 @@ def coverage(scene: str, pred: str, bin_us: int) -> list[tuple[int, int, int, in
         bins = np.unique(b[m])
         det_bins = np.unique(b[m & hit])
         if det_bins.size == 0:
-            rows.append((0, 0, 0, int(bins.size), float("nan")))
+            rows.append((0, 0, 0, int(bins.size), float("nan"), 0, 0))
             continue
         first = det_bins[0]
         before = int(np.count_nonzero(bins < first))
         after = int(bins.size - before - det_bins.size)
         delay = (int(t[m & hit][0]) - int(t[m][0])) / 1000
-        rows.append((int(det_bins.size), before, after, 0, delay))
+        in_det = m & np.isin(b, det_bins)
+        rows.append((int(det_bins.size), before, after, 0, delay, int(in_det.sum()), int((in_det & hit).sum())))
     return rows
 
 
@@ -70,13 +73,17 @@ def main() -> int:
     if not per:
         print(f"no prediction files pred_*_{args.variant}.h5 in {args.dir}")
         return 1
-    print(f"{'family':>22} {'drones':>6} {'detected':>8} {'before':>7} {'after':>7} {'never':>7} {'delay ms':>8}")
+    print(f"{'family':>22} {'drones':>6} {'detected':>8} {'before':>7} {'after':>7} {'never':>7} {'delay ms':>8} "
+          f"{'Acc in detected bins':>20}")
     for name, rows in [*sorted(per.items()), ("pooled", [r for v in per.values() for r in v])]:
         a = np.array([r[:4] for r in rows], float)
         tot = a.sum()
         delays = [r[4] for r in rows if r[4] == r[4]]
         med = f"{np.median(delays):8.0f}" if delays else f"{'-':>8}"
-        print(f"{name:>22} {len(rows):6d} " + " ".join(f"{v / tot:7.3f} " for v in a.sum(axis=0)) + med)
+        n_in, n_hit = sum(r[5] for r in rows), sum(r[6] for r in rows)
+        acc_in = f"{n_hit / n_in:20.3f}" if n_in else f"{'-':>20}"
+        print(f"{name:>22} {len(rows):6d} " + " ".join(f"{v / tot:7.3f} " for v in a.sum(axis=0)) + med + " "
+              + acc_in)
     return 0
 
 
