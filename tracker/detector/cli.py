@@ -12,10 +12,10 @@ from tracker.detector.api import detect_file
 
 
 def detector_config(args):
-    from tracker.detector.config import DetectorConfig
+    from tracker.detector.config import ACCURATE, DetectorConfig
 
     return DetectorConfig(use_mcc=not args.no_mcc, use_mce=not args.no_mce, use_mt=not args.no_mt,
-                          tiny=bool(args.tiny))
+                          tiny=bool(args.tiny), **(ACCURATE if args.accurate else {}))
 
 
 def cmd_detect(args) -> int:

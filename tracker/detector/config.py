@@ -151,6 +151,13 @@ class DetectorConfig:
         return [(f.name, str(f.type), f.default) for f in dataclasses.fields(cls)]
 
 
+#: The accuracy-first operating point of ``esuav detect --accurate``: MCE triggers more readily (``tau_c``) and
+#: the verifier promotes more strictly (``tau_y``). Chosen on the validation seeds 300-302 with the shipped
+#: three-network verifier (the best MOTA of a grid over both; docs/detector.md "Operating points"); it costs
+#: speed (more candidates, more verifier patches), so the defaults stay the live operating point.
+ACCURATE = {"tau_c": 0.65, "tau_y": 0.7}
+
+
 def config_changes(items: list[str]) -> dict:
     """``["FIELD=VALUE", ...]`` (numbers or true / false) as keyword arguments of :class:`DetectorConfig`;
     an unknown field or a value that is not a number raises ``ValueError`` naming it."""
