@@ -37,6 +37,13 @@ def drone_boxes(table) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def _box_at(tt: np.ndarray, bx: np.ndarray, t: int) -> tuple[np.ndarray, int]:
+    """The ground-truth box (x0, x1, y0, y1) of the first row at or after ``t`` us (the last row after the end),
+    and that row's distance from ``t``, us."""
+    k = min(int(np.searchsorted(tt, t)), tt.size - 1)
+    return bx[k], abs(int(tt[k]) - t)
+
+
 def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
     """Per drone: the ms from its first event to each of :data:`STAGES` (NaN: not reached)."""
     from dataset.eventfile import EventFile
@@ -60,10 +67,9 @@ def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
         for d, (tt, bx) in boxes.items():
             if d not in seen or t_b < first_ev[d]:
                 continue
-            k = min(int(np.searchsorted(tt, t_b)), tt.size - 1)
-            if abs(int(tt[k]) - t_b) > 40_000:
+            (x0, x1, y0, y1), gap = _box_at(tt, bx, t_b)
+            if gap > 40_000:
                 continue
-            x0, x1, y0, y1 = bx[k]
             on = live[(s.x[live, 0] >= x0 - 4) & (s.x[live, 0] <= x1 + 4)
                       & (s.x[live, 1] >= y0 - 4) & (s.x[live, 1] <= y1 + 4)]
             marks = {"blob": on.size > 0, "valid": bool(np.any(s.status[on] == VALID)),
@@ -74,12 +80,11 @@ def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
 
     det._control = watched
     evaluate = det.mce.evaluate
-    evals: list[tuple[int, int, int, bool]] = []
+    evals: list[tuple[int, int, int]] = []
 
     def recorded(T, x, y, t_us, **kw):
-        r = evaluate(T, x, y, t_us, **kw)
-        evals.append((int(t_us), int(x), int(y), bool(r.trigger)))
-        return r
+        evals.append((int(t_us), int(x), int(y)))
+        return evaluate(T, x, y, t_us, **kw)
 
     det.mce.evaluate = recorded
     edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
@@ -98,11 +103,10 @@ def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
         # the MCE evaluations on the drone (its box at the evaluation's time, padded) before its first blob
         tt, bx = boxes[d]
         n_on = 0
-        for te, xe, ye, _ in evals:
+        for te, xe, ye in evals:
             if te < t0 or te >= seen[d].get("blob", 1 << 62):
                 continue
-            k = min(int(np.searchsorted(tt, te)), tt.size - 1)
-            x0, x1, y0, y1 = bx[k]
+            (x0, x1, y0, y1), _ = _box_at(tt, bx, te)
             n_on += int(x0 - 4 <= xe <= x1 + 4 and y0 - 4 <= ye <= y1 + 4)
         out[d]["evals"] = n_on
     return out
@@ -133,9 +137,8 @@ def main() -> int:
 
     print(f"{'median (reached / drones)':>46} " + " ".join(med([r[s] for r in rows]) for s in STAGES)
           + f"  {np.median([r['evals'] for r in rows]):15.1f}")
-    steps = [(a, b) for a, b in zip(STAGES, STAGES[1:])]
     print("median per-drone wait, ms: first event -> blob " + med([r["blob"] for r in rows]) + "; "
-          + "; ".join(f"{a} -> {b} " + med([r[b] - r[a] for r in rows]) for a, b in steps))
+          + "; ".join(f"{a} -> {b} " + med([r[b] - r[a] for r in rows]) for a, b in zip(STAGES, STAGES[1:])))
     return 0
 
 

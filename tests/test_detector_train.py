@@ -117,9 +117,6 @@ def test_zoom_and_polarity_augmentation_keep_the_direction_label(seed):
 
 @pytest.mark.parametrize("lo_hi", [("2", "1"), ("0", "1"), ("1", "nan")])
 def test_train_verifier_rejects_an_impossible_zoom_range(tmp_path, lo_hi):
-    import subprocess
-    import sys
-
     out = tmp_path / "w.pt"
     r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
                         "--out", str(out), "--scale-aug", *lo_hi], capture_output=True, text=True)
@@ -127,15 +124,13 @@ def test_train_verifier_rejects_an_impossible_zoom_range(tmp_path, lo_hi):
     assert not out.exists() and not out.with_suffix(".npz").exists()
 
 
-@pytest.mark.parametrize("width", ["0", "65"])
-def test_train_verifier_rejects_an_impossible_width(tmp_path, width):
-    import subprocess
-    import sys
-
+@pytest.mark.parametrize("option,value", [("--width", "0"), ("--width", "65"), ("--members", "0"),
+                                          ("--members", "17")])
+def test_train_verifier_rejects_an_impossible_width_or_member_count(tmp_path, option, value):
     out = tmp_path / "w.pt"
     r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
-                        "--out", str(out), "--width", width], capture_output=True, text=True)
-    assert r.returncode == 2 and "--width" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+                        "--out", str(out), option, value], capture_output=True, text=True)
+    assert r.returncode == 2 and option in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists() and not out.with_suffix(".npz").exists()
 
 
@@ -190,11 +185,3 @@ def test_an_ensemble_trains_each_member_as_the_single_run_of_its_seed(small_scen
         np.testing.assert_allclose(phi, np.arctan2(mean[:, 2], mean[:, 1]), atol=1e-4)
     with pytest.raises(EsuavError, match="ensemble of 2"):
         load_arrays(tmp_path / "ens.npz")
-
-
-def test_train_verifier_rejects_an_impossible_member_count(tmp_path):
-    out = tmp_path / "w.pt"
-    r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
-                        "--out", str(out), "--members", "0"], capture_output=True, text=True)
-    assert r.returncode == 2 and "--members" in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    assert not out.exists() and not out.with_suffix(".npz").exists()
