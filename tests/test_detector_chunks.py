@@ -20,6 +20,15 @@ def cluttered(tmp_path_factory):
     return src
 
 
+@pytest.fixture(scope="module")
+def tracked(tmp_path_factory):
+    """A longer scene whose UAV tracks start after its first events (what the smoother labels back to)."""
+    sc = toy_scene(seed=7, duration_s=1.0, drones=2, clutter=6, width=480, height=320)
+    src = tmp_path_factory.mktemp("chunks") / "tracked.h5"
+    write_event_file(src, sc.events, width=sc.width, height=sc.height)
+    return src
+
+
 def _detect(src, out, cfg, chunk):
     res = detect_file(src, out, cfg, chunk_size=chunk)
     with EventFile(out) as ef:
@@ -28,13 +37,14 @@ def _detect(src, out, cfg, chunk):
     return res, labs, tabs
 
 
-@pytest.mark.parametrize("tiny", [False, True])
-def test_detect_file_labels_do_not_depend_on_the_chunk_size(tmp_path, cluttered, tiny):
-    cfg = DetectorConfig(tiny=tiny)
-    res1, lab1, tab1 = _detect(cluttered, tmp_path / "one.h5", cfg, 1 << 24)
+@pytest.mark.parametrize("tiny, lag_us", [(False, 0), (True, 0), (False, 150_000)])
+def test_detect_file_labels_do_not_depend_on_the_chunk_size(tmp_path, cluttered, tracked, tiny, lag_us):
+    cfg = DetectorConfig(tiny=tiny, lag_us=lag_us)
+    src = tracked if lag_us else cluttered
+    res1, lab1, tab1 = _detect(src, tmp_path / "one.h5", cfg, 1 << 24)
     assert res1["stats"].mce_calls > 0 and res1["stats"].patches > 0   # the scene exercises MCE and verifier
     for chunk in (997, 20_011):
-        res, lab, tab = _detect(cluttered, tmp_path / f"c{chunk}.h5", cfg, chunk)
+        res, lab, tab = _detect(src, tmp_path / f"c{chunk}.h5", cfg, chunk)
         for k in ("label", "target", "score"):
             np.testing.assert_array_equal(lab[k], lab1[k], err_msg=f"{k}, chunk {chunk}")
         for name in ("uav_tracks", "boxes"):
@@ -42,3 +52,17 @@ def test_detect_file_labels_do_not_depend_on_the_chunk_size(tmp_path, cluttered,
             for col in tab1[name]:
                 np.testing.assert_array_equal(tab[name][col], tab1[name][col], err_msg=f"{name}.{col}")
         assert res["stats"] == res1["stats"]
+
+
+def test_smoothing_only_adds_labels_to_the_causal_output(tmp_path, tracked):
+    """With a lag, every causal UAV event keeps its label and identity; the events added before a track starts
+    belong to identities of the ``uav_tracks`` table, whose added rows precede their first causal row."""
+    _, causal, tab0 = _detect(tracked, tmp_path / "causal.h5", DetectorConfig(), 20_011)
+    _, lag, tab = _detect(tracked, tmp_path / "lag.h5", DetectorConfig(lag_us=150_000), 20_011)
+    was = causal["label"] == 1
+    assert np.array_equal(lag["target"][was], causal["target"][was])
+    new = (lag["label"] == 1) & ~was
+    assert new.any()
+    assert set(np.unique(lag["target"][new]).tolist()) <= set(np.unique(tab["uav_tracks"]["target"]).tolist())
+    assert set(np.unique(tab["uav_tracks"]["target"]).tolist()) == set(np.unique(tab0["uav_tracks"]["target"]).tolist())
+    assert tab["uav_tracks"]["t_us"].size > tab0["uav_tracks"]["t_us"].size

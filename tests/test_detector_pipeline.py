@@ -99,14 +99,23 @@ def test_cli_writes_labels_tracks_and_boxes_and_rejects_bad_input(tmp_path, clea
         assert {"uav_tracks", "boxes"} <= set(tabs)
         assert set(tabs["uav_tracks"]) >= {"t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1"}
         assert tabs["uav_tracks"]["t_us"].size > 0 and ef.read_labels("label").sum() > 0
-    # --accurate reaches the detector (its configuration is recorded in the output's attributes)
+    # --accurate and --lag-ms reach the detector (its configuration is recorded in the output's attributes)
     out3 = tmp_path / "pred3.h5"
-    assert main(["detect", str(src), "--out", str(out3), "--no-mt", "--accurate"]) == 0
+    assert main(["detect", str(src), "--out", str(out3), "--no-mt", "--accurate", "--lag-ms", "250"]) == 0
     import h5py
-    for path, tau_c, tau_y in ((out, 0.8, 0.6), (out3, 0.65, 0.7)):
+    for path, tau_c, tau_y, lag in ((out, 0.8, 0.6, 0), (out3, 0.65, 0.7, 250_000)):
         with h5py.File(path) as f:
             cfg = str(f.attrs["detector_config"])
         assert f"tau_c={tau_c}," in cfg and f"tau_y={tau_y}," in cfg and "use_mt=False" in cfg
+        assert f"lag_us={lag}," in cfg
+    with EventFile(out3) as ef:   # the smoothed file holds every event, in order
+        assert ef.n_events == clean_scene.events.size
+        assert np.array_equal(ef.read().t, clean_scene.events.t)
+    for lag in ("-1", "nan", "20000"):
+        out4 = tmp_path / "pred4.h5"
+        assert main(["detect", str(src), "--out", str(out4), "--lag-ms", lag]) == 2
+        assert not out4.exists()
+        assert "--lag-ms" in capsys.readouterr().err
     bad = tmp_path / "bad.h5"
     bad.write_bytes(b"garbage")
     out2 = tmp_path / "pred2.h5"

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from dataset.errors import EsuavError
 from dataset.eventfile import EventFileWriter
 from dataset.progress import progress
 from dataset.readers import open_recording
@@ -20,6 +21,7 @@ from dataset.recording import DEFAULT_CHUNK
 from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 from tracker.detector.reporting import boxes_table
+from tracker.detector.smoothing import FixedLagSmoother
 from tracker.detector.verifier import Verifier
 
 
@@ -47,6 +49,8 @@ def detect_file(input_path: str | os.PathLike, out_path: str | os.PathLike, conf
         EsuavError: unreadable input, or an output that cannot be written.
     """
     config = DetectorConfig() if config is None else config
+    if config.lag_us < 0:
+        raise EsuavError(f"lag_us must be >= 0 us, got {config.lag_us}")
     rec = open_recording(input_path)
     info = rec.info
     verifier = Verifier(weights, threads=threads) if config.use_mt else None
@@ -55,10 +59,20 @@ def detect_file(input_path: str | os.PathLike, out_path: str | os.PathLike, conf
     attrs = {"source": "esuav detect", "detector": "ASUMOT", "detector_config": repr(config)}
     with EventFileWriter(out_path, width=info.width, height=info.height, compression=compression,
                          labels=("label", "target", "score"), attrs=attrs) as w:
+        smoother = (FixedLagSmoother(tracks=det.tracks, lag_us=config.lag_us, params=det.trk.params,
+                                     confirm_us=config.track_min_span_us)
+                    if config.lag_us > 0 else None)
         for ch in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="detect"):
             lab, tgt, sc = det.process(ch)
-            w.append(ch, label=lab, target=tgt, score=sc)
+            out = (ch, lab, tgt, sc) if smoother is None else smoother.push(ch, lab, tgt, sc, t_known=det.t_stepped)
+            if out is not None:
+                w.append(out[0], label=out[1], target=out[2], score=out[3])
         tracks = det.finish()
+        if smoother is not None:
+            out = smoother.flush()
+            if out is not None:
+                w.append(out[0], label=out[1], target=out[2], score=out[3])
+            tracks = smoother.add_rows(tracks)
         w.add_table("uav_tracks", tracks)
         w.add_table("boxes", boxes_table(tracks, config.frame_us))
     secs = time.perf_counter() - t0

@@ -14,8 +14,11 @@ from tracker.detector.api import detect_file
 def detector_config(args):
     from tracker.detector.config import ACCURATE, DetectorConfig
 
+    lag = args.lag_ms
+    if not (lag >= 0.0 and lag <= 10_000.0):   # the held output grows with the lag (events of L ms)
+        raise EsuavError(f"--lag-ms must lie in [0, 10000] ms, got {lag}")
     return DetectorConfig(use_mcc=not args.no_mcc, use_mce=not args.no_mce, use_mt=not args.no_mt,
-                          tiny=bool(args.tiny), **(ACCURATE if args.accurate else {}))
+                          tiny=bool(args.tiny), lag_us=int(round(lag * 1000.0)), **(ACCURATE if args.accurate else {}))
 
 
 def cmd_detect(args) -> int:

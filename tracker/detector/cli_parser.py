@@ -16,6 +16,9 @@ def register(sub) -> None:
     p.add_argument("--tiny", action="store_true", help="ASUMOT-Tiny: intermittent motion estimation")
     p.add_argument("--accurate", action="store_true",
                    help="the accuracy-first operating point (tau_c 0.65, tau_y 0.7): higher accuracy, slower")
+    p.add_argument("--lag-ms", type=float, default=0.0,
+                   help="fixed-lag smoothing: also label a UAV's events up to this many ms before its track starts "
+                        "or resumes (0: off, the causal detector)")
     p.add_argument("--weights", default=None, help="verifier weights (.npz from train-verifier, or its .pt; default: the packaged ones)")
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="events per streamed chunk")
     p.add_argument("--threads", type=int, default=1, help="BLAS threads for the verifier (default 1)")

@@ -119,6 +119,11 @@ class DetectorConfig:
                                    #   validation seeds 300-302: MOTA 0.569 -> 0.583, ids per drone 1.76 -> 1.31,
                                    #   docs/detector.md "Track confirmation"]
 
+    # -- fixed-lag smoothing of the output (tracker.detector.smoothing; detect_file only) ----------------------
+    lag_us: int = 0                # us, the output's lag L: the events of a UAV up to L before its track starts or
+                                   #   resumes are labelled by a backward blob of the core once the track is known
+                                   #   (0: off, the causal detector) [ours]
+
     # -- re-identification of UAV tracks (tracker.detector.uav) ---------------------------------------------
     reid_us: int = 1_000_000       # us, an identity last seen this recently may pass to a new UAV track (0: off) [ours]
     reid_gate_px: float = 20.0     # px, gate radius around the old track's predicted position at zero gap [ours]

@@ -160,6 +160,11 @@ class Detector:
         self.stats.events += n
         return label, target, score
 
+    @property
+    def t_stepped(self) -> int | None:
+        """Event time (us) of the last control step run (the ``uav_tracks`` rows up to it are written), or None."""
+        return None if self.stats.steps == 0 else self._next_step - self.cfg.step_us
+
     def finish(self) -> dict[str, np.ndarray]:
         """The ``uav_tracks`` table (one row per UAV per frame, :mod:`tracker.detector.reporting`)."""
         return self.tracks.table(min_span_us=self.cfg.track_min_span_us)

@@ -48,7 +48,13 @@ class TrackTable:
         self.frame_us = frame_us
         self.width, self.height = int(width), int(height)
         self._next: float | None = None
-        self._rows: dict[str, list] = {k: [] for k in TABLE_COLUMNS}
+        self._rows: dict[str, list] = {k: [] for k in TABLE_COLUMNS + ("vx", "vy")}
+
+    @property
+    def rows(self) -> dict[str, list]:
+        """The rows written so far, in frame order: the columns of :data:`TABLE_COLUMNS` and ``vx``, ``vy``, the
+        mean velocity of the UAV's VALID blobs at the row (px/s; not in :meth:`table`)."""
+        return self._rows
 
     def start(self, t_us: int) -> None:
         """Starts the frame clock at the first event time ``t_us`` (first frame one ``frame_us`` after its ms)."""
@@ -81,6 +87,7 @@ class TrackTable:
             r["cx"].append(0.5 * (x0 + x1)); r["cy"].append(0.5 * (y0 + y1))
             r["x0"].append(x0); r["y0"].append(y0); r["x1"].append(x1); r["y1"].append(y1)
             r["score"].append(score.get(lab, 0.0))
+            r["vx"].append(float(np.mean(s.x[idx, 2]))); r["vy"].append(float(np.mean(s.x[idx, 3])))
 
     def table(self, *, min_span_us: float = 0.0) -> dict[str, np.ndarray]:
         """The ``uav_tracks`` table: ``t_us`` int64, ``target`` int32, the other columns float32; only the

@@ -1,0 +1,81 @@
+"""What fixed-lag smoothing (``DetectorConfig.lag_us``, tracker/detector/smoothing.py) costs ``esuav detect``:
+CPU time and peak memory of :func:`tracker.detector.api.detect_file` with and without a lag, on the same scene.
+
+    python benchmarks/smoothing_cost.py [--scene SCENE.h5] [--lag-ms 300] [--repeats 3] [--tiny]
+
+The default scene is the 0.6 Mev/s cluttered scene of ``benchmarks/detect_rtf.py`` (seed 501), 3 s long (made if
+missing).
+Runs alternate (causal, lagged, causal, ...) in one process on one thread, after one untimed run of each; printed
+per variant: median CPU s (``time.process_time``) and its range, RTF (seconds of recording per CPU second) and
+Mev/s, the smoother's counters, and the peak traced Python allocation (``tracemalloc``) of one more run of each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+import tracemalloc
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scene", default=None)
+    ap.add_argument("--lag-ms", type=float, default=300.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--tiny", action="store_true")
+    args = ap.parse_args()
+    from dataset.eventfile import EventFile
+    from tracker.detector.api import detect_file
+    from tracker.detector.config import DetectorConfig
+
+    scene = args.scene
+    if scene is None:
+        from dataset.synth import write_scene
+
+        scene = os.path.join(tempfile.gettempdir(), "esuav_bench_smooth_501_1.45_3.0.h5")
+        if not os.path.exists(scene):
+            write_scene(scene, seed=501, duration_s=3.0, drones=3, event_rate_scale=1.45)
+    with EventFile(scene) as ef:
+        t = ef.read().t
+    secs = (int(t[-1]) - int(t[0])) * 1e-6
+    cfgs = {"causal": DetectorConfig(tiny=args.tiny),
+            f"lag {args.lag_ms:g} ms": DetectorConfig(tiny=args.tiny, lag_us=int(round(args.lag_ms * 1000)))}
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "pred.h5")
+        res = {}
+        for cfg in cfgs.values():
+            detect_file(scene, out, cfg)
+        times = {k: [] for k in cfgs}
+        for _ in range(args.repeats):
+            for k, cfg in cfgs.items():
+                c0 = time.process_time()
+                res[k] = detect_file(scene, out, cfg)
+                times[k].append(time.process_time() - c0)
+        peak = {}
+        for k, cfg in cfgs.items():
+            tracemalloc.start()
+            detect_file(scene, out, cfg)
+            peak[k] = tracemalloc.get_traced_memory()[1] / 2**20
+            tracemalloc.stop()
+    print(f"{scene}: {t.size / secs / 1e6:.2f} Mev/s, {secs:.2f} s; {'tiny' if args.tiny else 'full'}, "
+          f"{args.repeats} repeats")
+    print("| variant | CPU s (median, range) | RTF | Mev/s | peak traced MiB | UAV tracks | rows |")
+    print("|---|---|---|---|---|---|---|")
+    for k, ts in times.items():
+        m = statistics.median(ts)
+        print(f"| {k} | {m:.3f} ({min(ts):.3f}-{max(ts):.3f}) | {secs / m:.2f} | {t.size / m / 1e6:.2f} | "
+              f"{peak[k]:.1f} | {res[k]['uav_tracks']} | {res[k]['rows']} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,196 @@
+"""Fixed-lag smoothing of the detector's output: the events of a UAV from just before its track starts or resumes.
+
+The detector labels an event causally: it is a UAV event only when a blob of a UAV track explains it at its time.
+A drone's first events come before MCE finds it and the verifier and MCC confirm it (about 160 ms, median over the
+validation drones, docs/detector.md "Where the missed drone bins lie"), and the events of a drone that its track
+lost for a while are labelled 0 until the track is found again. A smoother that holds the output for ``L`` us
+(``DetectorConfig.lag_us``) labels those events once their track is known: the labels are then those of a
+detector with a lag of ``L`` us, not of a live one.
+
+Segments. A row of the ``uav_tracks`` table (:class:`tracker.detector.reporting.TrackTable`) starts a segment of
+its identity ``u`` when ``u`` has no row within 1.5 frames before it. At a segment's start ``t_s``, a blob of the
+shared tracker core (:class:`tracker.blobs.BlobTracker`, ``direction=-1``, the detector's core parameters) is
+seeded at the row's box centre with the UAV's velocity (the mean of its VALID blobs, px/s) and scales of half the
+box's half-sizes (the box is a 2-sigma box), and propagated backward through the held events of
+``[t_s - L, t_s)``, ending at ``u``'s previous row when there is one (a gap). It follows the drone as the annotator's
+backward propagation does and stops when the drone's events stop (the core's ``inactive_us``). The events in its
+support that are still labelled 0 take ``label`` 1, ``target`` u and the row's score; segments claim in the
+order of their rows.
+
+Rows. For an identity that the table keeps (after track confirmation), a row is added at each frame time
+``t_f = t_s - k frame_us`` (k >= 1) whose frame ``(t_f - frame_us, t_f]`` holds a claimed event and at which the
+backward blob was alive: its 2-sigma box (the rule of :mod:`tracker.detector.reporting`).
+
+Streaming: a segment is found at the first control step at or after ``t_s``, and an event leaves the smoother once
+the detector has run its control step at ``t + L`` or later, so every event a segment can claim is still held when
+the segment is found, and the output does not depend on how the input is chunked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dataset.events import Events
+from tracker.blobs import BlobTracker
+from tracker.detector.reporting import TABLE_COLUMNS, TrackTable
+from tracker.params import BlobParams
+
+
+class FixedLagSmoother:
+    """Holds the detector's per-event output for ``lag_us`` us and labels the events that the segments starting
+    within that time after them claim (the module's rule).
+
+    Args (keyword-only):
+        tracks: the detector's :class:`TrackTable` (read as it grows).
+        lag_us: the lag L, us (> 0).
+        params: the core's parameters of the backward blobs (the detector's, ``Detector.trk.params``).
+    """
+
+    def __init__(self, *, tracks: TrackTable, lag_us: int, params: BlobParams, confirm_us: int = 0) -> None:
+        if not lag_us > 0:
+            raise ValueError(f"lag_us must be > 0 us, got {lag_us}")
+        if confirm_us < 0:
+            raise ValueError(f"confirm_us must be >= 0 us, got {confirm_us}")
+        self.tracks = tracks
+        self.lag_us = int(lag_us)
+        self.params = params
+        self.confirm_us = int(confirm_us)
+        self.wait_us = int(confirm_us + 2 * tracks.frame_us) if confirm_us > 0 else 0
+        self._held: tuple[np.ndarray, ...] | None = None   # x, y, t, p, label, target, score
+        self._n_seen = 0                                    # rows of the table read so far
+        self._last: dict[int, tuple] = {}                   # identity -> its last row (t, cx, cy, hx, hy)
+        self._times: dict[int, list[int]] = {}              # identity -> its row times
+        self._pending: list[tuple] = []                     # segments not decided yet, in row order
+        self._added: list[tuple] = []                       # rows to add: (target, t_f, cx, cy, hx, hy, score)
+        self.segments = 0                                   # segments that claimed (confirmed identities)
+        self.dropped = 0                                    # segments of identities not confirmed in time
+        self.claimed = 0                                    # events they labelled
+
+    @property
+    def delay_us(self) -> int:
+        """How long an event is held, us: the lag and the wait for its identity's confirmation."""
+        return self.lag_us + self.wait_us
+
+    def _read_rows(self) -> None:
+        """Adds the segments that start in the rows written since the last call to the queue, in row order."""
+        r = self.tracks.rows
+        gap = 1.5 * self.tracks.frame_us
+        for i in range(self._n_seen, len(r["t_us"])):
+            u, t = int(r["target"][i]), int(r["t_us"][i])
+            row = (t, float(r["cx"][i]), float(r["cy"][i]), 0.5 * (r["x1"][i] - r["x0"][i]),
+                   0.5 * (r["y1"][i] - r["y0"][i]))
+            prev = self._last.get(u)
+            if prev is None or t - prev[0] > gap:
+                self._pending.append((u, *row, float(r["vx"][i]), float(r["vy"][i]), float(r["score"][i]), prev))
+            self._last[u] = row
+            self._times.setdefault(u, []).append(t)
+        self._n_seen = len(r["t_us"])
+
+    def _confirmed(self, u: int, t_s: int) -> bool:
+        """Whether ``u``'s rows up to ``t_s + wait_us`` span at least ``confirm_us`` (track confirmation)."""
+        times = self._times[u]
+        last = max(t for t in times if t <= t_s + self.wait_us)
+        return last - times[0] >= self.confirm_us
+
+    def _decide(self, t_known: int | None) -> None:
+        """Claims with (or drops) the queued segments whose identity's confirmation is settled, in row order:
+        settled once it is confirmed or once the rows up to ``t_s + wait_us`` are known (``t_known``, the last
+        control step; None: the end of the stream)."""
+        self._read_rows()
+        while self._pending:
+            seg = self._pending[0]
+            u, t_s = seg[0], seg[1]
+            if self._confirmed(u, t_s):
+                self.segments += 1
+                self._backtrack(seg)
+            elif t_known is not None and t_known < t_s + self.wait_us:
+                return
+            else:
+                self.dropped += 1
+            self._pending.pop(0)
+
+    def _backtrack(self, seg: tuple) -> None:
+        """Runs a blob of the core backward from segment ``seg`` over the held events of its window and claims the
+        free events in its support (the module's rule); records the rows of its frames."""
+        u, t_s, cx, cy, hx, hy, vx, vy, sc, prev = seg
+        x, y, t, p, label, target, score = self._held
+        lo = t_s - self.lag_us if prev is None else max(t_s - self.lag_us, prev[0] + 1)
+        i0, i1 = int(t.searchsorted(lo, "left")), int(t.searchsorted(t_s, "left"))
+        if i1 <= i0:
+            return
+        trk = BlobTracker(width=self.tracks.width, height=self.tracks.height, params=self.params, capacity=1,
+                          direction=-1)
+        trk.seed(blob_id=1, target=1, t_us=t_s, x=min(max(cx, 0.0), self.tracks.width - 1.0),
+                 y=min(max(cy, 0.0), self.tracks.height - 1.0), l1=max(0.5 * hx, 1.0), l2=max(0.5 * hy, 1.0),
+                 vx=vx, vy=vy, end_us=None if prev is None else prev[0])
+        rev = np.arange(i1 - 1, i0 - 1, -1)
+        res = trk.step(Events(x[rev], y[rev], t[rev], p[rev]))
+        idx = rev[(res.label == 1) & (label[rev] == 0)]
+        if idx.size == 0:
+            return
+        self.claimed += int(idx.size)
+        label[idx] = 1
+        target[idx] = u
+        score[idx] = sc
+        # a frame at t_f = t_s - k frame_us (k >= 1: k = 0 is the segment's own row) holds (t_f - frame_us, t_f]
+        fu = self.tracks.frame_us
+        k = np.floor((t_s - t[idx].astype(np.float64)) / fu).astype(np.int64)
+        ks = np.unique(k[k > 0])
+        if ks.size == 0:
+            return
+        smp = trk.samples()
+        tf = np.rint(t_s - ks * fu).astype(np.int64)
+        j = np.clip(np.searchsorted(-smp["t_us"], -tf), 0, max(smp["t_us"].size - 1, 0))
+        if smp["t_us"].size == 0:
+            return
+        ok = np.abs(smp["t_us"][j] - tf) <= 1000
+        j, tf = j[ok], tf[ok]
+        l1, l2, th = (smp[c][j].astype(np.float64) for c in ("l1", "l2", "theta"))
+        bx = 2.0 * np.sqrt((l1 * np.cos(th)) ** 2 + (l2 * np.sin(th)) ** 2)
+        by = 2.0 * np.sqrt((l1 * np.sin(th)) ** 2 + (l2 * np.cos(th)) ** 2)
+        self._added.append((u, tf, smp["x"][j].astype(np.float64), smp["y"][j].astype(np.float64), bx, by, sc))
+
+    # -- streaming ---------------------------------------------------------------------------------------
+    def push(self, events: Events, label: np.ndarray, target: np.ndarray, score: np.ndarray, *,
+             t_known: int | None) -> tuple[Events, np.ndarray, np.ndarray, np.ndarray] | None:
+        """Takes a chunk and its causal output (``label``, ``target``, ``score`` are labelled in place while
+        held); returns the events that are final (``t + delay_us <= t_known``, the time of the detector's last
+        control step), or None when none is."""
+        new = (*Events.coerce(events), label, target, score)
+        self._held = new if self._held is None else tuple(np.concatenate((a, b)) for a, b in zip(self._held, new))
+        if t_known is None:
+            return None
+        self._decide(int(t_known))
+        n_out = int(self._held[2].searchsorted(int(t_known) - self.delay_us, "right"))
+        if n_out == 0:
+            return None
+        out = tuple(a[:n_out] for a in self._held)
+        self._held = tuple(a[n_out:] for a in self._held)
+        return Events(*out[:4]), out[4], out[5], out[6]
+
+    def flush(self) -> tuple[Events, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The events still held (at the end of the stream)."""
+        if self._held is None:
+            return None
+        self._decide(None)
+        out, self._held = self._held, None
+        return (Events(*out[:4]), out[4], out[5], out[6]) if out[2].size else None
+
+    def add_rows(self, table: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """``table`` (the detector's ``uav_tracks``, after track confirmation) with the rows of the frames that a
+        segment of a kept identity claimed events in, sorted by (t_us, target)."""
+        kept = set(np.unique(table["target"]).tolist())
+        parts = [table]
+        w, h = self.tracks.width, self.tracks.height
+        for u, tf, cx, cy, bx, by, sc in self._added:
+            if u not in kept or tf.size == 0:
+                continue
+            x0, x1 = np.maximum(cx - bx, 0.0), np.minimum(cx + bx, w - 1.0)
+            y0, y1 = np.maximum(cy - by, 0.0), np.minimum(cy + by, h - 1.0)
+            parts.append({"t_us": tf, "target": np.full(tf.size, u), "cx": 0.5 * (x0 + x1), "cy": 0.5 * (y0 + y1),
+                          "x0": x0, "y0": y0, "x1": x1, "y1": y1, "score": np.full(tf.size, sc)})
+        if len(parts) == 1:
+            return table
+        merged = {k: np.concatenate([np.asarray(q[k], table[k].dtype) for q in parts]) for k in TABLE_COLUMNS}
+        order = np.lexsort((merged["target"], merged["t_us"]))
+        return {k: v[order] for k, v in merged.items()}
