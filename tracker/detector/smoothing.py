@@ -12,18 +12,22 @@ its identity ``u`` when ``u`` has no row within 1.5 frames before it. At a segme
 shared tracker core (:class:`tracker.blobs.BlobTracker`, ``direction=-1``, the detector's core parameters) is
 seeded at the row's box centre with the UAV's velocity (the mean of its VALID blobs, px/s) and scales of half the
 box's half-sizes (the box is a 2-sigma box), and propagated backward through the held events of
-``[t_s - L, t_s)``, ending at ``u``'s previous row when there is one (a gap). It follows the drone as the annotator's
-backward propagation does and stops when the drone's events stop (the core's ``inactive_us``). The events in its
-support that are still labelled 0 take ``label`` 1, ``target`` u and the row's score; segments claim in the
-order of their rows.
+``[t_s - L, t_s)``, ending at ``u``'s previous row when there is one (a gap). It follows the drone as the
+annotator's backward propagation does and stops when the drone's events stop (the core's ``inactive_us``). The
+events in its support that are still labelled 0 take ``label`` 1, ``target`` u and the row's score.
 
-Rows. For an identity that the table keeps (after track confirmation), a row is added at each frame time
-``t_f = t_s - k frame_us`` (k >= 1) whose frame ``(t_f - frame_us, t_f]`` holds a claimed event and at which the
-backward blob was alive: its 2-sigma box (the rule of :mod:`tracker.detector.reporting`).
+Confirmation. A segment claims only when its identity is confirmed: its rows up to ``t_s + W`` span at least
+``confirm_us`` (``DetectorConfig.track_min_span_us``, the table's own rule; ``W = confirm_us + 2 frame_us``).
+Segments are settled in the order of their rows; one whose identity is not confirmed by ``t_s + W`` claims
+nothing.
 
-Streaming: a segment is found at the first control step at or after ``t_s``, and an event leaves the smoother once
-the detector has run its control step at ``t + L`` or later, so every event a segment can claim is still held when
-the segment is found, and the output does not depend on how the input is chunked.
+Rows. For an identity that the table keeps, a row is added at each frame time ``t_f = t_s - k frame_us``
+(k >= 1) whose frame ``(t_f - frame_us, t_f]`` holds a claimed event and at which the backward blob was alive:
+its 2-sigma box (the rule of :mod:`tracker.detector.reporting`).
+
+Streaming: an event leaves the smoother once the detector has run its control step at ``t + L + W`` or later.
+Every segment that can claim it starts by ``t + L`` and is settled by ``t + L + W``, so every event a segment can
+claim is still held when it is settled, and the output does not depend on how the input is chunked.
 """
 
 from __future__ import annotations
@@ -44,6 +48,10 @@ class FixedLagSmoother:
         tracks: the detector's :class:`TrackTable` (read as it grows).
         lag_us: the lag L, us (> 0).
         params: the core's parameters of the backward blobs (the detector's, ``Detector.trk.params``).
+        confirm_us: the span an identity's rows need before its segments claim, us (0: every identity).
+
+    Counters: ``segments`` (settled and claimed), ``dropped`` (identities not confirmed in time), ``claimed``
+    (events labelled).
     """
 
     def __init__(self, *, tracks: TrackTable, lag_us: int, params: BlobParams, confirm_us: int = 0) -> None:
