@@ -170,19 +170,31 @@ def _from_json(d: dict) -> Proposal:
     return Proposal(int(d["id"]), t, *cols, state, None if uav is None else int(uav), None if trk is None else int(trk))
 
 
-def default_detector(width: int, height: int):
-    """The ASUMOT detector with its default configuration (the packaged verifier)."""
-    from tracker.detector.config import DetectorConfig
-    from tracker.detector.pipeline import Detector
+#: Fixed-lag smoothing of the proposals' detector, us (tracker/detector/smoothing.py): a proposal starts where the
+#: drone's events start, up to this long before the detector's causal UAV track (docs/annotator.md, "Detector
+#: proposals"; the lag chosen for files on the detector's validation scenes, docs/detector.md).
+PROPOSAL_LAG_US = 300_000
 
-    return Detector(width=width, height=height, config=DetectorConfig())
+
+def proposal_config():
+    """The detector configuration of the proposals: the defaults with :data:`PROPOSAL_LAG_US`."""
+    from tracker.detector.config import DetectorConfig
+
+    return DetectorConfig(lag_us=PROPOSAL_LAG_US)
+
+
+def default_detector(width: int, height: int):
+    """The ASUMOT detector with the proposals' configuration (the packaged verifier); only its tracks are used."""
+    from tracker.detector.pipeline import Detector
+    from tracker.detector.smoothing import LaggedDetector
+
+    cfg = proposal_config()
+    return LaggedDetector(Detector(width=width, height=height, config=cfg), lag_us=cfg.lag_us)
 
 
 def detector_key() -> dict:
     try:
-        from tracker.detector.config import DetectorConfig
-
-        cfg = repr(DetectorConfig())
+        cfg = repr(proposal_config())
     except Exception as e:  # the detector is missing: the run will say so
         cfg = f"unavailable ({e.__class__.__name__})"
     return {"kind": "detector", "detector": "ASUMOT", "config": cfg}

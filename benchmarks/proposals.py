@@ -1,11 +1,13 @@
 """Detector proposals as seeds, against ground truth and against seeding by hand.
 
     python benchmarks/proposals.py [--seeds 501 502 503] [--duration 3] [--drones 3] [--cache /tmp/esuav_proposals]
+                                   [--lag-ms MS]
 
 For each synthetic scene (``esuav synth``, cached in --cache) two annotations are made and propagated forward
 to the end:
 
-* **proposals**: the ASUMOT detector (default configuration, packaged verifier) runs over the recording
+* **proposals**: the ASUMOT detector (the proposals' configuration, packaged verifier; ``--lag-ms`` replaces its
+  fixed-lag smoothing, ``annotator.proposals.PROPOSAL_LAG_US``, 0: the causal detector) runs over the recording
   (``annotator.proposals.Proposals.detect``) and every proposal is accepted, one new UAV each (clicks: run,
   accept all, propagate = 3);
 * **by hand**: the simulated annotator of ``benchmarks/review.py`` clicks once per drone at its first visible
@@ -66,13 +68,27 @@ def main() -> int:
     ap.add_argument("--drones", type=int, default=3)
     ap.add_argument("--min-events", type=int, default=20)
     ap.add_argument("--cache", default="/tmp/esuav_proposals")
+    ap.add_argument("--lag-ms", type=float, default=None)
     args = ap.parse_args()
 
     from benchmarks.review import first_seeds, scene
     from dataset.eventfile import EventFile
 
     from annotator.model import Annotation
-    from annotator.proposals import Proposals
+    from annotator.proposals import Proposals, default_detector, detector_key
+
+    make, key = default_detector, None
+    if args.lag_ms is not None:
+        from tracker.detector.config import DetectorConfig
+        from tracker.detector.pipeline import Detector
+        from tracker.detector.smoothing import LaggedDetector
+
+        lag = int(round(args.lag_ms * 1000))
+
+        def make(width, height):
+            return LaggedDetector(Detector(width=width, height=height, config=DetectorConfig(lag_us=lag)), lag_us=lag)
+
+        key = {**detector_key(), "config": repr(DetectorConfig(lag_us=lag))}
 
     rows = []
     for seed in args.seeds:
@@ -90,7 +106,7 @@ def main() -> int:
             ann = Annotation.open(path, project=proj)
             t = time.perf_counter()
             if mode == "proposals":
-                props = Proposals(ann)
+                props = Proposals(ann, make_detector=make, key=key)
                 job = props.detect()
                 job.wait()
                 if job.state != "done":

@@ -112,6 +112,28 @@ def test_detector_proposals_accept_replays_like_esuav_label(tmp_path, scene):
         ann.close()
 
 
+def test_smoothed_proposals_start_earlier_on_the_drone(scene, detected):
+    """With fixed-lag smoothing (what the proposals' default detector uses), a proposal starts before the causal
+    track of the same identity, and its earlier rows lie on a drone."""
+    from tracker.detector.smoothing import LaggedDetector
+
+    run = LaggedDetector(fast_detector(W, H), lag_us=300_000)
+    for s in range(0, scene.events.size, 50_000):
+        run.process(scene.events.slice(s, s + 50_000))
+    smoothed = run.finish()
+    first = {int(u): int(detected["t_us"][detected["target"] == u].min()) for u in np.unique(detected["target"])}
+    assert set(np.unique(smoothed["target"]).tolist()) == set(first)
+    gt = scene.gt
+    earlier = 0
+    for u, t0 in first.items():
+        m = (smoothed["target"] == u) & (smoothed["t_us"] < t0)
+        earlier += int(m.sum())
+        for t, cx, cy in zip(smoothed["t_us"][m], smoothed["cx"][m], smoothed["cy"][m]):
+            g = np.abs(gt["t_us"] - t) <= 1000
+            assert np.min(np.hypot(gt["cx"][g] - cx, gt["cy"][g] - cy)) < 10, (u, t)
+    assert earlier > 0
+
+
 def test_accept_into_existing_uav_accept_all_and_reject(tmp_path, scene, detected):
     ann = _open(tmp_path, scene)
     try:

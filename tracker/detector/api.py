@@ -21,7 +21,7 @@ from dataset.recording import DEFAULT_CHUNK
 from tracker.detector.config import DetectorConfig
 from tracker.detector.pipeline import Detector
 from tracker.detector.reporting import boxes_table
-from tracker.detector.smoothing import FixedLagSmoother
+from tracker.detector.smoothing import LaggedDetector
 from tracker.detector.verifier import Verifier
 
 
@@ -59,20 +59,15 @@ def detect_file(input_path: str | os.PathLike, out_path: str | os.PathLike, conf
     attrs = {"source": "esuav detect", "detector": "ASUMOT", "detector_config": repr(config)}
     with EventFileWriter(out_path, width=info.width, height=info.height, compression=compression,
                          labels=("label", "target", "score"), attrs=attrs) as w:
-        smoother = (FixedLagSmoother(tracks=det.tracks, lag_us=config.lag_us, params=det.trk.params,
-                                     confirm_us=config.track_min_span_us)
-                    if config.lag_us > 0 else None)
+        run = LaggedDetector(det, lag_us=config.lag_us)   # the detector itself when lag_us is 0
         for ch in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="detect"):
-            lab, tgt, sc = det.process(ch)
-            out = (ch, lab, tgt, sc) if smoother is None else smoother.push(ch, lab, tgt, sc, t_known=det.t_stepped)
+            out = run.process(ch)
             if out is not None:
                 w.append(out[0], label=out[1], target=out[2], score=out[3])
-        tracks = det.finish()
-        if smoother is not None:
-            out = smoother.flush()
-            if out is not None:
-                w.append(out[0], label=out[1], target=out[2], score=out[3])
-            tracks = smoother.add_rows(tracks)
+        out = run.flush()
+        if out is not None:
+            w.append(out[0], label=out[1], target=out[2], score=out[3])
+        tracks = run.finish()
         w.add_table("uav_tracks", tracks)
         w.add_table("boxes", boxes_table(tracks, config.frame_us))
     secs = time.perf_counter() - t0

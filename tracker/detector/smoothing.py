@@ -178,9 +178,9 @@ class FixedLagSmoother:
 
     def flush(self) -> tuple[Events, np.ndarray, np.ndarray, np.ndarray] | None:
         """The events still held (at the end of the stream)."""
+        self._decide(None)
         if self._held is None:
             return None
-        self._decide(None)
         out, self._held = self._held, None
         return (Events(*out[:4]), out[4], out[5], out[6]) if out[2].size else None
 
@@ -202,3 +202,35 @@ class FixedLagSmoother:
         merged = {k: np.concatenate([np.asarray(q[k], table[k].dtype) for q in parts]) for k in TABLE_COLUMNS}
         order = np.lexsort((merged["target"], merged["t_us"]))
         return {k: v[order] for k, v in merged.items()}
+
+
+class LaggedDetector:
+    """A :class:`tracker.detector.pipeline.Detector` whose output passes through a :class:`FixedLagSmoother`
+    (``lag_us`` > 0; track confirmation from the detector's ``track_min_span_us``); with ``lag_us`` 0 the
+    detector's own, causal output, unchanged.
+
+    :meth:`process` returns the events that are final, ``(events, label, target, score)``, or None (they come
+    ``delay_us`` later than their input); :meth:`flush` the rest at the end of the stream; :meth:`finish` the
+    ``uav_tracks`` table with the smoother's rows (events still held then are dropped: a caller that wants
+    only the tracks, as the annotator's proposals, need not flush)."""
+
+    def __init__(self, det, *, lag_us: int) -> None:
+        self.det = det
+        self.smoother = (FixedLagSmoother(tracks=det.tracks, lag_us=int(lag_us), params=det.trk.params,
+                                          confirm_us=det.cfg.track_min_span_us) if lag_us > 0 else None)
+
+    def process(self, events: Events):
+        label, target, score = self.det.process(events)
+        if self.smoother is None:
+            return events, label, target, score
+        return self.smoother.push(events, label, target, score, t_known=self.det.t_stepped)
+
+    def flush(self):
+        return None if self.smoother is None else self.smoother.flush()
+
+    def finish(self) -> dict[str, np.ndarray]:
+        tracks = self.det.finish()
+        if self.smoother is None:
+            return tracks
+        self.smoother.flush()
+        return self.smoother.add_rows(tracks)
