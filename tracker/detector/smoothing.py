@@ -32,6 +32,8 @@ claim is still held when it is settled, and the output does not depend on how th
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from dataset.events import Events
@@ -96,8 +98,8 @@ class FixedLagSmoother:
 
     def _confirmed(self, u: int, t_s: int) -> bool:
         """Whether ``u``'s rows up to ``t_s + wait_us`` span at least ``confirm_us`` (track confirmation)."""
-        times = self._times[u]
-        last = max(t for t in times if t <= t_s + self.wait_us)
+        times = self._times[u]   # increasing
+        last = times[bisect.bisect_right(times, t_s + self.wait_us) - 1]
         return last - times[0] >= self.confirm_us
 
     def _decide(self, t_known: int | None) -> None:
@@ -146,11 +148,11 @@ class FixedLagSmoother:
         ks = np.unique(k[k > 0])
         if ks.size == 0:
             return
-        smp = trk.samples()
-        tf = np.rint(t_s - ks * fu).astype(np.int64)
-        j = np.clip(np.searchsorted(-smp["t_us"], -tf), 0, max(smp["t_us"].size - 1, 0))
+        smp = trk.samples()   # one row per ms while the blob lives, in decreasing time
         if smp["t_us"].size == 0:
             return
+        tf = np.rint(t_s - ks * fu).astype(np.int64)
+        j = np.minimum(np.searchsorted(-smp["t_us"], -tf), smp["t_us"].size - 1)
         ok = np.abs(smp["t_us"][j] - tf) <= 1000
         j, tf = j[ok], tf[ok]
         l1, l2, th = (smp[c][j].astype(np.float64) for c in ("l1", "l2", "theta"))
