@@ -12,21 +12,22 @@ from tracker.detector.config import DetectorConfig
 from tracker.detector.toyscene import toy_scene
 
 
-@pytest.fixture(scope="module")
-def cluttered(tmp_path_factory):
-    sc = toy_scene(seed=7, duration_s=0.6, drones=2, clutter=6, width=480, height=320)
+def _scene_file(tmp_path_factory, duration_s):
+    sc = toy_scene(seed=7, duration_s=duration_s, drones=2, clutter=6, width=480, height=320)
     src = tmp_path_factory.mktemp("chunks") / "in.h5"
     write_event_file(src, sc.events, width=sc.width, height=sc.height)
     return src
 
 
 @pytest.fixture(scope="module")
+def cluttered(tmp_path_factory):
+    return _scene_file(tmp_path_factory, 0.6)
+
+
+@pytest.fixture(scope="module")
 def tracked(tmp_path_factory):
     """A longer scene whose UAV tracks start after its first events (what the smoother labels back to)."""
-    sc = toy_scene(seed=7, duration_s=1.0, drones=2, clutter=6, width=480, height=320)
-    src = tmp_path_factory.mktemp("chunks") / "tracked.h5"
-    write_event_file(src, sc.events, width=sc.width, height=sc.height)
-    return src
+    return _scene_file(tmp_path_factory, 1.0)
 
 
 def _detect(src, out, cfg, chunk):
