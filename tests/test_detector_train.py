@@ -185,3 +185,45 @@ def test_an_ensemble_trains_each_member_as_the_single_run_of_its_seed(small_scen
         np.testing.assert_allclose(phi, np.arctan2(mean[:, 2], mean[:, 1]), atol=1e-4)
     with pytest.raises(EsuavError, match="ensemble of 2"):
         load_arrays(tmp_path / "ens.npz")
+
+
+def test_distillation_follows_the_teacher_not_the_labels():
+    import torch
+
+    from tracker.detector.verifier_net import VerifierNet
+
+    rng = np.random.default_rng(5)
+    P = (rng.random((32, 32, 32)) < 0.05).astype(np.float32)   # small patches: the network is fully convolutional
+    y = np.r_[np.ones(16), np.zeros(16)].astype(np.float32)
+    teacher = VerifierNet(width=2)
+    with torch.no_grad():   # a teacher sure that every patch is a UAV: sigmoid(4) = 0.98
+        teacher.head.weight.zero_()
+        teacher.head.bias.copy_(torch.tensor([4.0, 1.0, 0.0]))
+    kw = dict(epochs=25, lr=1e-2, batch=16, width=2, log=lambda m: None)
+    taught = train_verifier(P, y, np.zeros(32, np.float32), teacher=[teacher], **kw)
+    plain = train_verifier(P, y, np.zeros(32, np.float32), **kw)
+    with torch.no_grad():
+        p_taught, p_plain = (torch.sigmoid(n(torch.from_numpy(P)[:, None])[:, 0]).numpy() for n in (taught, plain))
+    assert p_taught.mean() > 0.8            # the teacher's probabilities, not the balanced labels
+    assert 0.2 < p_plain.mean() < 0.8
+
+
+def test_patch_sets_train_on_the_union_of_the_seeds_sets(small_scene, tmp_path):
+    from tracker.detector.train import train_from_files
+
+    kw = dict(epochs=1, max_per_class=40, width=2, log=lambda m: None)
+    n = [train_from_files([str(small_scene)], tmp_path / f"s{s}.pt", seed=s, **kw)["n_patches"] for s in (3, 4)]
+    meta = train_from_files([str(small_scene)], tmp_path / "u.pt", seed=3, patch_sets=2, **kw)
+    assert meta["n_patches"] == sum(n) and meta["patch_sets"] == 2
+
+
+@pytest.mark.parametrize("args", [["--teacher", "t.npz"], ["--teacher", "absent.pt"], ["--patch-sets", "0"]])
+def test_train_verifier_rejects_a_bad_teacher_or_patch_set_count(tmp_path, args):
+    (tmp_path / "t.npz").write_bytes(b"x")
+    out = tmp_path / "w.pt"
+    r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
+                        "--out", str(out), *[str(tmp_path / a) if a.endswith((".pt", ".npz")) else a for a in args]],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert args[0] in r.stderr or "absent.pt" in r.stderr
+    assert not out.exists() and not out.with_suffix(".npz").exists()

@@ -51,6 +51,11 @@ def cmd_train(args) -> int:
         raise EsuavError("--epochs and --max-per-class must be positive")
     options.count(args.width, "--width", maximum=64)
     options.count(args.members, "--members", maximum=MAX_MEMBERS)
+    options.count(args.patch_sets, "--patch-sets", maximum=16)
+    if args.teacher is not None and not str(args.teacher).endswith(".pt"):
+        raise EsuavError("--teacher takes verifier weights written as .pt by train-verifier", path=args.teacher)
+    if args.teacher is not None and not os.path.isfile(args.teacher):
+        raise EsuavError("no such file", path=args.teacher)
     if not (args.neg_ratio >= 1.0 and args.neg_ratio <= 20.0):
         raise EsuavError(f"--neg-ratio must lie in [1, 20], got {args.neg_ratio}")
     lo, hi = args.scale_aug
@@ -60,7 +65,8 @@ def cmd_train(args) -> int:
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
                             seed=args.seed, lr=args.lr, neg_ratio=args.neg_ratio,
                             scale_aug=(float(lo), float(hi)), polarity_aug=bool(args.polarity_aug),
-                            width=int(args.width), members=int(args.members),
+                            width=int(args.width), members=int(args.members), teacher=args.teacher,
+                            patch_sets=int(args.patch_sets),
                             log=lambda m: print(m, file=sys.stderr))
     what = (f"{args.members} networks trained on {', '.join(map(str, meta['member_patches']))} patches"
             if args.members > 1 else f"verifier trained on {meta['n_patches']} patches")

@@ -43,5 +43,11 @@ def register(sub) -> None:
     q.add_argument("--members", type=int, default=1,
                    help="networks in the verifier: member k trains as a single run with seed SEED + k does, and "
                         "the verifier scores with their mean logits (default 1; the packaged verifier has 3)")
+    q.add_argument("--teacher", default=None,
+                   help="verifier weights (.pt) to distil: the BCE's targets are its mean probabilities on each "
+                        "training batch instead of the labels")
+    q.add_argument("--patch-sets", type=int, default=1,
+                   help="train each network on this many patch sets, set j collected as with seed SEED + j "
+                        "(default 1)")
     q.add_argument("--threads", type=int, default=1)
     q.set_defaults(handler="tracker.detector.cli:cmd_train")

@@ -114,10 +114,11 @@ class DetectorConfig:
     tau_a: float = 1.0             # 1, affinity threshold (> lambda_v + lambda_eta: position must agree) [ours]
     tau_omega: float = 0.15        # 1, stability threshold on omega                                  [ours]
     uav_termination_us: int = 300_000  # us, a UAV track with no blob group for this long ends      [ours]
-    track_min_span_us: int = 100_000  # us, a UAV identity is reported in uav_tracks only when its rows span
-                                   #   at least this long (track confirmation; 0: every identity) [ours: chosen on
-                                   #   validation seeds 300-302: MOTA 0.569 -> 0.583, ids per drone 1.76 -> 1.31,
-                                   #   docs/detector.md "Track confirmation"]
+    track_min_span_us: int = 200_000  # us, a UAV identity is reported in uav_tracks (and the smoother labels for
+                                   #   it) only when its rows span at least this long (track confirmation; 0: every
+                                   #   identity) [ours: chosen on validation seeds 300-302: 100 ms, MOTA 0.569 ->
+                                   #   0.583 with the one-network verifier; 200 ms, 0.600 -> 0.608 with the
+                                   #   ensemble, docs/detector.md "Track confirmation"]
 
     # -- fixed-lag smoothing of the output (tracker.detector.smoothing; detect_file only) ----------------------
     lag_us: int = 0                # us, the output's lag L: the events of a UAV up to L before its track starts or

@@ -222,9 +222,14 @@ def zoom_patches(p: np.ndarray, s: np.ndarray) -> np.ndarray:
 def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epochs: int = 8, lr: float = 5e-4,
                    batch: int = 64, lambda_dir: float = 1.0, seed: int = 0, width: int = 8,
                    scale_aug: tuple[float, float] = (1.0, 1.0), polarity_aug: bool = False,
-                   log=print) -> VerifierNet:
+                   teacher: list[VerifierNet] | None = None, log=print) -> VerifierNet:
     """Adam on the paper's loss (lr 5e-4 as in the paper); returns the trained network (eval mode).
-    ``scale_aug`` and ``polarity_aug``: the zoom range and the sign flip of :func:`augment`."""
+    ``scale_aug`` and ``polarity_aug``: the zoom range and the sign flip of :func:`augment`. ``teacher``:
+    networks whose mean logit, on each augmented batch, gives the BCE's targets, sigmoid(mean logit), instead of
+    the labels (distillation of an ensemble into one network; Hinton et al., 2015)."""
+    if teacher is not None:
+        for t in teacher:
+            t.eval()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     net = VerifierNet(width=width)
@@ -241,7 +246,12 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
             xb = torch.from_numpy(pb)[:, None]
             yb = torch.from_numpy(y[idx])
             out = net(xb)
-            loss = verifier_loss(out, yb, torch.from_numpy(phb.astype(np.float32)), lambda_dir=lambda_dir)
+            soft = None
+            if teacher is not None:
+                with torch.no_grad():
+                    soft = torch.sigmoid(torch.stack([t(xb)[:, 0] for t in teacher]).mean(0))
+            loss = verifier_loss(out, yb, torch.from_numpy(phb.astype(np.float32)), lambda_dir=lambda_dir,
+                                 soft=soft)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -253,7 +263,8 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
 
 
 def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 8, max_per_class: int = 3000,
-                     seed: int = 0, neg_ratio: float = 1.0, members: int = 1, log=print, **kw) -> dict:
+                     seed: int = 0, neg_ratio: float = 1.0, members: int = 1, teacher: str | None = None,
+                     patch_sets: int = 1, log=print, **kw) -> dict:
     """Collects patches from every file, trains, and writes the weights twice: ``OUT.pt`` (the torch network,
     for more training and the FLOP count) and ``OUT.npz`` (its folded arrays, which the detector loads without
     torch); ``out`` may name either. ``members`` > 1 trains an ensemble: member k collects and trains exactly as
@@ -262,23 +273,33 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
     out = Path(out)
     if out.suffix not in (".pt", ".npz"):
         raise EsuavError("verifier weights must be written as OUT.pt or OUT.npz", path=out)
+    teachers = None
+    if teacher is not None:
+        from tracker.detector.verifier_net import load_weight_members
+
+        teachers, _ = load_weight_members(teacher)
     nets, n_patches = [], []
     for k in range(int(members)):
         s = seed + k
         ps, ys, phs = [], [], []
-        for i, path in enumerate(paths):
-            p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=s + i, neg_ratio=neg_ratio)
-            log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
-            ps.append(p); ys.append(y); phs.append(ph)
+        for j in range(int(patch_sets)):   # set j: the patches a run with seed s + j collects
+            for i, path in enumerate(paths):
+                p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=s + j + i, neg_ratio=neg_ratio)
+                log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
+                ps.append(p); ys.append(y); phs.append(ph)
         P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
         if members > 1:
             log(f"member {k + 1}/{members} (seed {s})")
-        nets.append(train_verifier(P, Y, PH, epochs=epochs, seed=s, log=log, **kw))
+        nets.append(train_verifier(P, Y, PH, epochs=epochs, seed=s, teacher=teachers, log=log, **kw))
         n_patches.append(int(P.shape[0]))
     meta = {"files": [Path(p).name for p in paths], "n_patches": n_patches[0], "epochs": int(epochs),
             "seed": int(seed), "neg_ratio": float(neg_ratio),
             "scale_aug": [float(v) for v in kw.get("scale_aug", (1.0, 1.0))],
             "polarity_aug": bool(kw.get("polarity_aug", False)), "width": int(kw.get("width", 8))}
+    if teacher is not None:
+        meta.update(teacher=Path(teacher).name, teacher_members=len(teachers))
+    if patch_sets > 1:
+        meta.update(patch_sets=int(patch_sets))
     if members > 1:
         meta.update(members=int(members), member_seeds=[seed + k for k in range(int(members))],
                     member_patches=n_patches)

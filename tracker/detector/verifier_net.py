@@ -55,16 +55,18 @@ class VerifierNet(nn.Module):
 
 
 def verifier_loss(out: torch.Tensor, y: torch.Tensor, phi: torch.Tensor, *, lambda_dir: float = 1.0,
-                  eps: float = 1e-6) -> torch.Tensor:
+                  eps: float = 1e-6, soft: torch.Tensor | None = None) -> torch.Tensor:
     """The paper's loss: BCE + lambda_dir * y * (1 - cos(phi_hat - phi)), batch mean.
 
     Args:
         out: network output ``[B, 3]`` (logit, a, b).
         y: labels in {0, 1}, ``[B]``.
         phi: ground-truth motion direction, rad, ``[B]`` (ignored where y = 0).
+        soft: the BCE's targets in [0, 1] instead of ``y`` (distillation: a teacher's probabilities); the
+            direction term keeps ``y``.
     """
     y = y.to(out.dtype)
-    bce = F.binary_cross_entropy_with_logits(out[:, 0], y)
+    bce = F.binary_cross_entropy_with_logits(out[:, 0], y if soft is None else soft.to(out.dtype))
     a, b = out[:, 1], out[:, 2]
     cos = (a * torch.cos(phi) + b * torch.sin(phi)) / torch.sqrt(a * a + b * b + eps)
     return bce + lambda_dir * (y * (1.0 - cos)).mean()
