@@ -42,6 +42,9 @@ from tracker.detector.reporting import TABLE_COLUMNS, TrackTable
 from tracker.params import BlobParams
 
 
+_SLICE = 16_384   # events per step of a backward blob (it stops at the first slice after it is lost)
+
+
 class FixedLagSmoother:
     """Holds the detector's per-event output for ``lag_us`` us and labels the events that the segments starting
     within that time after them claim (the module's rule).
@@ -133,9 +136,14 @@ class FixedLagSmoother:
         trk.seed(blob_id=1, target=1, t_us=t_s, x=min(max(cx, 0.0), self.tracks.width - 1.0),
                  y=min(max(cy, 0.0), self.tracks.height - 1.0), l1=max(0.5 * hx, 1.0), l2=max(0.5 * hy, 1.0),
                  vx=vx, vy=vy, end_us=None if prev is None else prev[0])
-        rev = np.arange(i1 - 1, i0 - 1, -1)
-        res = trk.step(Events(x[rev], y[rev], t[rev], p[rev]))
-        idx = rev[(res.label == 1) & (label[rev] == 0)]
+        hits = []
+        for j1 in range(i1, i0, -_SLICE):   # backward in slices, until the blob is lost
+            rev = np.arange(j1 - 1, max(j1 - _SLICE, i0) - 1, -1)
+            res = trk.step(Events(x[rev], y[rev], t[rev], p[rev]))
+            hits.append(rev[(res.label == 1) & (label[rev] == 0)])
+            if trk.slot_of(1) is None:
+                break
+        idx = np.concatenate(hits)
         if idx.size == 0:
             return
         self.claimed += int(idx.size)
