@@ -25,6 +25,8 @@ slice on. The baseline's runs do not warm up.
 
 ``--set`` changes fields of ``DetectorConfig`` (numbers or true/false) in this tree's runs only, e.g. ``--set
 mce_cooldown_us=50000``: the baseline tree runs its defaults, so the rows compare an option with the baseline.
+``--weights W.npz``: this tree's runs load these verifier weights (inside the start-up time); the baseline's its
+packaged ones.
 """
 
 from __future__ import annotations
@@ -48,11 +50,15 @@ from tracker.detector.pipeline import Detector
 ef = EventFile(sys.argv[1]); ev = ef.read(); W, H = ef.info.width, ef.info.height
 cfg = DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4]))
 verifier = None
+if sys.argv[6] and cfg.use_mt:
+    from tracker.detector.verifier import Verifier
+    verifier = Verifier(sys.argv[6])
 if sys.argv[5] == "warm":
     # what a live user does before the stream: load the weights once, then every kernel (tracker.detector.warmup)
     from tracker.detector.verifier import Verifier
     from tracker.detector.warmup import warm_up
-    verifier = Verifier() if cfg.use_mt else None
+    if verifier is None and cfg.use_mt:
+        verifier = Verifier()
     warm_up(cfg, verifier=verifier)
 edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
 idx = np.searchsorted(ev.t, edges)
@@ -89,6 +95,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                     help="DetectorConfig fields to change in this tree's runs (not the baseline's)")
+    ap.add_argument("--weights", default=None,
+                    help="verifier weights of this tree's runs (default: the packaged ones; the baseline's always)")
     ap.add_argument("--warm-up", action="store_true",
                     help="this tree's runs call tracker.detector.warmup.warm_up before the first detector (start-up "
                          "includes it); the baseline's do not")
@@ -104,14 +112,16 @@ def main() -> int:
     from dataset.synth import write_scene
 
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; CPU-time RTF (one thread)"
-          + ("; this tree warms up first" if args.warm_up else "") + "".join(f"; this tree with {k}={v}" for k, v in changes.items()))
+          + ("; this tree warms up first" if args.warm_up else "") + "".join(f"; this tree with {k}={v}" for k, v in changes.items())
+          + (f"; this tree's weights {args.weights}" if args.weights else ""))
 
     def run(root, scene, v):
         env = dict(os.environ, PYTHONPATH=root, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
                    OPENBLAS_NUM_THREADS="1", NUMBA_CACHE_DIR="/tmp/numba_rtf" + root.replace("/", "_"))
         ch = json.dumps(changes if root == here else {})
         warm = "warm" if args.warm_up and root == here else "cold"
-        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time()), ch, warm],
+        weights = os.path.abspath(args.weights) if args.weights and root == here else ""
+        out = subprocess.run([sys.executable, "-c", CHILD, scene, v, repr(time.time()), ch, warm, weights],
                              capture_output=True, text=True, env=env, cwd=root)
         if out.returncode:
             print(out.stderr, file=sys.stderr)
