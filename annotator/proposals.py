@@ -171,8 +171,8 @@ def _from_json(d: dict) -> Proposal:
 
 
 #: Fixed-lag smoothing of the proposals' detector, us (tracker/detector/smoothing.py): a proposal starts where the
-#: drone's events start, up to this long before the detector's causal UAV track (docs/annotator.md, "Detector
-#: proposals"; the lag chosen for files on the detector's validation scenes, docs/detector.md).
+#: drone's events start, up to this long before the detector's causal UAV track (docs/annotator.md, "Proposals";
+#: the lag recommended for files from the detector's validation scenes, docs/detector.md "Fixed-lag smoothing").
 PROPOSAL_LAG_US = 300_000
 
 

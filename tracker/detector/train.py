@@ -269,7 +269,10 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
     for more training and the FLOP count) and ``OUT.npz`` (its folded arrays, which the detector loads without
     torch); ``out`` may name either. ``members`` > 1 trains an ensemble: member k collects and trains exactly as
     a single run with seed ``seed + k`` does, and both files hold every member (the verifier's output is their
-    mean logits). Returns the metadata stored with them (plus the two paths)."""
+    mean logits). ``patch_sets`` > 1: each network trains on the union of that many patch sets, set j collected
+    as with seed ``seed + k + j``. ``teacher``: a ``.pt`` verifier (one or several networks) whose mean
+    probabilities are the training targets (:func:`train_verifier`). Returns the metadata stored with them (plus
+    the two paths)."""
     out = Path(out)
     if out.suffix not in (".pt", ".npz"):
         raise EsuavError("verifier weights must be written as OUT.pt or OUT.npz", path=out)
