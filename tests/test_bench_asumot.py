@@ -65,3 +65,18 @@ def test_full_asumot_reports_the_verifier_gflops(dataset, tmp_path):
         assert r["gflops"] == pytest.approx(shipped * info["patches"] / frames / 1e9, rel=0.15)
     assert _rows(out, "tracking")[0]["gflops"] == pytest.approx(r["gflops"])
     assert res.results[0]["status"] == "ok"
+
+
+def test_the_smoothed_asumot_row_runs_with_its_lag(dataset, tmp_path):
+    import h5py
+
+    out = tmp_path / "out"
+    res = run_bench(dataset, out, detectors=["asumot-lag300"])
+    assert all(r["status"] == "ok" for r in res.results), [r.get("error") for r in res.results]
+    pred = out / "runs" / "asumot-lag300" / "s0.pred.h5"
+    with h5py.File(pred) as f:
+        assert "lag_us=300000," in str(f.attrs["detector_config"])
+    det = {r["method"]: r for r in _rows(out, "detection")}
+    ref = evaluate([(dataset / "s0" / "labels.h5", pred)], field="label").metrics
+    for k in ("pd", "acc", "iou"):
+        assert det["ASUMOT, 300 ms lag (files)"][k] == pytest.approx(ref[k], nan_ok=True)

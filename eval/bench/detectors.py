@@ -8,6 +8,8 @@ name                kind     what
 ``asumot-no-mcc``   asumot   ablation: no motion-consistency clustering (``--no-mcc``)
 ``asumot-no-mce``   asumot   ablation: linear-regression trigger instead of MCE (``--no-mce``)
 ``asumot-no-mt``    asumot   ablation: no multi-task verifier (``--no-mt``)
+``asumot-lag300``   asumot   ASUMOT with 300 ms of fixed-lag smoothing (``--lag-ms 300``): the labels of a file,
+                             not of a live detector (not in the default set)
 ``blob``            asumot   the blob-level tracker, one blob one object: no MCC, no verifier, plane-fit trigger
                              (AEMOT-like; ``--no-mcc --no-mt --no-mce``)
 ``frame``           frame    the event-frame baseline (:mod:`eval.bench.frame_baseline`)
@@ -35,7 +37,7 @@ class DetectorSpec:
         name: its name in ``--detectors`` and in the tables.
         kind: ``asumot``, ``frame``, ``oracle`` or ``external``.
         options: kind-specific options (JSON-able): for ``asumot`` the switches ``use_mcc``, ``use_mce``,
-            ``use_mt``, ``tiny``; for ``external`` the ``path`` (folder or ``{sequence}`` pattern); for
+            ``use_mt``, ``tiny`` and the smoothing lag ``lag_us`` (us, 0 by default); for ``external`` the ``path`` (folder or ``{sequence}`` pattern); for
             ``frame`` any :class:`~eval.bench.frame_baseline.FrameBaselineParams` field.
         label: the row label in the tables.
         data_format: the "Data Format" column (Event-Stream, Event-Frame, ...).
@@ -78,6 +80,7 @@ BUILTIN: dict[str, DetectorSpec] = {s.name: s for s in (
     _asumot("asumot-no-mce", "ASUMOT w/o MCE", use_mce=False),
     _asumot("asumot-no-mt", "ASUMOT w/o MT", use_mt=False),
     _asumot("blob", "Blob-level tracker", use_mcc=False, use_mt=False, use_mce=False),
+    DetectorSpec("asumot-lag300", "asumot", {"lag_us": 300_000}, "ASUMOT, 300 ms lag (files)"),
     DetectorSpec("frame", "frame", {}, "Event-frame CC + IoU", "Event-Frame"),
     DetectorSpec("oracle", "oracle", {}, "Oracle (ground truth)", "Labels"),
 )}

@@ -59,7 +59,8 @@ def _run_asumot(spec: DetectorSpec, labels: str, pred: str) -> dict:
     from tracker.detector.config import DetectorConfig
 
     sw = spec.switches
-    cfg = DetectorConfig(use_mcc=sw["use_mcc"], use_mce=sw["use_mce"], use_mt=sw["use_mt"], tiny=sw["tiny"])
+    cfg = DetectorConfig(use_mcc=sw["use_mcc"], use_mce=sw["use_mce"], use_mt=sw["use_mt"], tiny=sw["tiny"],
+                         lag_us=int(spec.options.get("lag_us", 0)))
     res = detect_file(labels, pred, cfg)
     st = res["stats"]
     info = {"uav_tracks": res["uav_tracks"], "patches": st.patches, "candidates": st.candidates,
