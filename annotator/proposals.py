@@ -176,25 +176,25 @@ def _from_json(d: dict) -> Proposal:
 PROPOSAL_LAG_US = 300_000
 
 
-def proposal_config():
-    """The detector configuration of the proposals: the defaults with :data:`PROPOSAL_LAG_US`."""
+def proposal_config(*, lag_us: int = PROPOSAL_LAG_US):
+    """The detector configuration of the proposals: the defaults with a smoothing lag (us)."""
     from tracker.detector.config import DetectorConfig
 
-    return DetectorConfig(lag_us=PROPOSAL_LAG_US)
+    return DetectorConfig(lag_us=int(lag_us))
 
 
-def default_detector(width: int, height: int):
+def default_detector(width: int, height: int, *, lag_us: int = PROPOSAL_LAG_US):
     """The ASUMOT detector with the proposals' configuration (the packaged verifier); only its tracks are used."""
     from tracker.detector.pipeline import Detector
     from tracker.detector.smoothing import LaggedDetector
 
-    cfg = proposal_config()
+    cfg = proposal_config(lag_us=lag_us)
     return LaggedDetector(Detector(width=width, height=height, config=cfg), lag_us=cfg.lag_us)
 
 
-def detector_key() -> dict:
+def detector_key(*, lag_us: int = PROPOSAL_LAG_US) -> dict:
     try:
-        cfg = repr(proposal_config())
+        cfg = repr(proposal_config(lag_us=lag_us))
     except Exception as e:  # the detector is missing: the run will say so
         cfg = f"unavailable ({e.__class__.__name__})"
     return {"kind": "detector", "detector": "ASUMOT", "config": cfg}

@@ -50,15 +50,13 @@ from tracker.detector.pipeline import Detector
 ef = EventFile(sys.argv[1]); ev = ef.read(); W, H = ef.info.width, ef.info.height
 cfg = DetectorConfig(tiny=sys.argv[2] == "tiny", **json.loads(sys.argv[4]))
 verifier = None
-if sys.argv[6] and cfg.use_mt:
+if cfg.use_mt and (sys.argv[6] or sys.argv[5] == "warm"):
+    # weights given, or a warm-up: loaded once here (cold runs otherwise load the packaged ones in Detector)
     from tracker.detector.verifier import Verifier
-    verifier = Verifier(sys.argv[6])
+    verifier = Verifier(sys.argv[6] or None)
 if sys.argv[5] == "warm":
     # what a live user does before the stream: load the weights once, then every kernel (tracker.detector.warmup)
-    from tracker.detector.verifier import Verifier
     from tracker.detector.warmup import warm_up
-    if verifier is None and cfg.use_mt:
-        verifier = Verifier()
     warm_up(cfg, verifier=verifier)
 edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
 idx = np.searchsorted(ev.t, edges)

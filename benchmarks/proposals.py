@@ -24,6 +24,7 @@ and 301; the review benchmark uses 201-204).
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -79,16 +80,8 @@ def main() -> int:
 
     make, key = default_detector, None
     if args.lag_ms is not None:
-        from tracker.detector.config import DetectorConfig
-        from tracker.detector.pipeline import Detector
-        from tracker.detector.smoothing import LaggedDetector
-
         lag = int(round(args.lag_ms * 1000))
-
-        def make(width, height):
-            return LaggedDetector(Detector(width=width, height=height, config=DetectorConfig(lag_us=lag)), lag_us=lag)
-
-        key = {**detector_key(), "config": repr(DetectorConfig(lag_us=lag))}
+        make, key = functools.partial(default_detector, lag_us=lag), detector_key(lag_us=lag)
 
     rows = []
     for seed in args.seeds:

@@ -60,13 +60,14 @@ def detect_file(input_path: str | os.PathLike, out_path: str | os.PathLike, conf
     with EventFileWriter(out_path, width=info.width, height=info.height, compression=compression,
                          labels=("label", "target", "score"), attrs=attrs) as w:
         run = LaggedDetector(det, lag_us=config.lag_us)   # the detector itself when lag_us is 0
-        for ch in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="detect"):
-            out = run.process(ch)
+
+        def write(out) -> None:
             if out is not None:
                 w.append(out[0], label=out[1], target=out[2], score=out[3])
-        out = run.flush()
-        if out is not None:
-            w.append(out[0], label=out[1], target=out[2], score=out[3])
+
+        for ch in progress(rec.chunks(chunk_size), rec, enabled=show_progress, desc="detect"):
+            write(run.process(ch))
+        write(run.flush())
         tracks = run.finish()
         w.add_table("uav_tracks", tracks)
         w.add_table("boxes", boxes_table(tracks, config.frame_us))

@@ -184,7 +184,7 @@ class FixedLagSmoother:
             return None
         out = tuple(a[:n_out] for a in self._held)
         self._held = tuple(a[n_out:] for a in self._held)
-        return Events(*out[:4]), out[4], out[5], out[6]
+        return _output(out)
 
     def flush(self) -> tuple[Events, np.ndarray, np.ndarray, np.ndarray] | None:
         """The events still held (at the end of the stream)."""
@@ -192,7 +192,7 @@ class FixedLagSmoother:
         if self._held is None:
             return None
         out, self._held = self._held, None
-        return (Events(*out[:4]), out[4], out[5], out[6]) if out[2].size else None
+        return _output(out) if out[2].size else None
 
     def add_rows(self, table: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """``table`` (the detector's ``uav_tracks``, after track confirmation) with the rows of the frames that a
@@ -212,6 +212,11 @@ class FixedLagSmoother:
         merged = {k: np.concatenate([np.asarray(q[k], table[k].dtype) for q in parts]) for k in TABLE_COLUMNS}
         order = np.lexsort((merged["target"], merged["t_us"]))
         return {k: v[order] for k, v in merged.items()}
+
+
+def _output(held: tuple[np.ndarray, ...]) -> tuple[Events, np.ndarray, np.ndarray, np.ndarray]:
+    """Held arrays (x, y, t, p, label, target, score) as ``(events, label, target, score)``."""
+    return Events(*held[:4]), held[4], held[5], held[6]
 
 
 class LaggedDetector:

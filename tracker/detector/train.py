@@ -281,16 +281,27 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
         from tracker.detector.verifier_net import load_weight_members
 
         teachers, _ = load_weight_members(teacher)
+    def patch_set(r: int) -> list[tuple]:
+        """The patches a single run with seed ``r`` collects, per file."""
+        out = []
+        for i, path in enumerate(paths):
+            p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=r + i, neg_ratio=neg_ratio)
+            log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
+            out.append((p, y, ph))
+        return out
+
+    sets: dict[int, list[tuple]] = {}   # collected once: member k uses the sets of seeds s .. s + patch_sets - 1
     nets, n_patches = [], []
     for k in range(int(members)):
         s = seed + k
-        ps, ys, phs = [], [], []
-        for j in range(int(patch_sets)):   # set j: the patches a run with seed s + j collects
-            for i, path in enumerate(paths):
-                p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=s + j + i, neg_ratio=neg_ratio)
-                log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
-                ps.append(p); ys.append(y); phs.append(ph)
-        P, Y, PH = np.concatenate(ps), np.concatenate(ys), np.concatenate(phs)
+        parts = []
+        for r in range(s, s + int(patch_sets)):
+            if r not in sets:
+                sets[r] = patch_set(r)
+            parts += sets[r]
+        sets.pop(s)                      # no later member starts below s + 1
+        P, Y, PH = (np.concatenate([q[c] for q in parts]) for c in range(3))
+        del parts
         if members > 1:
             log(f"member {k + 1}/{members} (seed {s})")
         nets.append(train_verifier(P, Y, PH, epochs=epochs, seed=s, teacher=teachers, log=log, **kw))
