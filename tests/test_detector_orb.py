@@ -51,7 +51,7 @@ def test_umax_is_opencvs_circle():
 
 @pytest.mark.parametrize("blur", [1.0, 2.0])
 def test_numba_orb_keypoints_and_angles_equal_opencv(blur):
-    cfg = DetectorConfig(sae_blur=blur)
+    cfg = DetectorConfig(sae_blur=blur, compact_tau=0.0, compact_gate=0.0)   # C_k on every patch (no gate)
     ref = MotionConsistencyEstimator(cfg, backend="opencv")
     nb = MotionConsistencyEstimator(cfg, backend="numba")
     n_kp = n_many = 0

@@ -269,20 +269,24 @@ def test_valid_measurements_kernel_equals_the_numpy_expressions():
 
 @pytest.mark.parametrize("size,seed", [(3.0, 1), (3.0, 2), (4.0, 1), (4.0, 2)])
 def test_a_3_to_4_px_drone_starts_a_candidate(size, seed):
-    """A drone of 3-4 px keeps 1-2 FAST corners on its blurred SAE patch: MCE starts a candidate on it with the
-    default n_min (1: two keypoints are enough), and never with n_min = 3 (the start rule that lost the
-    smallest drones, docs/detector.md). The candidate follows the drone: at the end a live blob sits on it."""
+    """A drone of 3-4 px keeps 1-2 FAST corners on its blurred SAE patch: the C_k rule alone (compactness trigger
+    off) starts a candidate on it with the default n_min (1: two keypoints are enough), and never with n_min = 3
+    (the start rule that lost the smallest drones, docs/detector.md); the compactness trigger, which needs no
+    keypoints, starts it even with n_min = 3. The candidate follows the drone: at the end a live blob sits on
+    it."""
     scene = toy_scene(seed=seed, duration_s=0.4, drones=1, clutter=0, width=320, height=240, size=size,
                       drone_rate=4000.0, noise_rate=20000.0)
     gt = scene.gt
     last = int(np.argmax(gt["t_us"]))
-    for n_min, expect in ((DetectorConfig().n_min, True), (3, False)):
-        det = Detector(width=scene.width, height=scene.height, config=DetectorConfig(n_min=n_min, use_mt=False))
+    c_only = {"compact_tau": 0.0, "compact_gate": 0.0}
+    for n_min, extra, expect in ((DetectorConfig().n_min, c_only, True), (3, c_only, False), (3, {}, True)):
+        det = Detector(width=scene.width, height=scene.height,
+                       config=DetectorConfig(n_min=n_min, use_mt=False, **extra))
         det.process(scene.events)
         s = det.trk.state
         live = np.flatnonzero((s.status == CANDIDATE) | (s.status == VALID))
         on = np.hypot(s.x[live, 0] - gt["cx"][last], s.x[live, 1] - gt["cy"][last]) < 6.0
-        assert (det.stats.candidates > 0) == expect and bool(on.any()) == expect, (n_min, det.stats.candidates)
+        assert (det.stats.candidates > 0) == expect and bool(on.any()) == expect, (n_min, extra, det.stats.candidates)
 
 
 def test_background_density_is_estimated_at_control_steps_when_asked():

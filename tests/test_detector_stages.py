@@ -13,6 +13,9 @@ from tracker.detector.sae import NEVER, new_sae, sae_add, sae_image, sae_plane_f
 W = H = 256
 
 
+C_ONLY = {"compact_tau": 0.0, "compact_gate": 0.0}   # the seed paper's C_k trigger alone: C_k on every patch
+
+
 def _edge(seed, *, length=48, speed=600.0, angle=0.4, n=6000, dur=30_000):
     """Events of a straight edge of ``length`` px sweeping at ``speed`` px/s along ``angle``, ending at (128,128)."""
     rng = np.random.default_rng(seed)
@@ -69,7 +72,7 @@ def test_consistency_formula_against_direct_computation():
 def test_coherent_edge_gives_high_consistency_and_noise_low():
     # C_k itself, on a thin (1-2 px) hand-made edge: with the default blur (2 px) such an edge keeps only a few
     # FAST corners, so the formula is checked at sigma 1 px, where both the edge and dense noise have many
-    mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=1.0))
+    mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=1.0, **C_ONLY))
     c_edge, c_noise, trig_edge, trig_noise = [], [], 0, 0
     for seed in range(6):
         for gen, out in ((_edge, c_edge), (_noise, c_noise)):
@@ -91,7 +94,7 @@ def test_default_blur_leaves_no_keypoints_on_sparse_isolated_noise():
     gives ORB corners with random orientations at sigma 1 px, which dilute C_k of a drone nearby; the default
     blur spreads an isolated pixel below the FAST threshold, so such a patch has at most n_min keypoints and can
     never trigger. A moving edge still triggers at the default blur (less often than at 1 px)."""
-    cfg = DetectorConfig()
+    cfg = DetectorConfig(**C_ONLY)
     sharp = MotionConsistencyEstimator(cfg.replace(sae_blur=1.0))
     default = MotionConsistencyEstimator(cfg)
     n_sharp, n_default = [], []
@@ -246,7 +249,7 @@ def test_numpy_order_sum_is_bit_exact():
 def test_evaluate_fused_consistency_equals_keypoints_then_formula(blur):
     """evaluate()'s one-call C_k (keypoint_consistency after ORB) is bit-identical to keypoints() followed by
     consistency(), with the same keypoint count, on edges and noise."""
-    mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=blur))
+    mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=blur, **C_ONLY))
     n_with_kp = 0
     for seed in range(6):
         for gen in (_edge, _noise):

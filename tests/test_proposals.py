@@ -112,15 +112,21 @@ def test_detector_proposals_accept_replays_like_esuav_label(tmp_path, scene):
         ann.close()
 
 
-def test_smoothed_proposals_start_earlier_on_the_drone(scene, detected):
+def test_smoothed_proposals_start_earlier_on_the_drone(scene):
     """With fixed-lag smoothing (what the proposals' default detector uses), a proposal starts before the causal
-    track of the same identity, and its earlier rows lie on a drone."""
+    track of the same identity, and its earlier rows lie on a drone. (The detector here triggers by C_k alone,
+    which starts these drones late enough for the lag to show; the defaults' compactness trigger starts them
+    within a few ms.)"""
     from tracker.detector.smoothing import LaggedDetector
 
-    run = LaggedDetector(fast_detector(W, H), lag_us=300_000)
+    def late(w, h):
+        return Detector(width=w, height=h, config=DetectorConfig(use_mt=False, compact_tau=0.0, compact_gate=0.0))
+
+    causal, run = late(W, H), LaggedDetector(late(W, H), lag_us=300_000)
     for s in range(0, scene.events.size, 50_000):
+        causal.process(scene.events.slice(s, s + 50_000))
         run.process(scene.events.slice(s, s + 50_000))
-    smoothed = run.finish()
+    detected, smoothed = causal.finish(), run.finish()
     first = {int(u): int(detected["t_us"][detected["target"] == u].min()) for u in np.unique(detected["target"])}
     assert set(np.unique(smoothed["target"]).tolist()) == set(first)
     gt = scene.gt

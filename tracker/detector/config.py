@@ -62,6 +62,18 @@ class DetectorConfig:
     clutter_miss_weight: float = 0.1  # 1, what an MCE evaluation that does not trigger adds to the count [ours:
                                    #   chosen with the shipped weights on validation seeds 300-302 (0.2 lost Pd),
                                    #   docs/detector.md "The clutter map"]
+    compact_tau: float = 0.25      # 1, the compactness trigger: a candidate spawns when the compactness kappa_k
+                                   #   (active SAE pixels within compact_radius of e_k over those of the patch, +1)
+                                   #   exceeds this, whatever C_k (0: off) [ours: chosen on validation seeds
+                                   #   300-302 of the training families, MOTA 0.608 -> 0.641, Pd 0.733 -> 0.792;
+                                   #   C_k alone does not tell drones from clutter there, docs/detector.md
+                                   #   "The compactness trigger"]
+    compact_gate: float = 0.15     # 1, the C_k trigger also needs kappa_k >= this; below it ORB is not run (0: off)
+                                   #   [ours, ibid.]
+    compact_radius: int = 6        # px, half side of the square around e_k that kappa_k counts       [ours, ibid.]
+    compact_eta: float = 1.0       # 1, the C that a compactness-triggered candidate carries into eta = y_hat C
+                                   #   (its C_k is not computed)                                         [ours]
+    compact_min_active: int = 3    # 1, active pixels the patch needs for kappa_k (below: kappa_k = 0)  [ours]
     mce_spawn_clearance: float = 8.0  # px, no candidate spawns this close to an existing blob      [ours]
     mce_blob_skip_px: float = 0.0  # px, no MCE on a cell whose event lies this close to a live blob (0: the
                                    #   spawn clearance alone; a speed option, docs/detector.md)  [ours]

@@ -100,6 +100,8 @@ def reset_slot(ds: DetectorState, i: int, *, t_us: int, result: MceResult, cfg: 
     ds.n_conf[i] = 0
     ds.y_hat[i] = 0.0 if cfg.use_mt else 1.0
     ds.c_score[i] = result.consistency if cfg.use_mce else 1.0  # --no-mce has no C_k: eta = y_hat
+    if cfg.use_mce and result.compactness > cfg.compact_tau > 0:
+        ds.c_score[i] = cfg.compact_eta
     ds.spawn_speed[i] = float(np.hypot(result.vx, result.vy))
     ds.verified_at[i] = 0
     ds.verified_t[i] = t_us

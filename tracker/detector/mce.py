@@ -9,7 +9,19 @@ Each keypoint has an orientation theta_j (ORB's intensity centroid) and a tempor
     d_ref   = sum_j alpha_j d_j / (|sum_j alpha_j d_j| + eps)
     C_k     = sum_j alpha_j |d_j . d_ref| / (sum_j alpha_j + eps)
 
-A candidate spawns when C_k > tau_c and |K_k| > n_min. The orientation describes the dominant local event
+A candidate spawns when C_k > tau_c and |K_k| > n_min (the seed paper's rule), or by the compactness of the
+patch's activity (ours, ``compact_*`` of :class:`DetectorConfig`; 0 turns each part off)::
+
+    kappa_k = n_near / (n_patch + 1)    n_patch: active SAE pixels of P_k (age <= sae_window_us),
+                                        n_near: those within r = compact_radius px of xi_k (both axes)
+                                        (kappa_k = 0 when n_patch < compact_min_active)
+    spawn  if  kappa_k > compact_tau                                  (C_k not computed: NaN, |K_k| = 0)
+    else   if  kappa_k >= compact_gate and C_k > tau_c and |K_k| > n_min
+    (kappa_k < compact_gate: no spawn, and the blur and ORB are not run)
+
+kappa_k is high for a small object with little activity around it (a drone) and low for extended structure
+(edges, foliage, texture in motion), which C_k alone does not separate from drones on the training families
+(docs/detector.md, "The compactness trigger"). The orientation describes the dominant local event
 structure, not the physical motion; the speed that initialises a candidate comes from a least-squares plane
 fit of the same SAE patch (``sae.sae_plane_fit``), which is also the whole trigger of the ``--no-mce`` ablation
 (the paper's "linear regression": fit quality R^2 > ``lr_r2_threshold`` with enough active pixels).
@@ -31,7 +43,8 @@ from numba import njit
 
 from tracker.detector.config import DetectorConfig
 from tracker.detector.orb import OrbScratch, orb_detect, orb_umax
-from tracker.detector.sae import decay_lut, gaussian_kernel_q8, sae_image_blur, sae_image_lut, sae_plane_fit
+from tracker.detector.sae import (decay_lut, gaussian_kernel_q8, sae_patch_activity, sae_image_blur, sae_image_lut,
+                                  sae_plane_fit)
 
 EPS = 1e-9
 
@@ -137,6 +150,7 @@ class MceResult(NamedTuple):
     vy: float             # px/s
     r2: float             # goodness of the plane fit, 1
     n_active: int         # active SAE pixels in the patch
+    compactness: float = 0.0  # 1, active pixels near the event over the patch's (+1); 0 when not computed
 
 
 class MotionConsistencyEstimator:
@@ -222,11 +236,27 @@ class MotionConsistencyEstimator:
             n_pts, r2, vx, vy = self.plane_fit(T, x, y, t_us)
             trig = n_pts >= cfg.lr_min_points and r2 > cfg.lr_r2_threshold
             return MceResult(0.0, 0, bool(trig), vx, vy, r2, int(n_pts))
+        compact = 0.0
+        if cfg.compact_tau > 0 or cfg.compact_gate > 0:
+            n_active, near = sae_patch_activity(T, int(x), int(y), int(t_us), self._window_us, self._size,
+                                                int(cfg.compact_radius))
+            compact = near / (n_active + 1.0) if n_active >= cfg.compact_min_active else 0.0
+            if cfg.compact_tau > 0 and compact > cfg.compact_tau:
+                vx, vy, r2 = self._speed(T, x, y, t_us)
+                return MceResult(float("nan"), 0, True, vx, vy, r2, int(n_active), compact)
+            if compact < cfg.compact_gate:   # the C_k trigger cannot fire: ORB is not run
+                vx, vy, r2 = self._speed(T, x, y, t_us) if always_fit else (0.0, 0.0, 0.0)
+                return MceResult(float("nan"), 0, False, vx, vy, r2, int(n_active), compact)
         c, n_kp, n_active = self._consistency_at(T, int(x), int(y), int(t_us))
         trig = c > cfg.tau_c and n_kp > cfg.n_min
         # the speed estimate only matters for a candidate that spawns: the plane fit runs on triggers alone
-        _, r2, vx, vy = self.plane_fit(T, x, y, t_us) if (trig or always_fit) else (0, 0.0, 0.0, 0.0)
-        return MceResult(c, n_kp, bool(trig), vx, vy, r2, int(n_active))
+        vx, vy, r2 = self._speed(T, x, y, t_us) if (trig or always_fit) else (0.0, 0.0, 0.0)
+        return MceResult(c, n_kp, bool(trig), vx, vy, r2, int(n_active), compact)
+
+    def _speed(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[float, float, float]:
+        """(vx px/s, vy px/s, R^2) of the plane fit (:meth:`plane_fit`)."""
+        _, r2, vx, vy = self.plane_fit(T, x, y, t_us)
+        return vx, vy, r2
 
     def _consistency_at(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[float, int, int]:
         """(C_k, |K_k|, active pixels) at (x, y) px, t_us us (ints): :meth:`keypoints` and

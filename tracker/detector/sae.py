@@ -148,6 +148,29 @@ def sae_image_lut(T, cx, cy, t_now, lut, size, out):
 
 
 @njit(cache=True, nogil=True)
+def sae_patch_activity(T, cx, cy, t_now, window_us, size, radius):
+    """(n_patch, n_near): the active SAE pixels (``0 <= t_now - T <= window_us`` us) of the ``size`` px patch
+    centred on (cx, cy) px (the pixels :func:`sae_image_lut` renders, so n_patch is its count), and those of them
+    within ``radius`` px of (cx, cy) in both axes (a (2 radius + 1) px square)."""
+    h, w = T.shape
+    half = size // 2
+    x0 = cx - half
+    y0 = cy - half
+    n = 0
+    near = 0
+    for yy in range(max(y0, 0), min(y0 + size, h)):
+        row = T[yy]
+        ny = abs(yy - cy) <= radius
+        for xx in range(max(x0, 0), min(x0 + size, w)):
+            dt = t_now - row[xx]
+            if 0 <= dt <= window_us:
+                n += 1
+                if ny and abs(xx - cx) <= radius:
+                    near += 1
+    return n, near
+
+
+@njit(cache=True, nogil=True)
 def sae_plane_fit(T, cx, cy, t_now, window_us, size):
     """Least-squares plane t = a x + b y + c through the active SAE pixels of the patch (the linear-regression
     motion estimate of the --no-mce ablation, and the MCE's speed estimate).
