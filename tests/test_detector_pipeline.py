@@ -103,11 +103,15 @@ def test_cli_writes_labels_tracks_and_boxes_and_rejects_bad_input(tmp_path, clea
     out3 = tmp_path / "pred3.h5"
     assert main(["detect", str(src), "--out", str(out3), "--no-mt", "--accurate", "--lag-ms", "250"]) == 0
     import h5py
-    for path, tau_c, tau_y, lag in ((out, 0.8, 0.6, 0), (out3, 0.65, 0.7, 250_000)):
+    from tracker.detector.config import ACCURATE
+
+    assert ACCURATE and all(getattr(DetectorConfig(), k) != v for k, v in ACCURATE.items())
+    for path, want, lag in ((out, DetectorConfig(), 0), (out3, DetectorConfig().replace(**ACCURATE), 250_000)):
         with h5py.File(path) as f:
             cfg = str(f.attrs["detector_config"])
-        assert f"tau_c={tau_c}," in cfg and f"tau_y={tau_y}," in cfg and "use_mt=False" in cfg
-        assert f"lag_us={lag}," in cfg
+        for name in ("tau_c", "tau_y", "mce_cooldown_us", "compact_tau", "compact_gate"):
+            assert f"{name}={getattr(want, name)}," in cfg, (name, cfg)
+        assert "use_mt=False" in cfg and f"lag_us={lag}," in cfg
     with EventFile(out3) as ef:   # the smoothed file holds every event, in order
         assert ef.n_events == clean_scene.events.size
         assert np.array_equal(ef.read().t, clean_scene.events.t)

@@ -91,7 +91,9 @@ class DetectorConfig:
     patch_tau_us: float = 20_000.0 # us, exponential decay time constant of the event patch          [ours; AEMOT alpha=50/s]
     ring_len: int = 512            # events per blob kept to render its patch                       [ours]
     tau_y: float = 0.6             # 1, promotion threshold on the UAV confidence y_hat [ours; AEMOT 0.9: chosen with
-                                   #   the shipped weights on validation seeds 300-302, docs/detector.md]
+                                   #   the shipped weights on validation seeds 300-302, docs/detector.md; 0.7, better
+                                   #   there with the compactness trigger, lost on held-out seed 9120, docs/detector.md
+                                   #   "The compactness trigger"]
     verify_min_events: int = 50    # 1, events between two verifications of a blob                  [AEMOT events_between_classification]
     reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
     verify_buffer: int = 2         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
@@ -171,8 +173,9 @@ class DetectorConfig:
 
 #: The accuracy-first operating point of ``esuav detect --accurate``: MCE triggers more readily (``tau_c``) and
 #: the verifier promotes more strictly (``tau_y``). Chosen on the validation seeds 300-302 with the shipped
-#: three-network verifier (the best MOTA of a grid over both; docs/detector.md "Operating points"); it costs
-#: speed (more candidates, more verifier patches), so the defaults stay the live operating point.
+#: three-network verifier and the C_k rule alone (the best MOTA of a grid over both; docs/detector.md "Operating
+#: points"); with the compactness trigger it is still above the defaults there in MOTA, IoU and IDF1
+#: (docs/detector.md "The compactness trigger").
 ACCURATE = {"tau_c": 0.65, "tau_y": 0.7}
 
 
