@@ -43,7 +43,7 @@ from numba import njit
 
 from tracker.detector.config import DetectorConfig
 from tracker.detector.orb import OrbScratch, orb_detect, orb_umax
-from tracker.detector.sae import (decay_lut, gaussian_kernel_q8, sae_patch_activity, sae_image_blur, sae_image_lut,
+from tracker.detector.sae import (decay_lut, gaussian_kernel_q8, sae_image_blur, sae_image_lut, sae_patch_activity,
                                   sae_plane_fit)
 
 EPS = 1e-9
