@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dataset.errors import EsuavError
+from tracker.detector.config import DetectorConfig
 from tracker.detector.toyscene import toy_scene
 from tracker.detector.train import augment, collect_patches, gt_from_labels, train_verifier, zoom_patches
 from tracker.detector.verifier import render_patch
@@ -226,4 +227,34 @@ def test_train_verifier_rejects_a_bad_teacher_or_patch_set_count(tmp_path, args)
                        capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert args[0] in r.stderr or "absent.pt" in r.stderr
+    assert not out.exists() and not out.with_suffix(".npz").exists()
+
+
+def test_patches_are_collected_with_the_c_rule_unless_told_and_the_change_is_recorded(small_scene, tmp_path):
+    """The default collection is the detector's defaults with COLLECT_CHANGES (the C_k trigger alone): the same
+    patches as an explicit configuration of those; ``collect_changes`` reaches the collection (other candidates,
+    other patches) and the weights' metadata."""
+    from tracker.detector.train import COLLECT_CHANGES, patches_from_file, train_from_files
+
+    assert COLLECT_CHANGES == {"compact_tau": 0.0, "compact_gate": 0.0}
+    kw = dict(max_per_class=60, seed=2)
+    default = patches_from_file(small_scene, **kw)
+    explicit = patches_from_file(small_scene, config=DetectorConfig(**COLLECT_CHANGES), **kw)
+    compact = patches_from_file(small_scene, config=DetectorConfig(), **kw)
+    for a, b in zip(default, explicit):
+        np.testing.assert_array_equal(a, b)
+    assert default[0].shape != compact[0].shape or not np.array_equal(default[0], compact[0])
+    meta = train_from_files([str(small_scene)], tmp_path / "c.pt", epochs=1, max_per_class=40, width=2,
+                            collect_changes={"compact_tau": 0.25}, log=lambda m: None)
+    assert meta["collect_changes"] == {"compact_tau": 0.25, "compact_gate": 0.0}
+    assert "collect_changes" not in train_from_files([str(small_scene)], tmp_path / "d.pt", epochs=1,
+                                                     max_per_class=40, width=2, log=lambda m: None)
+
+
+@pytest.mark.parametrize("value", ["nofield=1", "compact_tau=abc"])
+def test_train_verifier_rejects_a_bad_collect_set(tmp_path, value):
+    out = tmp_path / "w.pt"
+    r = subprocess.run([sys.executable, "-m", "dataset.cli", "train-verifier", str(tmp_path / "missing.h5"),
+                        "--out", str(out), "--collect-set", value], capture_output=True, text=True)
+    assert r.returncode == 2 and "--collect-set" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not out.exists() and not out.with_suffix(".npz").exists()

@@ -61,12 +61,18 @@ def cmd_train(args) -> int:
     lo, hi = args.scale_aug
     if not (0.1 <= lo <= hi <= 10.0):
         raise EsuavError(f"--scale-aug must be LO HI with 0.1 <= LO <= HI <= 10, got {lo} {hi}")
+    from tracker.detector.config import config_changes
+
+    try:
+        collect = config_changes(args.collect_set)
+    except ValueError as e:
+        raise EsuavError(f"--collect-set: {e}") from None
     torch.set_num_threads(max(1, args.threads))
     meta = train_from_files(args.inputs, args.out, epochs=args.epochs, max_per_class=args.max_per_class,
                             seed=args.seed, lr=args.lr, neg_ratio=args.neg_ratio,
                             scale_aug=(float(lo), float(hi)), polarity_aug=bool(args.polarity_aug),
                             width=int(args.width), members=int(args.members), teacher=args.teacher,
-                            patch_sets=int(args.patch_sets),
+                            patch_sets=int(args.patch_sets), collect_changes=collect,
                             log=lambda m: print(m, file=sys.stderr))
     what = (f"{args.members} networks trained on {', '.join(map(str, meta['member_patches']))} patches"
             if args.members > 1 else f"verifier trained on {meta['n_patches']} patches")

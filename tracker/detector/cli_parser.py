@@ -49,5 +49,8 @@ def register(sub) -> None:
     q.add_argument("--patch-sets", type=int, default=1,
                    help="train each network on this many patch sets, set j collected as with seed SEED + j "
                         "(default 1)")
+    q.add_argument("--collect-set", nargs="+", default=[], metavar="FIELD=VALUE",
+                   help="DetectorConfig fields for collecting the training patches (default: the detector's "
+                        "defaults with the C_k trigger alone, tracker.detector.train.COLLECT_CHANGES)")
     q.add_argument("--threads", type=int, default=1)
     q.set_defaults(handler="tracker.detector.cli:cmd_train")

@@ -92,15 +92,23 @@ class _GtLookup:
         return out
 
 
+#: The detector's configuration for collecting training patches: the defaults with the seed paper's C_k trigger
+#: alone. Patches collected with the compactness trigger (tracker.detector.mce) trained a verifier that accepted
+#: far more clutter on the validation scenes (docs/detector.md "The compactness trigger"), so the shipped weights
+#: are trained on the C_k rule's candidates and the detector runs them with the compactness trigger.
+COLLECT_CHANGES = {"compact_tau": 0.0, "compact_gate": 0.0}
+
+
 def collect_patches(events_iter, width: int, height: int, gt: dict[str, np.ndarray], *,
                     config: DetectorConfig | None = None, box_margin: float = 4.0, neg_margin: float = 20.0,
                     dir_window_us: int = 20_000, max_per_class: int = 3000, seed: int = 0, neg_ratio: float = 1.0):
-    """Runs the detector (verifier off) over ``events_iter`` and returns (patches float16[N,128,128], y, phi):
+    """Runs the detector (verifier off; ``config`` or the defaults with :data:`COLLECT_CHANGES`) over
+    ``events_iter`` and returns (patches float16[N,128,128], y, phi):
     every UAV patch kept up to the balance and ``neg_ratio`` times as many non-UAV ones (reservoirs of at most
     ``max_per_class`` UAV and ``neg_ratio * max_per_class`` non-UAV patches)."""
     from tracker.detector.pipeline import Detector
 
-    cfg = (config or DetectorConfig()).replace(use_mt=False, use_mcc=True)
+    cfg = (config or DetectorConfig(**COLLECT_CHANGES)).replace(use_mt=False, use_mcc=True)
     det = Detector(width=width, height=height, config=cfg)
     look = _GtLookup(gt, dir_window_us)
     rng = np.random.default_rng(seed)
@@ -264,14 +272,15 @@ def train_verifier(patches: np.ndarray, y: np.ndarray, phi: np.ndarray, *, epoch
 
 def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 8, max_per_class: int = 3000,
                      seed: int = 0, neg_ratio: float = 1.0, members: int = 1, teacher: str | None = None,
-                     patch_sets: int = 1, log=print, **kw) -> dict:
+                     patch_sets: int = 1, collect_changes: dict | None = None, log=print, **kw) -> dict:
     """Collects patches from every file, trains, and writes the weights twice: ``OUT.pt`` (the torch network,
     for more training and the FLOP count) and ``OUT.npz`` (its folded arrays, which the detector loads without
     torch); ``out`` may name either. ``members`` > 1 trains an ensemble: member k collects and trains exactly as
     a single run with seed ``seed + k`` does, and both files hold every member (the verifier's output is their
     mean logits). ``patch_sets`` > 1: each network trains on the union of that many patch sets, set j collected
     as with seed ``seed + k + j``. ``teacher``: a ``.pt`` verifier (one or several networks) whose mean
-    probabilities are the training targets (:func:`train_verifier`). Returns the metadata stored with them (plus
+    probabilities are the training targets (:func:`train_verifier`). ``collect_changes``: ``DetectorConfig``
+    fields for the patch collection, over :data:`COLLECT_CHANGES`. Returns the metadata stored with them (plus
     the two paths)."""
     out = Path(out)
     if out.suffix not in (".pt", ".npz"):
@@ -281,11 +290,18 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
         from tracker.detector.verifier_net import load_weight_members
 
         teachers, _ = load_weight_members(teacher)
+    collect = {**COLLECT_CHANGES, **(collect_changes or {})}
+    try:
+        collect_cfg = DetectorConfig(**collect)
+    except TypeError as e:
+        raise EsuavError(f"patch collection: {e}") from None
+
     def patch_set(r: int) -> list[tuple]:
         """The patches a single run with seed ``r`` collects, per file."""
         out = []
         for i, path in enumerate(paths):
-            p, y, ph = patches_from_file(path, max_per_class=max_per_class, seed=r + i, neg_ratio=neg_ratio)
+            p, y, ph = patches_from_file(path, config=collect_cfg, max_per_class=max_per_class, seed=r + i,
+                                         neg_ratio=neg_ratio)
             log(f"{path}: {int(y.sum())} UAV + {int((1 - y).sum())} non-UAV patches")
             out.append((p, y, ph))
         return out
@@ -310,6 +326,8 @@ def train_from_files(paths: list[str], out: str | os.PathLike, *, epochs: int = 
             "seed": int(seed), "neg_ratio": float(neg_ratio),
             "scale_aug": [float(v) for v in kw.get("scale_aug", (1.0, 1.0))],
             "polarity_aug": bool(kw.get("polarity_aug", False)), "width": int(kw.get("width", 8))}
+    if collect_changes:
+        meta.update(collect_changes=dict(collect))
     if teacher is not None:
         meta.update(teacher=Path(teacher).name, teacher_members=len(teachers))
     if patch_sets > 1:
