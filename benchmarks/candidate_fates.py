@@ -14,7 +14,6 @@ their events.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from collections import Counter
@@ -28,7 +27,7 @@ sys.path[:] = [_HERE, os.path.dirname(_HERE)] + [p for p in sys.path if os.path.
 def fates(scene: str, cfg) -> tuple[Counter, list[np.ndarray], list[float], list[int]]:
     """(end counts, the confidences of each lost candidate, their ages ms, their events) of ``scene``."""
     from dataset.eventfile import EventFile
-    from drone_latency import _box_at, drone_boxes
+    from drone_latency import drone_boxes, feed_ms, on_a_drone
     from tracker.detector.pipeline import Detector
     from tracker.state import CANDIDATE, LOST, LOST_REASONS, VALID
 
@@ -44,13 +43,6 @@ def fates(scene: str, cfg) -> tuple[Counter, list[np.ndarray], list[float], list
     events: list[int] = []
     watch: dict[int, dict] = {}
     seen: set[int] = set()
-
-    def on_drone(x: float, y: float, t: int) -> bool:
-        for tt, bx in boxes.values():
-            (x0, x1, y0, y1), gap = _box_at(tt, bx, t)
-            if gap <= 40_000 and x0 - 4 <= x <= x1 + 4 and y0 - 4 <= y <= y1 + 4:
-                return True
-        return False
 
     def watched(t_b):
         s, ds = det.trk.state, det.state
@@ -74,31 +66,18 @@ def fates(scene: str, cfg) -> tuple[Counter, list[np.ndarray], list[float], list
             bid = int(s.blob_id[i])
             if bid not in seen:
                 seen.add(bid)
-                if on_drone(float(s.x[i, 0]), float(s.x[i, 1]), t_b):
+                if on_a_drone(boxes, float(s.x[i, 0]), float(s.x[i, 1]), t_b):
                     watch[bid] = {"slot": i, "t0": t_b, "conf": np.zeros(0), "events": int(s.n_events[i])}
 
     det._control = watched
-    edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
-    idx = np.searchsorted(ev.t, edges)
-    for k in range(edges.size - 1):
-        a, b = int(idx[k]), int(idx[k + 1])
-        if b > a:
-            det.process(ev.slice(a, b))
+    feed_ms(det, ev)
     return ends, confs, ages, events
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("scenes", nargs="+")
-    ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
-    args = ap.parse_args()
-    from tracker.detector.config import DetectorConfig, config_changes
+    from drone_latency import parse_scene_args
 
-    try:
-        cfg = DetectorConfig(tiny=args.tiny, **config_changes(args.set))
-    except ValueError as e:
-        ap.error(str(e))
+    args, cfg = parse_scene_args(__doc__)
     ends: Counter = Counter()
     confs, ages, events = [], [], []
     for scene in args.scenes:

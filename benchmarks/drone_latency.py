@@ -44,6 +44,45 @@ def _box_at(tt: np.ndarray, bx: np.ndarray, t: int) -> tuple[np.ndarray, int]:
     return bx[k], abs(int(tt[k]) - t)
 
 
+def on_a_drone(boxes: dict, x: float, y: float, t: int) -> bool:
+    """(x, y) px lies in a true drone's box at ``t`` us, padded by 4 px (a ground-truth row within 40 ms)."""
+    for tt, bx in boxes.values():
+        (x0, x1, y0, y1), gap = _box_at(tt, bx, t)
+        if gap <= 40_000 and x0 - 4 <= x <= x1 + 4 and y0 - 4 <= y <= y1 + 4:
+            return True
+    return False
+
+
+def feed_ms(det, ev) -> np.ndarray:
+    """Feeds the events ``ev`` to the detector ``det`` in 1 ms slices; returns the per-event labels."""
+    edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
+    idx = np.searchsorted(ev.t, edges)
+    label = np.zeros(ev.size, np.uint8)
+    for k in range(edges.size - 1):
+        a, b = int(idx[k]), int(idx[k + 1])
+        if b > a:
+            label[a:b] = det.process(ev.slice(a, b))[0]
+    return label
+
+
+def parse_scene_args(doc: str, *, tiny: bool = True, **base):
+    """``SCENE.h5 ... [--tiny] [--set FIELD=VALUE ...]`` of a diagnostic script: (args, the ``DetectorConfig`` of
+    ``--tiny`` and ``--set`` over ``base``); an unknown field is the parser's error."""
+    from tracker.detector.config import DetectorConfig, config_changes
+
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("scenes", nargs="+")
+    if tiny:
+        ap.add_argument("--tiny", action="store_true")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
+    args = ap.parse_args()
+    try:
+        cfg = DetectorConfig(**{**base, "tiny": bool(getattr(args, "tiny", False)), **config_changes(args.set)})
+    except ValueError as e:
+        ap.error(str(e))
+    return args, cfg
+
+
 def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
     """Per drone: the ms from its first event to each of :data:`STAGES` (NaN: not reached)."""
     from dataset.eventfile import EventFile
@@ -87,13 +126,7 @@ def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
         return evaluate(T, x, y, t_us, **kw)
 
     det.mce.evaluate = recorded
-    edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
-    idx = np.searchsorted(ev.t, edges)
-    label = np.zeros(ev.size, np.uint8)
-    for k in range(edges.size - 1):
-        a, b = int(idx[k]), int(idx[k + 1])
-        if b > a:
-            label[a:b] = det.process(ev.slice(a, b))[0]
+    label = feed_ms(det, ev)
     out = {}
     for d, t0 in first_ev.items():
         hit = (target == d) & (label == 1)
@@ -113,17 +146,7 @@ def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("scenes", nargs="+")
-    ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
-    args = ap.parse_args()
-    from tracker.detector.config import DetectorConfig, config_changes
-
-    try:
-        cfg = DetectorConfig(tiny=args.tiny, **config_changes(args.set))
-    except ValueError as e:
-        ap.error(str(e))
+    args, cfg = parse_scene_args(__doc__)
     rows = []
     print(f"{'scene':>40} {'drone':>5} " + " ".join(f"{s + ' ms':>9}" for s in STAGES) + "  MCE before blob")
     for scene in args.scenes:

@@ -17,7 +17,6 @@ defaults' gate and tau and a few others.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 
@@ -40,7 +39,7 @@ def auc(score: np.ndarray, pos: np.ndarray) -> float:
 def evaluations(scene: str, cfg, radius: int) -> np.ndarray:
     """[N, 4] float: (C_k, |K_k|, kappa_k, on a drone) of every MCE evaluation of ``scene``."""
     from dataset.eventfile import EventFile
-    from drone_latency import _box_at, drone_boxes
+    from drone_latency import drone_boxes, feed_ms, on_a_drone
     from tracker.detector.pipeline import Detector
     from tracker.detector.sae import sae_patch_activity
 
@@ -57,35 +56,20 @@ def evaluations(scene: str, cfg, radius: int) -> np.ndarray:
         n, near = sae_patch_activity(T, int(x), int(y), int(t_us), int(cfg.sae_window_us), int(cfg.sae_patch),
                                      radius)
         kappa = near / (n + 1.0) if n >= cfg.compact_min_active else 0.0
-        on = False
-        for tt, bx in boxes.values():
-            (x0, x1, y0, y1), gap = _box_at(tt, bx, int(t_us))
-            on |= gap <= 40_000 and x0 - 4 <= x <= x1 + 4 and y0 - 4 <= y <= y1 + 4
-        rows.append((r.consistency, r.n_keypoints, kappa, float(on)))
+        rows.append((r.consistency, r.n_keypoints, kappa, float(on_a_drone(boxes, x, y, int(t_us)))))
         return r
 
     det.mce.evaluate = recorded
-    edges = np.arange(int(ev.t[0]) // 1000 * 1000, int(ev.t[-1]) + 1001, 1000)
-    idx = np.searchsorted(ev.t, edges)
-    for k in range(edges.size - 1):
-        a, b = int(idx[k]), int(idx[k + 1])
-        if b > a:
-            det.process(ev.slice(a, b))
+    feed_ms(det, ev)
     return np.asarray(rows, np.float64).reshape(-1, 4)
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("scenes", nargs="+")
-    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
-    args = ap.parse_args()
-    from tracker.detector.config import DetectorConfig, config_changes
+    from drone_latency import parse_scene_args
+    from tracker.detector.config import DetectorConfig
 
     defaults = DetectorConfig()
-    try:
-        cfg = DetectorConfig(**{"compact_tau": 0.0, "compact_gate": 0.0, **config_changes(args.set)})
-    except ValueError as e:
-        ap.error(str(e))
+    args, cfg = parse_scene_args(__doc__, tiny=False, compact_tau=0.0, compact_gate=0.0)
     a = np.concatenate([evaluations(s, cfg, int(defaults.compact_radius)) for s in args.scenes])
     c, nk, kappa, on = a[:, 0], a[:, 1], a[:, 2], a[:, 3] == 1
     print(f"{on.sum()} evaluations on drones, {(~on).sum()} elsewhere, {len(args.scenes)} scenes")
