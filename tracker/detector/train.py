@@ -24,7 +24,6 @@ import torch
 
 from dataset.errors import EsuavError
 from dataset.eventfile import EventFile
-from dataset.events import Events
 from tracker.detector.config import DetectorConfig
 from tracker.detector.verifier_forward import save_arrays
 from tracker.detector.verifier_net import VerifierNet, export_arrays, save_weights, verifier_loss
