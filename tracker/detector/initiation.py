@@ -19,8 +19,8 @@ blob costs no evaluation.) ASUMOT-Tiny
 evaluates on one step in ``tiny_mce_every`` only, at most ``tiny_max_per_step`` cells. The candidate is the
 core's blob (:func:`tracker.lifecycle.initiate_slot`: zero velocity, l1 = l2 = ``lambda_init`` px, rate
 ``rate_init``); its detector state (:class:`tracker.detector.state.DetectorState`) starts from the MCE result:
-C_k (1 with ``use_mce=False``, the plane-fit trigger, so eta = y_hat), the plane-fit speed |v| px/s, y_hat = 0
-(1 with ``use_mt=False``).
+C_k (1 with ``use_mce=False``, the plane-fit trigger, so eta = y_hat; ``compact_eta`` for a candidate of the
+compactness trigger, which has no C_k), the plane-fit speed |v| px/s, y_hat = 0 (1 with ``use_mt=False``).
 """
 
 from __future__ import annotations
@@ -99,9 +99,9 @@ def reset_slot(ds: DetectorState, i: int, *, t_us: int, result: MceResult, cfg: 
     ds.ring_head[i] = ds.ring_n[i] = 0
     ds.n_conf[i] = 0
     ds.y_hat[i] = 0.0 if cfg.use_mt else 1.0
-    ds.c_score[i] = result.consistency if cfg.use_mce else 1.0  # --no-mce has no C_k: eta = y_hat
-    if cfg.use_mce and result.compactness > cfg.compact_tau > 0:
-        ds.c_score[i] = cfg.compact_eta
+    c = result.consistency
+    # --no-mce has no C_k (eta = y_hat); a candidate the compactness trigger spawned has none either (NaN)
+    ds.c_score[i] = 1.0 if not cfg.use_mce else (cfg.compact_eta if np.isnan(c) else c)
     ds.spawn_speed[i] = float(np.hypot(result.vx, result.vy))
     ds.verified_at[i] = 0
     ds.verified_t[i] = t_us

@@ -24,6 +24,13 @@ from tracker.state import BlobState, VALID
 TABLE_COLUMNS = ("t_us", "target", "cx", "cy", "x0", "y0", "x1", "y1", "score")
 
 
+def box_half_sizes(l1, l2, theta) -> tuple[np.ndarray, np.ndarray]:
+    """Half-width and half-height (px) of the axis-aligned box around a blob's 2-sigma ellipse (scales ``l1``,
+    ``l2`` px, orientation ``theta`` rad): 2 sqrt((l1 cos)^2 + (l2 sin)^2), 2 sqrt((l1 sin)^2 + (l2 cos)^2)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return 2.0 * np.sqrt((l1 * c) ** 2 + (l2 * s) ** 2), 2.0 * np.sqrt((l1 * s) ** 2 + (l2 * c) ** 2)
+
+
 @dataclass
 class DetectorStats:
     """Counters of one run (for docs and benchmarks)."""
@@ -76,9 +83,7 @@ class TrackTable:
             dt = (t_f - s.t_pred[idx]) * 1e-6
             cx = s.x[idx, 0] + dt * s.x[idx, 2]
             cy = s.x[idx, 1] + dt * s.x[idx, 3]
-            l1, l2, th = s.x[idx, 4], s.x[idx, 5], s.x[idx, 6]
-            hx = 2.0 * np.sqrt((l1 * np.cos(th)) ** 2 + (l2 * np.sin(th)) ** 2)
-            hy = 2.0 * np.sqrt((l1 * np.sin(th)) ** 2 + (l2 * np.cos(th)) ** 2)
+            hx, hy = box_half_sizes(s.x[idx, 4], s.x[idx, 5], s.x[idx, 6])
             x0, x1 = float(np.min(cx - hx)), float(np.max(cx + hx))
             y0, y1 = float(np.min(cy - hy)), float(np.max(cy + hy))
             x0, y0 = max(0.0, x0), max(0.0, y0)

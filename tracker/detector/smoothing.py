@@ -38,7 +38,7 @@ import numpy as np
 
 from dataset.events import Events
 from tracker.blobs import BlobTracker
-from tracker.detector.reporting import TABLE_COLUMNS, TrackTable
+from tracker.detector.reporting import TABLE_COLUMNS, TrackTable, box_half_sizes
 from tracker.params import BlobParams
 
 
@@ -163,9 +163,7 @@ class FixedLagSmoother:
         j = np.minimum(np.searchsorted(-smp["t_us"], -tf), smp["t_us"].size - 1)
         ok = np.abs(smp["t_us"][j] - tf) <= 1000
         j, tf = j[ok], tf[ok]
-        l1, l2, th = (smp[c][j].astype(np.float64) for c in ("l1", "l2", "theta"))
-        bx = 2.0 * np.sqrt((l1 * np.cos(th)) ** 2 + (l2 * np.sin(th)) ** 2)
-        by = 2.0 * np.sqrt((l1 * np.sin(th)) ** 2 + (l2 * np.cos(th)) ** 2)
+        bx, by = box_half_sizes(*(smp[c][j].astype(np.float64) for c in ("l1", "l2", "theta")))
         self._added.append((u, tf, smp["x"][j].astype(np.float64), smp["y"][j].astype(np.float64), bx, by, sc))
 
     # -- streaming ---------------------------------------------------------------------------------------
