@@ -10,7 +10,7 @@ import pytest
 from dataset.events import Events
 from tracker.detector.pipeline import detector_blob_params
 from tracker.detector.reporting import TABLE_COLUMNS, TrackTable
-from tracker.detector.smoothing import FixedLagSmoother
+from tracker.detector.smoothing import FixedLagSmoother, HeldColumns
 
 W, H = 320, 240
 FRAME = 33_333.33
@@ -96,10 +96,40 @@ def test_the_output_does_not_depend_on_the_chunking(confirm_us):
     causal = drone & _near(ev, 0) & np.isin((ev.t // FRAME).astype(int), [4, 5, 6, 7, 13, 14, 15, 20, 21])
     ref = _run(ev, causal, rows, 1 << 20, confirm_us=confirm_us)
     assert np.any(ref[0] != causal)
-    for chunk in (997, 20_011, 65_536):
+    for chunk in (61, 997, 20_011, 65_536):
         got = _run(ev, causal, rows, chunk, confirm_us=confirm_us)
         np.testing.assert_array_equal(got[0], ref[0], err_msg=f"chunk {chunk}")
         np.testing.assert_array_equal(got[1], ref[1], err_msg=f"chunk {chunk}")
+
+
+def test_held_columns_keep_the_rows_of_a_concatenation_and_a_bounded_buffer():
+    """Random appends, in-place writes through the view and pops, against a list of rows kept by concatenation;
+    the buffer stays within a constant factor of the rows held (not of all the rows that passed)."""
+    rng = np.random.default_rng(11)
+    held, ref = HeldColumns(), [np.zeros(0, np.int64), np.zeros(0, np.float32)]
+    most, k = 0, 0
+    for step in range(400):
+        n = int(rng.integers(0, 3_000))
+        cols = (np.arange(k, k + n, dtype=np.int64), rng.random(n).astype(np.float32))
+        k += n
+        held.append(cols)
+        ref = [np.concatenate((a, b)) for a, b in zip(ref, cols)]
+        most = max(most, len(held))
+        v = held.view()
+        hit = rng.random(len(held)) < 0.1
+        v[1][hit] = -1.0                # writes reach the held rows, as the smoother's claims do
+        ref[1][hit] = -1.0
+        np.testing.assert_array_equal(v[0], ref[0])
+        np.testing.assert_array_equal(v[1], ref[1])
+        n_out = int(rng.integers(0, len(held) + 1)) if step % 3 else 0
+        out = held.pop(n_out)
+        np.testing.assert_array_equal(out[0], ref[0][:n_out])
+        np.testing.assert_array_equal(out[1], ref[1][:n_out])
+        ref = [a[n_out:] for a in ref]
+        assert len(held) == ref[0].size
+    cap = held._cols[0].shape[0]
+    assert cap <= max(1 << 16, 2 * (most + 3_000))
+    assert k > 5 * cap                      # so the buffer was reused, not grown to hold every row
 
 
 def test_a_gap_is_filled_between_the_two_rows_only():

@@ -45,6 +45,49 @@ from tracker.params import BlobParams
 _SLICE = 16_384   # events per step of a backward blob (it stops at the first slice after it is lost)
 
 
+class HeldColumns:
+    """The held events and their output as columns (x, y, t, p, label, target, score), rows ``[lo, hi)`` of one
+    buffer per column: a chunk is copied in once, the final rows leave from the front, and the live rows move
+    to the front only when the buffer's end is reached (with a buffer at least twice the rows held then), so a
+    row is copied a bounded number of times however small the chunks are."""
+
+    def __init__(self) -> None:
+        self._cols: list[np.ndarray] | None = None
+        self.lo = self.hi = 0
+
+    def __len__(self) -> int:
+        return self.hi - self.lo
+
+    def append(self, cols: tuple[np.ndarray, ...]) -> None:
+        n = int(cols[0].shape[0])
+        if self._cols is None:
+            self._cols = [np.empty(max(2 * n, 1 << 16), c.dtype) for c in cols]
+        cap = self._cols[0].shape[0]
+        if self.hi + n > cap:
+            live = self.hi - self.lo
+            size = max(cap, 2 * (live + n))
+            for k, a in enumerate(self._cols):
+                b = a if size == cap else np.empty(size, a.dtype)
+                b[:live] = a[self.lo:self.hi]
+                self._cols[k] = b
+            self.lo, self.hi = 0, live
+        for a, c in zip(self._cols, cols):
+            a[self.hi:self.hi + n] = c
+        self.hi += n
+
+    def view(self) -> tuple[np.ndarray, ...]:
+        """The held rows, as writeable views (valid until the next :meth:`append` or :meth:`pop`)."""
+        if self._cols is None:
+            return ()
+        return tuple(a[self.lo:self.hi] for a in self._cols)
+
+    def pop(self, n: int) -> tuple[np.ndarray, ...]:
+        """Copies of the first ``n`` held rows, which leave the buffer."""
+        out = tuple(a[self.lo:self.lo + n].copy() for a in self._cols)
+        self.lo += n
+        return out
+
+
 class FixedLagSmoother:
     """Holds the detector's per-event output for ``lag_us`` us and labels the events that the segments starting
     within that time after them claim (the module's rule).
@@ -69,7 +112,7 @@ class FixedLagSmoother:
         self.params = params
         self.confirm_us = int(confirm_us)
         self.wait_us = int(confirm_us + 2 * tracks.frame_us) if confirm_us > 0 else 0
-        self._held: tuple[np.ndarray, ...] | None = None   # x, y, t, p, label, target, score
+        self._held = HeldColumns()                          # x, y, t, p, label, target, score
         self._n_seen = 0                                    # rows of the table read so far
         self._last: dict[int, tuple] = {}                   # identity -> its last row (t, cx, cy, hx, hy)
         self._times: dict[int, list[int]] = {}              # identity -> its row times
@@ -126,7 +169,7 @@ class FixedLagSmoother:
         """Runs a blob of the core backward from segment ``seg`` over the held events of its window and claims the
         free events in its support (the module's rule); records the rows of its frames."""
         u, t_s, cx, cy, hx, hy, vx, vy, sc, prev = seg
-        x, y, t, p, label, target, score = self._held
+        x, y, t, p, label, target, score = self._held.view()
         lo = t_s - self.lag_us if prev is None else max(t_s - self.lag_us, prev[0] + 1)
         i0, i1 = int(t.searchsorted(lo, "left")), int(t.searchsorted(t_s, "left"))
         if i1 <= i0:
@@ -172,25 +215,21 @@ class FixedLagSmoother:
         """Takes a chunk and its causal output (``label``, ``target``, ``score`` are labelled in place while
         held); returns the events that are final (``t + delay_us <= t_known``, the time of the detector's last
         control step), or None when none is."""
-        new = (*Events.coerce(events), label, target, score)
-        self._held = new if self._held is None else tuple(np.concatenate((a, b)) for a, b in zip(self._held, new))
+        self._held.append((*Events.coerce(events), label, target, score))
         if t_known is None:
             return None
         self._decide(int(t_known))
-        n_out = int(self._held[2].searchsorted(int(t_known) - self.delay_us, "right"))
+        n_out = int(self._held.view()[2].searchsorted(int(t_known) - self.delay_us, "right"))
         if n_out == 0:
             return None
-        out = tuple(a[:n_out] for a in self._held)
-        self._held = tuple(a[n_out:] for a in self._held)
-        return _output(out)
+        return _output(self._held.pop(n_out))
 
     def flush(self) -> tuple[Events, np.ndarray, np.ndarray, np.ndarray] | None:
         """The events still held (at the end of the stream)."""
         self._decide(None)
-        if self._held is None:
+        if len(self._held) == 0:
             return None
-        out, self._held = self._held, None
-        return _output(out) if out[2].size else None
+        return _output(self._held.pop(len(self._held)))
 
     def add_rows(self, table: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """``table`` (the detector's ``uav_tracks``, after track confirmation) with the rows of the frames that a
