@@ -29,10 +29,12 @@ sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath
 
 from dataset.eventfile import EventFile  # noqa: E402
 
+BANDS = (1, 5, 20, 80)   # lower ends of the bands of a drone's events in one bin
+
 
 def coverage(scene: str, pred: str, bin_us: int) -> list[tuple]:
     """Per true drone of ``scene``: (detected, missed before, missed after, missed never, delay ms, its events in
-    detected bins, how many of them are labelled)."""
+    detected bins, how many of them are labelled, [(events in the bin, detected) per bin of the drone])."""
     with EventFile(scene) as ef:
         t = ef.read().t
         target = ef.read_labels("target")
@@ -42,17 +44,19 @@ def coverage(scene: str, pred: str, bin_us: int) -> list[tuple]:
     rows = []
     for d in np.unique(target[target > 0]):
         m = target == d
-        bins = np.unique(b[m])
+        bins, n_in_bin = np.unique(b[m], return_counts=True)
         det_bins = np.unique(b[m & hit])
+        pairs = list(zip(n_in_bin.tolist(), np.isin(bins, det_bins).tolist()))
         if det_bins.size == 0:
-            rows.append((0, 0, 0, int(bins.size), float("nan"), 0, 0))
+            rows.append((0, 0, 0, int(bins.size), float("nan"), 0, 0, pairs))
             continue
         first = det_bins[0]
         before = int(np.count_nonzero(bins < first))
         after = int(bins.size - before - det_bins.size)
         delay = (int(t[m & hit][0]) - int(t[m][0])) / 1000
         in_det = m & np.isin(b, det_bins)
-        rows.append((int(det_bins.size), before, after, 0, delay, int(in_det.sum()), int((in_det & hit).sum())))
+        rows.append((int(det_bins.size), before, after, 0, delay, int(in_det.sum()), int((in_det & hit).sum()),
+                     pairs))
     return rows
 
 
@@ -84,6 +88,13 @@ def main() -> int:
         acc_in = f"{n_hit / n_in:20.3f}" if n_in else f"{'-':>20}"
         print(f"{name:>22} {len(rows):6d} " + " ".join(f"{v / tot:7.3f} " for v in a.sum(axis=0)) + med + " "
               + acc_in)
+    pairs = np.array([q for v in per.values() for r in v for q in r[7]], float).reshape(-1, 2)
+    print(f"pooled Pd by the drone's events in a {args.bin_ms:g} ms bin:")
+    for lo, hi in zip(BANDS, (*BANDS[1:], None)):
+        m = (pairs[:, 0] >= lo) & ((pairs[:, 0] < hi) if hi else True)
+        name = f"{lo}-{hi - 1}" if hi else f">= {lo}"
+        pd = f"{pairs[m, 1].mean():.3f}" if m.any() else "-"
+        print(f"  {name:>8} events: {m.mean():.3f} of the pairs, Pd {pd}")
     return 0
 
 

@@ -128,7 +128,7 @@ def test_held_columns_keep_the_rows_of_a_concatenation_and_a_bounded_buffer():
         ref = [a[n_out:] for a in ref]
         assert len(held) == ref[0].size
     cap = held._cols[0].shape[0]
-    assert cap <= max(1 << 16, 2 * (most + 3_000))
+    assert cap <= 2 * most + 3_000 + (1 << 16)
     assert k > 5 * cap                      # so the buffer was reused, not grown to hold every row
 
 

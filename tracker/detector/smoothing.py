@@ -43,13 +43,14 @@ from tracker.params import BlobParams
 
 
 _SLICE = 16_384   # events per step of a backward blob (it stops at the first slice after it is lost)
+_SPARE = 1 << 16  # rows of a held buffer beyond those it must take
 
 
 class HeldColumns:
     """The held events and their output as columns (x, y, t, p, label, target, score), rows ``[lo, hi)`` of one
     buffer per column: a chunk is copied in once, the final rows leave from the front, and the live rows move
-    to the front only when the buffer's end is reached (with a buffer at least twice the rows held then), so a
-    row is copied a bounded number of times however small the chunks are."""
+    to the front only when the buffer's end is reached, into a buffer with room for as many rows again (grown
+    when needed), so a row is moved about once on average however small the chunks are."""
 
     def __init__(self) -> None:
         self._cols: list[np.ndarray] | None = None
@@ -61,11 +62,12 @@ class HeldColumns:
     def append(self, cols: tuple[np.ndarray, ...]) -> None:
         n = int(cols[0].shape[0])
         if self._cols is None:
-            self._cols = [np.empty(max(2 * n, 1 << 16), c.dtype) for c in cols]
+            self._cols = [np.empty(n + _SPARE, c.dtype) for c in cols]
         cap = self._cols[0].shape[0]
         if self.hi + n > cap:
+            # after the move at least ``live`` rows stay free, so the rows moved are paid for by as many appended
             live = self.hi - self.lo
-            size = max(cap, 2 * (live + n))
+            size = cap if 2 * live + n <= cap else 2 * live + n + _SPARE
             for k, a in enumerate(self._cols):
                 b = a if size == cap else np.empty(size, a.dtype)
                 b[:live] = a[self.lo:self.hi]
