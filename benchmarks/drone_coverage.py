@@ -67,6 +67,7 @@ def main() -> int:
     ap.add_argument("--bin-ms", type=float, default=50.0)
     args = ap.parse_args()
     per: dict[str, list] = defaultdict(list)
+    mot: dict[str, int] = defaultdict(int)
     for pred in sorted(glob.glob(os.path.join(args.dir, f"pred_*_{args.variant}.h5"))):
         m = re.match(rf"pred_(.+)_(\d+)_{re.escape(args.variant)}\.h5$", os.path.basename(pred))
         scenes = glob.glob(os.path.join(args.dir, f"{m.group(1)}_{m.group(2)}_*.h5")) if m else []
@@ -74,6 +75,8 @@ def main() -> int:
             print(f"{pred}: no single scene file beside it; skipped")
             continue
         per[m.group(1)] += coverage(scenes[0], pred, int(args.bin_ms * 1000))
+        for k, v in mot_counts(scenes[0], pred).items():
+            mot[k] += v
     if not per:
         print(f"no prediction files pred_*_{args.variant}.h5 in {args.dir}")
         return 1
@@ -95,7 +98,19 @@ def main() -> int:
         name = f"{lo}-{hi - 1}" if hi else f">= {lo}"
         pd = f"{pairs[m, 1].mean():.3f}" if m.any() else "-"
         print(f"  {name:>8} events: {m.mean():.3f} of the pairs, Pd {pd}")
+    n = mot["num_objects"]
+    parts = [mot[k] / n for k in ("num_misses", "num_false_positives", "num_switches")]
+    print(f"pooled MOTA {1 - sum(parts):.3f} = 1 - misses {parts[0]:.3f} - false positives {parts[1]:.3f} - "
+          f"switches {parts[2]:.3f} ({n} ground-truth objects)")
     return 0
+
+
+def mot_counts(scene: str, pred: str) -> dict[str, int]:
+    """The MOT counts of ``pred`` against ``scene`` (objects, misses, false positives, switches)."""
+    from eval.bench.evaluate import evaluate_pair
+
+    t = evaluate_pair(scene, pred)["tracking"]
+    return {k: int(t[k]) for k in ("num_objects", "num_misses", "num_false_positives", "num_switches")}
 
 
 if __name__ == "__main__":
