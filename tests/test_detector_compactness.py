@@ -62,14 +62,14 @@ def test_a_small_isolated_blob_spawns_by_compactness_without_orb():
 def test_extended_structure_below_the_gate_is_not_evaluated_by_orb():
     """A moving edge 48 px long: its events are spread over the patch, kappa_k is below the gate, no spawn and no
     ORB, though the C_k rule alone would spawn on part of the same patches."""
-    from test_detector_stages import _edge, _sae
+    from sae_scenes import edge_events, sae_of
 
     gated = MotionConsistencyEstimator(DetectorConfig(sae_blur=1.0))
     c_only = MotionConsistencyEstimator(DetectorConfig(sae_blur=1.0, compact_tau=0.0, compact_gate=0.0))
     c_triggers = 0
     for seed in range(6):
-        x, y, t = _edge(seed)
-        T = _sae(x, y, t)[0]
+        x, y, t = edge_events(seed)
+        T = sae_of(x, y, t)[0]
         args = (T, int(x[-1]), int(y[-1]), int(t[-1]))
         r = gated.evaluate(*args)
         assert r.compactness < DetectorConfig().compact_gate

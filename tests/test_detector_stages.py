@@ -8,37 +8,12 @@ import pytest
 from tracker.detector.config import DetectorConfig
 from tracker.detector.mcc import cluster
 from tracker.detector.mce import MotionConsistencyEstimator, consistency
-from tracker.detector.sae import NEVER, new_sae, sae_add, sae_image, sae_plane_fit
+from tracker.detector.sae import NEVER, sae_image, sae_plane_fit
 
-W = H = 256
+from sae_scenes import W, H, edge_events, noise_events, sae_of
 
 
 C_ONLY = {"compact_tau": 0.0, "compact_gate": 0.0}   # the seed paper's C_k trigger alone: C_k on every patch
-
-
-def _edge(seed, *, length=48, speed=600.0, angle=0.4, n=6000, dur=30_000):
-    """Events of a straight edge of ``length`` px sweeping at ``speed`` px/s along ``angle``, ending at (128,128)."""
-    rng = np.random.default_rng(seed)
-    t = np.sort(rng.integers(0, dur, n))
-    d = np.array([np.cos(angle), np.sin(angle)])
-    nrm = np.array([-d[1], d[0]])
-    s = rng.uniform(-length / 2, length / 2, n)
-    pos = (128.0 + (speed * (t - dur) * 1e-6)[:, None] * d[None] + s[:, None] * nrm[None]
-           + rng.normal(0, 0.7, (n, 2)))
-    return np.clip(pos[:, 0], 0, W - 1).astype(np.uint16), np.clip(pos[:, 1], 0, H - 1).astype(np.uint16), \
-        t.astype(np.int64)
-
-
-def _noise(seed, n=4000, dur=30_000):
-    rng = np.random.default_rng(seed)
-    return (rng.integers(0, W, n).astype(np.uint16), rng.integers(0, H, n).astype(np.uint16),
-            np.sort(rng.integers(0, dur, n)).astype(np.int64))
-
-
-def _sae(x, y, t, take=None):
-    s = new_sae(W, H, cell=32)
-    sae_add(*s, 32, x, y, t, np.ones(t.size, np.uint8) if take is None else take)
-    return s
 
 
 def test_sae_keeps_latest_unassociated_time_and_cell_counters():
@@ -46,7 +21,7 @@ def test_sae_keeps_latest_unassociated_time_and_cell_counters():
     y = np.array([6, 6, 3, 6], np.uint16)
     t = np.array([10, 20, 30, 40], np.int64)
     take = np.array([1, 1, 1, 0], np.uint8)  # the last event was associated: it must not enter the SAE
-    T, n, cx, cy, ct = _sae(x, y, t, take)
+    T, n, cx, cy, ct = sae_of(x, y, t, take)
     assert T[6, 5] == 20 and T[3, 40] == 30 and T[6, 7] == NEVER
     assert n[0, 0] == 2 and n[0, 1] == 1 and ct[0, 0] == 20 and (cx[0, 1], cy[0, 1]) == (40, 3)
     img = np.zeros((64, 64), np.uint8)
@@ -75,12 +50,12 @@ def test_coherent_edge_gives_high_consistency_and_noise_low():
     mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=1.0, **C_ONLY))
     c_edge, c_noise, trig_edge, trig_noise = [], [], 0, 0
     for seed in range(6):
-        for gen, out in ((_edge, c_edge), (_noise, c_noise)):
+        for gen, out in ((edge_events, c_edge), (noise_events, c_noise)):
             x, y, t = gen(seed)
-            T = _sae(x, y, t)[0]
+            T = sae_of(x, y, t)[0]
             r = mce.evaluate(T, int(x[-1]), int(y[-1]), int(t[-1]))
             out.append(r.consistency)
-            if gen is _edge:
+            if gen is edge_events:
                 trig_edge += r.trigger
             else:
                 trig_noise += r.trigger
@@ -99,16 +74,16 @@ def test_default_blur_leaves_no_keypoints_on_sparse_isolated_noise():
     default = MotionConsistencyEstimator(cfg)
     n_sharp, n_default = [], []
     for seed in range(8):
-        x, y, t = _noise(seed, n=500)
-        T = _sae(x, y, t)[0]
+        x, y, t = noise_events(seed, n=500)
+        T = sae_of(x, y, t)[0]
         n_sharp.append(sharp.keypoints(T, int(x[-1]), int(y[-1]), int(t[-1]))[0].size)
         n_default.append(default.keypoints(T, int(x[-1]), int(y[-1]), int(t[-1]))[0].size)
         assert not default.evaluate(T, int(x[-1]), int(y[-1]), int(t[-1])).trigger
     assert min(n_sharp) > cfg.n_min and max(n_default) <= cfg.n_min
     trig = 0
     for seed in range(6):
-        x, y, t = _edge(seed)
-        T = _sae(x, y, t)[0]
+        x, y, t = edge_events(seed)
+        T = sae_of(x, y, t)[0]
         trig += default.evaluate(T, int(x[-1]), int(y[-1]), int(t[-1])).trigger
     assert trig >= 2  # 3 of the 6 (6 of 6 at sigma 1 px, the test above): thin edges pay for the denoising
 
@@ -124,8 +99,8 @@ def test_plane_fit_recovers_a_planar_time_surface_and_triggers_no_mce_variant():
     assert (ex, ey) == (pytest.approx(vx, rel=1e-2), pytest.approx(vy, rel=1e-2))
     lr = MotionConsistencyEstimator(DetectorConfig(use_mce=False, sae_window_us=10**9))
     assert lr.evaluate(T, 120, 120, int(T.max())).trigger
-    x, y, t = _noise(3)
-    assert not lr.evaluate(_sae(x, y, t)[0], int(x[-1]), int(y[-1]), int(t[-1])).trigger
+    x, y, t = noise_events(3)
+    assert not lr.evaluate(sae_of(x, y, t)[0], int(x[-1]), int(y[-1]), int(t[-1])).trigger
 
 
 def _drone_fragments(rng, centre, vel, k=3):
@@ -252,9 +227,9 @@ def test_evaluate_fused_consistency_equals_keypoints_then_formula(blur):
     mce = MotionConsistencyEstimator(DetectorConfig(sae_blur=blur, **C_ONLY))
     n_with_kp = 0
     for seed in range(6):
-        for gen in (_edge, _noise):
+        for gen in (edge_events, noise_events):
             x, y, t = gen(seed)
-            T = _sae(x, y, t)[0]
+            T = sae_of(x, y, t)[0]
             for k in (-1, -50, -300):
                 ex, ey, et = int(x[k]), int(y[k]), int(t[-1])
                 theta, alpha, n_active = mce.keypoints(T, ex, ey, et)
