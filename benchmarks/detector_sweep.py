@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
@@ -38,7 +39,7 @@ def main() -> int:
     ap.add_argument("--weights", default=None)
     ap.add_argument("--base", nargs="+", default=[], help="FIELD=V: the values every run starts from")
     ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--out-dir", default="/tmp/esuav_sweep")
+    ap.add_argument("--out-dir", default=None, help="keep the predictions here (default: a temporary folder)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     from eval.bench.evaluate import evaluate_pair
@@ -52,6 +53,10 @@ def main() -> int:
     for s in args.set:
         k, vs = s.split("=", 1)
         runs += [(f"{k}={v}", {k: _value(v)}) for v in vs.split(",")]
+    tmp = None
+    if args.out_dir is None:   # one folder per run: two sweeps at once must not overwrite each other's files
+        tmp = tempfile.TemporaryDirectory(prefix="esuav_sweep_")
+        args.out_dir = tmp.name
     os.makedirs(args.out_dir, exist_ok=True)
     base = {"tiny": True} if args.tiny else {}
     base.update({b.split("=", 1)[0]: _value(b.split("=", 1)[1]) for b in args.base})
@@ -72,6 +77,8 @@ def main() -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
+    if tmp is not None:
+        tmp.cleanup()
     return 0
 
 

@@ -291,9 +291,12 @@ def test_esuav_annotate_prints_the_url_with_its_token(tmp_path, no_token):
     path = tmp_path / "scene.h5"
     make_scene(path, drones=(1,), duration_us=300_000)
     cmd = [sys.executable, "-u", "-m", "dataset.cli", "annotate", str(path), "--port", "0"]
+    # Ctrl-C's default for the child even when this test runs in a background job (a shell starts those with
+    # SIGINT ignored, the child inherits that, and Python then installs no KeyboardInterrupt handler)
     proc = subprocess.Popen(cmd + (["--no-token"] if no_token else []), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+                            env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = proc.stdout.readline()  # blocks until the server is up (or the command ended)
         m = re.search(r"-> (http://127\.0\.0\.1:(\d+)/(\?token=([\w-]+))?)\s", line)
