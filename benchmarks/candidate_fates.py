@@ -6,8 +6,10 @@ Each scene runs through :class:`tracker.detector.pipeline.Detector` (defaults, o
 slices. A candidate is *on a drone* when, at the first control step that sees it, its centre lies in a true drone's
 box padded by 4 px (``tracks/gt_drones``, rows within 40 ms; as ``benchmarks/drone_latency.py`` matches). After
 every control step each such candidate is followed until it is VALID (promoted) or no longer live; a lost one
-is counted under the core's loss reason (``tracker.state.LOST_REASONS``: ``removed`` is a verifier rejection or
-the candidate time-out, ``out_of_frame``, ``degenerate``, ...). Printed: the counts, and for the lost ones the
+is counted under the core's loss reason (``tracker.state.LOST_REASONS``: ``out_of_frame``, ``degenerate``, ...),
+``removed`` split into ``rejected`` (deleted by the verification step: all of its buffer below
+``reject_threshold``, or never promoted after 2B verifications) and ``timed out`` (the candidate time-out of the
+lifecycle step). Printed: the counts, and for the lost ones the
 quantiles of the verifier confidences they had been given (those verified at least once), their age (ms) and
 their events.
 """
@@ -37,6 +39,16 @@ def fates(scene: str, cfg) -> tuple[Counter, list[np.ndarray], list[float], list
         W, H = ef.info.width, ef.info.height
     det = Detector(width=W, height=H, config=cfg)
     control = det._control
+    verify = det._verify
+    rejected: set[int] = set()   # blob ids the verification step deleted
+
+    def verify_seen(t_b):
+        s = det.trk.state
+        live = np.flatnonzero(s.status == CANDIDATE)
+        verify(t_b)
+        rejected.update(s.blob_id[live[s.status[live] == LOST]].tolist())
+
+    det._verify = verify_seen
     ends: Counter = Counter()
     confs: list[np.ndarray] = []
     ages: list[float] = []
@@ -57,7 +69,10 @@ def fates(scene: str, cfg) -> tuple[Counter, list[np.ndarray], list[float], list
                 continue
             else:
                 lost = s.blob_id[i] == bid and s.status[i] == LOST
-                ends[LOST_REASONS.get(int(s.reason[i]), "?") if lost else "slot reused"] += 1
+                why = LOST_REASONS.get(int(s.reason[i]), "?") if lost else "slot reused"
+                if why == "removed":
+                    why = "rejected" if bid in rejected else "timed out"
+                ends[why] += 1
                 confs.append(w["conf"])
                 ages.append((t_b - w["t0"]) / 1000)
                 events.append(w["events"])

@@ -34,7 +34,8 @@ BANDS = (1, 5, 20, 80)   # lower ends of the bands of a drone's events in one bi
 
 def coverage(scene: str, pred: str, bin_us: int) -> list[tuple]:
     """Per true drone of ``scene``: (detected, missed before, missed after, missed never, delay ms, its events in
-    detected bins, how many of them are labelled, [(events in the bin, detected) per bin of the drone])."""
+    detected bins, how many of them are labelled, [(events in the bin, 0 detected / 1 missed before / 2 missed after /
+    3 never) per bin of the drone])."""
     with EventFile(scene) as ef:
         t = ef.read().t
         target = ef.read_labels("target")
@@ -46,7 +47,10 @@ def coverage(scene: str, pred: str, bin_us: int) -> list[tuple]:
         m = target == d
         bins, n_in_bin = np.unique(b[m], return_counts=True)
         det_bins = np.unique(b[m & hit])
-        pairs = list(zip(n_in_bin.tolist(), np.isin(bins, det_bins).tolist()))
+        hit_bin = np.isin(bins, det_bins)
+        # per bin: 0 detected, 1 missed before the first detection, 2 missed after it, 3 on a drone never detected
+        kind = np.where(hit_bin, 0, np.where(bins < det_bins[0], 1, 2)) if det_bins.size else np.full(bins.size, 3)
+        pairs = list(zip(n_in_bin.tolist(), kind.tolist()))
         if det_bins.size == 0:
             rows.append((0, 0, 0, int(bins.size), float("nan"), 0, 0, pairs))
             continue
@@ -96,8 +100,12 @@ def main() -> int:
     for lo, hi in zip(BANDS, (*BANDS[1:], None)):
         m = (pairs[:, 0] >= lo) & ((pairs[:, 0] < hi) if hi else True)
         name = f"{lo}-{hi - 1}" if hi else f">= {lo}"
-        pd = f"{pairs[m, 1].mean():.3f}" if m.any() else "-"
-        print(f"  {name:>8} events: {m.mean():.3f} of the pairs, Pd {pd}")
+        if not m.any():
+            print(f"  {name:>8} events: none")
+            continue
+        f = [float(np.mean(pairs[m, 1] == k)) for k in range(4)]
+        print(f"  {name:>8} events: {m.mean():.3f} of the pairs, Pd {f[0]:.3f}; missed before {f[1]:.3f}, "
+              f"after {f[2]:.3f}, never {f[3]:.3f}")
     n = mot["num_objects"]
     parts = [mot[k] / n for k in ("num_misses", "num_false_positives", "num_switches")]
     print(f"pooled MOTA {1 - sum(parts):.3f} = 1 - misses {parts[0]:.3f} - false positives {parts[1]:.3f} - "

@@ -69,7 +69,7 @@ def verify_reference(det: Detector, t_b: int) -> None:
         ds.y_hat[i] = y[k]
         nb = ds.n_conf[i]
         last = ds.conf[i, [(nb - 1 - j) % L for j in range(min(B, nb))]]
-        if not ds.dir_set[i] or s.status[i] == CANDIDATE:
+        if nb <= cfg.direction_sets and (not ds.dir_set[i] or s.status[i] == CANDIDATE):
             speed = max(float(np.hypot(s.x[i, 2], s.x[i, 3])), ds.spawn_speed[i])
             s.x[i, 2], s.x[i, 3] = speed * np.cos(phi[k]), speed * np.sin(phi[k])
             ds.dir_set[i] = True

@@ -163,7 +163,8 @@ def test_full_model_beats_no_mcc_and_tiny_detects_drones(synth_runs):
     assert tiny["pd"] > 0.3  # intermittent MCE still finds the drones (later than the full model)
 
 
-@pytest.mark.parametrize("cfg", [DetectorConfig(), DetectorConfig(use_mt=False)], ids=["mt", "no-mt"])
+@pytest.mark.parametrize("cfg", [DetectorConfig(), DetectorConfig(direction_sets=100), DetectorConfig(use_mt=False)],
+                         ids=["mt", "mt-every-direction", "no-mt"])
 def test_numba_control_kernels_equal_their_python_references(cfg):
     """lifecycle_kernel and promotion_kernel (Detector._lifecycle, _verify) against the NumPy/Python code of
     tests/detector_reference.py: same labels, tracks, stats and blob state."""
@@ -189,6 +190,37 @@ def test_numba_control_kernels_equal_their_python_references(cfg):
     ta, tb = fast.finish(), ref.finish()
     for k in ta:
         np.testing.assert_array_equal(ta[k], tb[k])
+
+
+@pytest.mark.parametrize("sets", [0, 1, 3])
+def test_the_verifier_sets_a_candidates_direction_at_its_first_direction_sets_verifications(sets):
+    """promotion_kernel: v = s (cos phi, sin phi), s = max(|v|, spawn speed), at a candidate's first
+    ``direction_sets`` verifications only; later ones (and the promotion itself) leave the velocity to the EKF."""
+    from tracker.detector.promotion import KEEP, PROMOTE, promotion_kernel
+    from tracker.detector.state import new_detector_state
+    from tracker.params import N_STATE
+
+    B, n = 2, 4
+    ds = new_detector_state(n, ring_len=8, verify_buffer=B)
+    status = np.full(n, CANDIDATE, np.int8)
+    X = np.zeros((n, N_STATE))          # the core's state rows: x, y, vx, vy, ...
+    X[:, 2] = 30.0                      # |v| 30 px/s from the EKF
+    ds.spawn_speed[:] = 50.0            # px/s, the plane fit's speed at the spawn
+    n_events = np.full(n, 100, np.int64)
+    phis = [0.0, np.pi / 2, np.pi, -np.pi / 2]
+    ys = [0.5, 0.5, 0.9, 0.9]           # the fourth makes two in a row above tau_y 0.6: promoted
+    for k, (phi, yk) in enumerate(zip(phis, ys)):
+        before = X[0, 2:4].copy()
+        action = np.zeros(1, np.int64)
+        promotion_kernel(np.array([0]), np.array([yk]), np.array([phi]), n_events, status, X, ds.conf, ds.n_conf,
+                         ds.y_hat, ds.dir_set, ds.spawn_speed, ds.verified_at, B, 0.3, 0.6, sets, action)
+        if k < sets:
+            speed = max(float(np.hypot(*before)), 50.0)
+            np.testing.assert_allclose(X[0, 2:4], [speed * np.cos(phi), speed * np.sin(phi)], atol=1e-9)
+        else:
+            np.testing.assert_array_equal(X[0, 2:4], before)
+        assert action[0] == (PROMOTE if k == 3 else KEEP)
+    assert bool(ds.dir_set[0]) == (sets > 0)
 
 
 def test_seed_candidate_kernel_equals_blob_tracker_seed():

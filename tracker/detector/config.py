@@ -97,6 +97,11 @@ class DetectorConfig:
     verify_min_events: int = 50    # 1, events between two verifications of a blob                  [AEMOT events_between_classification]
     reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
     verify_buffer: int = 2         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
+    direction_sets: int = 1       # 1, verifications of a blob (its first ones) whose phi_hat sets its velocity
+                                   #   direction (0: none; 2 x verify_buffer or more: every verification of a
+                                   #   candidate, the seed paper's "initializes or corrects") [ours: chosen on
+                                   #   validation seeds 300-302 of the training families, MOTA 0.641 -> 0.664,
+                                   #   higher on each seed, docs/detector.md "The verifier's direction: once"]
     reject_threshold: float = 0.3  # 1, a blob is deleted when all of its buffer is below this        [ours]
 
     # -- --no-mt promotion (AEMOT no-classifier mode) --------------------------------------------------------

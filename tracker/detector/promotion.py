@@ -10,10 +10,11 @@ LOST slot loses its target and UAV identity.
 Verification (``use_mt``): a blob is due when it has taken ``verify_min_events`` updates since its last
 verification and is a CANDIDATE, or VALID and last verified at least ``reverify_us`` ago. Its 128x128 patch
 (:func:`tracker.detector.verifier.render_patch`, centred on the centre predicted to t) gives
-(y_k, phi_k) = f_phi(patch). With the buffer Y_i of the blob's last B = ``verify_buffer`` confidences::
+(y_k, phi_k) = f_phi(patch). With the buffer Y_i of the blob's last B = ``verify_buffer`` confidences, n_i verifications so far (this one
+included) and D = ``direction_sets``::
 
     y_hat_i = y_k
-    v_i     = s_i (cos phi_k, sin phi_k),  s_i = max(|v_EKF|, s_spawn)     (a candidate, or direction unset)
+    v_i     = s_i (cos phi_k, sin phi_k),  s_i = max(|v_EKF|, s_spawn)     (n_i <= D; a candidate, or direction unset)
     delete  if n_i >= B and all(Y_i < reject_threshold)
     promote if CANDIDATE, n_i >= B and all(Y_i > tau_y)        (CANDIDATE -> VALID)
     delete  if CANDIDATE and n_i >= 2B                          (never promoted)
@@ -112,13 +113,13 @@ def patch_buffer(buf: np.ndarray, n: int) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def promotion_kernel(act, y, phi, n_events, status, X, conf, n_conf, y_hat, dir_set, spawn_speed, verified_at,
-                     buffer, reject_threshold, tau_y, action):
+                     buffer, reject_threshold, tau_y, direction_sets, action):
     """The promotion buffer (the module's rule) for the scored blobs ``act[k]`` (confidence y[k], direction
     phi[k] rad), in place on the core's ``status``, ``X`` and the detector's per-slot arrays:
 
     * y_k enters the blob's confidence ring (``conf``, 2B long), y_hat = y_k, ``verified_at`` = its events;
-    * a candidate (or a valid blob whose direction was never set) gets v = s (cos phi, sin phi),
-      s = max(|v_EKF|, spawn speed) px/s;
+    * at its first ``direction_sets`` verifications a candidate (or a valid blob whose direction was never set)
+      gets v = s (cos phi, sin phi), s = max(|v_EKF|, spawn speed) px/s (0: never);
     * the blob's last min(B, n) confidences all < ``reject_threshold`` (n >= B): ``action[k]`` = DELETE;
       else for a candidate: all > ``tau_y`` (n >= B): ``status`` = VALID, ``action[k]`` = PROMOTE; n >= 2B:
       DELETE; otherwise KEEP.
@@ -138,7 +139,7 @@ def promotion_kernel(act, y, phi, n_events, status, X, conf, n_conf, y_hat, dir_
             c = conf[i, (nb - 1 - j) % L]
             low = low and c < reject_threshold
             high = high and c > tau_y
-        if not dir_set[i] or status[i] == CANDIDATE:
+        if nb <= direction_sets and (not dir_set[i] or status[i] == CANDIDATE):
             speed = np.hypot(X[i, 2], X[i, 3])
             if spawn_speed[i] > speed:
                 speed = spawn_speed[i]
@@ -164,7 +165,8 @@ def apply_verification(s: BlobState, ds: DetectorState, act: np.ndarray, y: np.n
     action = np.zeros(act.size, np.int64)
     promotion_kernel(act, np.ascontiguousarray(y, np.float64), np.ascontiguousarray(phi, np.float64),
                      s.n_events, s.status, s.x, ds.conf, ds.n_conf, ds.y_hat, ds.dir_set, ds.spawn_speed,
-                     ds.verified_at, int(cfg.verify_buffer), float(cfg.reject_threshold), float(cfg.tau_y), action)
+                     ds.verified_at, int(cfg.verify_buffer), float(cfg.reject_threshold), float(cfg.tau_y),
+                     int(cfg.direction_sets), action)
     rej = act[action == DELETE]
     for i in rej.tolist():
         remove_blob(s, ds, i)
