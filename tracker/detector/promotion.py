@@ -10,11 +10,12 @@ LOST slot loses its target and UAV identity.
 Verification (``use_mt``): a blob is due when it has taken ``verify_min_events`` updates since its last
 verification and is a CANDIDATE, or VALID and last verified at least ``reverify_us`` ago. Its 128x128 patch
 (:func:`tracker.detector.verifier.render_patch`, centred on the centre predicted to t) gives
-(y_k, phi_k) = f_phi(patch). With the buffer Y_i of the blob's last B = ``verify_buffer`` confidences, n_i verifications so far (this one
-included) and D = ``direction_sets``::
+(y_k, phi_k) = f_phi(patch). With the buffer Y_i of the blob's last B = ``verify_buffer`` confidences, n_i
+verifications so far (this one included) and D = ``direction_sets`` (the seed paper's phi_hat initialises the
+velocity at the first D verifications; its "or corrects" is D >= 2B)::
 
     y_hat_i = y_k
-    v_i     = s_i (cos phi_k, sin phi_k),  s_i = max(|v_EKF|, s_spawn)     (n_i <= D; a candidate, or direction unset)
+    v_i     = s_i (cos phi_k, sin phi_k),  s_i = max(|v_EKF|, s_spawn)   (n_i <= D; a candidate, or direction unset)
     delete  if n_i >= B and all(Y_i < reject_threshold)
     promote if CANDIDATE, n_i >= B and all(Y_i > tau_y)        (CANDIDATE -> VALID)
     delete  if CANDIDATE and n_i >= 2B                          (never promoted)
