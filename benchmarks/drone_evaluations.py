@@ -22,7 +22,7 @@ sys.path[:] = [_HERE, os.path.dirname(_HERE)] + [p for p in sys.path if os.path.
 
 
 def main() -> int:
-    from drone_latency import _box_at, drone_boxes, feed_ms, parse_scene_args
+    from drone_latency import drone_boxes, feed_ms, in_drone_box, parse_scene_args
 
     from dataset.eventfile import EventFile
     from tracker.detector.pipeline import Detector
@@ -48,9 +48,7 @@ def main() -> int:
 
     def on_drone(T, x, y, t_us, **kw):
         r = evaluate(T, x, y, t_us, **kw)
-        tt, bx = boxes[want]
-        (x0, x1, y0, y1), _ = _box_at(tt, bx, int(t_us))
-        if x0 - 4 <= x <= x1 + 4 and y0 - 4 <= y <= y1 + 4:
+        if in_drone_box(*boxes[want], x, y, int(t_us))[0]:
             rows.append(((int(t_us) - t0) / 1000, r))
         return r
 

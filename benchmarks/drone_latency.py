@@ -44,11 +44,18 @@ def _box_at(tt: np.ndarray, bx: np.ndarray, t: int) -> tuple[np.ndarray, int]:
     return bx[k], abs(int(tt[k]) - t)
 
 
+def in_drone_box(tt: np.ndarray, bx: np.ndarray, x: float, y: float, t: int) -> tuple[bool, int]:
+    """Whether (x, y) px lies in the drone's box (:func:`_box_at` at ``t`` us) padded by 4 px, and that box's row's
+    distance from ``t``, us."""
+    (x0, x1, y0, y1), gap = _box_at(tt, bx, t)
+    return bool(x0 - 4 <= x <= x1 + 4 and y0 - 4 <= y <= y1 + 4), gap
+
+
 def on_a_drone(boxes: dict, x: float, y: float, t: int) -> bool:
     """(x, y) px lies in a true drone's box at ``t`` us, padded by 4 px (a ground-truth row within 40 ms)."""
     for tt, bx in boxes.values():
-        (x0, x1, y0, y1), gap = _box_at(tt, bx, t)
-        if gap <= 40_000 and x0 - 4 <= x <= x1 + 4 and y0 - 4 <= y <= y1 + 4:
+        inside, gap = in_drone_box(tt, bx, x, y, t)
+        if gap <= 40_000 and inside:
             return True
     return False
 
@@ -139,8 +146,7 @@ def stage_times(scene: str, cfg) -> dict[int, dict[str, float]]:
         for te, xe, ye in evals:
             if te < t0 or te >= seen[d].get("blob", 1 << 62):
                 continue
-            (x0, x1, y0, y1), _ = _box_at(tt, bx, te)
-            n_on += int(x0 - 4 <= xe <= x1 + 4 and y0 - 4 <= ye <= y1 + 4)
+            n_on += int(in_drone_box(tt, bx, xe, ye, te)[0])
         out[d]["evals"] = n_on
     return out
 

@@ -7,8 +7,8 @@ Each scene runs through :class:`tracker.detector.pipeline.Detector` in 1 ms slic
 compactness trigger off, ``compact_tau=0 compact_gate=0``, so that every evaluation computes C_k: the run whose
 evaluations are scored; ``--set`` changes it further). Every evaluation at an unassociated event (x, y, t) is
 *on a drone* when (x, y) lies in a true drone's box at t padded by 4 px (``tracks/gt_drones``, rows within 40 ms),
-as ``benchmarks/drone_latency.py`` matches. kappa_k (:func:`tracker.detector.sae.sae_patch_activity` with the
-defaults' ``compact_radius``) is computed beside it. Printed: the counts, the area under the ROC curve of each
+as ``benchmarks/drone_latency.py`` matches. kappa_k (:meth:`tracker.detector.mce.MotionConsistencyEstimator.compactness`
+with the defaults' ``compact_radius``) is computed beside it. Printed: the counts, the area under the ROC curve of each
 score (the probability that an on-drone evaluation scores above an off-drone one, ties half), and per rule the
 fraction of on-drone evaluations that trigger and the number of off-drone triggers: C_k > tau_c and |K_k| > n_min
 (the seed paper's rule), then the compactness rule (C_k rule with kappa_k >= gate, or kappa_k > tau) for the
@@ -41,7 +41,6 @@ def evaluations(scene: str, cfg, radius: int) -> np.ndarray:
     from dataset.eventfile import EventFile
     from drone_latency import drone_boxes, feed_ms, on_a_drone
     from tracker.detector.pipeline import Detector
-    from tracker.detector.sae import sae_patch_activity
 
     with EventFile(scene) as ef:
         ev = ef.read()
@@ -53,9 +52,7 @@ def evaluations(scene: str, cfg, radius: int) -> np.ndarray:
 
     def recorded(T, x, y, t_us, **kw):
         r = evaluate(T, x, y, t_us, **kw)
-        n, near = sae_patch_activity(T, int(x), int(y), int(t_us), int(cfg.sae_window_us), int(cfg.sae_patch),
-                                     radius)
-        kappa = near / (n + 1.0) if n >= cfg.compact_min_active else 0.0
+        kappa, _ = det.mce.compactness(T, x, y, t_us, radius=radius)
         rows.append((r.consistency, r.n_keypoints, kappa, float(on_a_drone(boxes, x, y, int(t_us)))))
         return r
 

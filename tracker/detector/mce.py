@@ -238,9 +238,7 @@ class MotionConsistencyEstimator:
             return MceResult(0.0, 0, bool(trig), vx, vy, r2, int(n_pts))
         compact = 0.0
         if cfg.compact_tau > 0 or cfg.compact_gate > 0:
-            n_active, near = sae_patch_activity(T, int(x), int(y), int(t_us), self._window_us, self._size,
-                                                int(cfg.compact_radius))
-            compact = near / (n_active + 1.0) if n_active >= cfg.compact_min_active else 0.0
+            compact, n_active = self.compactness(T, x, y, t_us)
             if cfg.compact_tau > 0 and compact > cfg.compact_tau:
                 vx, vy, r2 = self._speed(T, x, y, t_us)
                 return MceResult(float("nan"), 0, True, vx, vy, r2, int(n_active), compact)
@@ -252,6 +250,14 @@ class MotionConsistencyEstimator:
         # the speed estimate only matters for a candidate that spawns: the plane fit runs on triggers alone
         vx, vy, r2 = self._speed(T, x, y, t_us) if (trig or always_fit) else (0.0, 0.0, 0.0)
         return MceResult(c, n_kp, bool(trig), vx, vy, r2, int(n_active), compact)
+
+    def compactness(self, T: np.ndarray, x: int, y: int, t_us: int, *, radius: int | None = None) -> tuple[float, int]:
+        """(kappa_k, n_patch) at (x, y) px, t_us us: the module's kappa_k with ``radius`` px (default
+        ``compact_radius``), 0 when the patch has fewer than ``compact_min_active`` active pixels."""
+        cfg = self.cfg
+        r = int(cfg.compact_radius if radius is None else radius)
+        n_active, near = sae_patch_activity(T, int(x), int(y), int(t_us), self._window_us, self._size, r)
+        return (near / (n_active + 1.0) if n_active >= cfg.compact_min_active else 0.0), int(n_active)
 
     def _speed(self, T: np.ndarray, x: int, y: int, t_us: int) -> tuple[float, float, float]:
         """(vx px/s, vy px/s, R^2) of the plane fit (:meth:`plane_fit`)."""
