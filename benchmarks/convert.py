@@ -147,4 +147,6 @@ def measure(args, names: list[str], files: dict[str, Path], out: Path) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from dataset.errors import run_main
+
+    raise SystemExit(run_main(main))

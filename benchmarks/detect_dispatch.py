@@ -64,4 +64,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from dataset.errors import run_main
+
+    raise SystemExit(run_main(main))

@@ -122,4 +122,6 @@ def mot_counts(scene: str, pred: str) -> dict[str, int]:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from dataset.errors import run_main
+
+    raise SystemExit(run_main(main))

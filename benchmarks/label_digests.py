@@ -76,4 +76,6 @@ def run(out: Path) -> None:
 if __name__ == "__main__":
     if len(sys.argv) != 2:
         sys.exit(__doc__)
-    run(Path(sys.argv[1]))
+    from dataset.errors import run_main
+
+    raise SystemExit(run_main(lambda: run(Path(sys.argv[1]))))

@@ -110,4 +110,6 @@ def feed_live(ev, width: int, height: int, cfg, *, slice_us: float) -> dict:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from dataset.errors import run_main
+
+    raise SystemExit(run_main(main))

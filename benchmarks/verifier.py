@@ -129,4 +129,6 @@ def _cpu(fn) -> float:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from dataset.errors import run_main
+
+    raise SystemExit(run_main(main))

@@ -58,3 +58,20 @@ def raise_if_terminated() -> None:
     """Raises :class:`Terminated` when SIGTERM arrived earlier in this process (even if that raise was lost)."""
     if _terminated:
         raise Terminated()
+
+
+def run_main(main) -> int:
+    """The exit status of a script's ``main()`` (0 for None); an :class:`EsuavError` inside it is printed as one
+    line, ``SCRIPT: error: MESSAGE`` on stderr, and gives ``EXIT_BAD_INPUT``, Ctrl-C gives ``EXIT_INTERRUPTED``.
+    The entry point of the scripts in ``benchmarks/`` (``raise SystemExit(run_main(main))``)."""
+    import sys
+
+    name = os.path.basename(sys.argv[0] or "script")
+    try:
+        return int(main() or 0)
+    except EsuavError as e:
+        print(f"{name}: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
