@@ -27,6 +27,7 @@ from tracker.uav.state import auto_target, is_auto_id
 
 from annotator import project_file, spec as S
 from annotator.jobs import Job, JobRunner
+from annotator.listeners import Listeners
 from annotator.propagation import PropagationEngine
 from annotator.render import TrackerMark, Viewport, draw_trackers, render_events
 from annotator.source import EventSource
@@ -118,7 +119,7 @@ class Annotation:
         self.view_t_us = source.t_start_us
         self.window_us = DEFAULT_WINDOW_US
         self.jobs = JobRunner(on_update=self._job_update)
-        self.listeners: list[Callable[[str], None]] = []
+        self._notify = Listeners()
         self.last_error: str | None = None
         self.notices: list[str] = []  # what opening the project corrected (shown in the page)
         self.project = None  # the loaded tracker.project.Project (its fields the annotator does not own)
@@ -313,16 +314,7 @@ class Annotation:
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
         """``fn(what)`` is called after every change: "edit", "progress", "job", "view"."""
-        self.listeners.append(fn)
-
-    def _notify(self, what: str) -> None:
-        for fn in list(self.listeners):
-            try:
-                fn(what)
-            except Exception:  # a broken view must not break the model
-                import traceback
-
-                traceback.print_exc()
+        self._notify.subscribe(fn)
 
     # -- edits -----------------------------------------------------------------------------------
     def _edit(self, what: str, fn) -> object:

@@ -37,6 +37,7 @@ from dataset.atomic import write_text
 from dataset.errors import EsuavError
 
 from annotator.jobs import Job, JobRunner
+from annotator.listeners import Listeners
 
 CACHE_VERSION = 1
 COLUMNS = ("t_us", "cx", "cy", "x0", "y0", "x1", "y1", "score")
@@ -218,9 +219,9 @@ class Proposals:
     source: dict | None = None
     message: str = ""
     version: int = 0
-    listeners: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        self._notify = Listeners()
         self.jobs = JobRunner(on_update=self._job_update)
         self._rec_key = None
         self.load_cache()
@@ -267,16 +268,7 @@ class Proposals:
     # -- listeners -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
         """``fn(what)`` after a change: ``"proposals"`` (new set or decision), ``"progress"``, ``"job"``."""
-        self.listeners.append(fn)
-
-    def _notify(self, what: str) -> None:
-        for fn in list(self.listeners):
-            try:
-                fn(what)
-            except Exception:
-                import traceback
-
-                traceback.print_exc()
+        self._notify.subscribe(fn)
 
     def _changed(self) -> None:
         self.version += 1
