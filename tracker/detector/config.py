@@ -90,10 +90,10 @@ class DetectorConfig:
     # -- verifier (MT) -------------------------------------------------------------------------------------
     patch_tau_us: float = 20_000.0 # us, exponential decay time constant of the event patch          [ours; AEMOT alpha=50/s]
     ring_len: int = 512            # events per blob kept to render its patch                       [ours]
-    tau_y: float = 0.6             # 1, promotion threshold on the UAV confidence y_hat [ours; AEMOT 0.9: chosen with
-                                   #   the shipped weights on validation seeds 300-302, docs/detector.md; 0.7, better
-                                   #   there with the compactness trigger, lost on held-out seed 9120, docs/detector.md
-                                   #   "The compactness trigger"]
+    tau_y: float = 0.7             # 1, promotion threshold on the UAV confidence y_hat [ours; AEMOT 0.9: the operating
+                                   #   point of the shipped sensor-randomised ensemble, chosen on validation seeds
+                                   #   300-302 of the training families (0.6: MOTA 0.610, 0.7: 0.670), docs/detector.md
+                                   #   "The sensor-randomised ensemble"]
     verify_min_events: int = 50    # 1, events between two verifications of a blob                  [AEMOT events_between_classification]
     reverify_us: int = 100_000     # us, a VALID blob is re-verified at most this often              [ours]
     verify_buffer: int = 2         # 1, verifications in the promotion buffer                        [ours; AEMOT 15]
@@ -178,10 +178,9 @@ class DetectorConfig:
 
 #: The accuracy-first operating point of ``esuav detect --accurate``: MCE triggers more readily (``tau_c``) and
 #: the verifier promotes more strictly (``tau_y``). Chosen on the validation seeds 300-302 with the shipped
-#: three-network verifier and the C_k rule alone (the best MOTA of a grid over both; docs/detector.md "Operating
-#: points"); with the compactness trigger it is still above the defaults there in MOTA, IoU and IDF1
-#: (docs/detector.md "The compactness trigger").
-ACCURATE = {"tau_c": 0.65, "tau_y": 0.7}
+#: sensor-randomised ensemble (MOTA 0.675 against the defaults' 0.670, IoU 0.827 against 0.787; docs/detector.md
+#: "The sensor-randomised ensemble"; the pair was first chosen by a grid over both, section "Operating points").
+ACCURATE = {"tau_c": 0.65, "tau_y": 0.8}
 
 
 def config_changes(items: list[str]) -> dict:
