@@ -4,6 +4,7 @@ module: imports nothing heavy (see dataset/cli.py)."""
 from __future__ import annotations
 
 from dataset.defaults import DEFAULT_CHUNK
+from tracker.detector.config import ACCURATE
 
 
 def register(sub) -> None:
@@ -15,7 +16,8 @@ def register(sub) -> None:
     p.add_argument("--no-mt", action="store_true", help="ablation: AEMOT covariance/size promotion, no verifier")
     p.add_argument("--tiny", action="store_true", help="ASUMOT-Tiny: intermittent motion estimation")
     p.add_argument("--accurate", action="store_true",
-                   help="the accuracy-first operating point (tau_c 0.65, tau_y 0.7): higher accuracy, slower")
+                   help=f"the accuracy-first operating point (tau_c {ACCURATE['tau_c']}, tau_y {ACCURATE['tau_y']}): "
+                        "higher accuracy, slower")
     p.add_argument("--lag-ms", type=float, default=0.0,
                    help="fixed-lag smoothing: also label a UAV's events up to this many ms before its track starts "
                         "or resumes (0: off, the causal detector)")
