@@ -120,6 +120,10 @@ def main() -> int:
     ap.add_argument("--window-ms", type=float, default=60.0)
     ap.add_argument("--radius", type=int, default=4)
     args = ap.parse_args()
+    if not 0 < args.window_ms <= 1000:
+        ap.error(f"--window-ms must lie in (0, 1000], got {args.window_ms}")
+    if not 0 <= args.radius <= 32:
+        ap.error(f"--radius must lie in [0, 32] px, got {args.radius}")
     rng = np.random.default_rng(0)
     a = np.concatenate([samples(s, int(args.window_ms * 1000), args.radius, rng) for s in args.scenes])
     neg = a[a[:, 3] == 0]

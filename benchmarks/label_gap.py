@@ -58,6 +58,11 @@ def main() -> int:
     ap.add_argument("--a", required=True, help="path pattern of detector A's predictions")
     ap.add_argument("--b", required=True, help="path pattern of detector B's predictions")
     args = ap.parse_args()
+    for side in (args.a, args.b):
+        try:
+            side.format(scene="s.h5", key="f_1")
+        except (KeyError, IndexError, ValueError):
+            ap.error(f"a prediction pattern may hold {{scene}} and {{key}} only: {side!r}")
     fam: dict[str, np.ndarray] = defaultdict(lambda: np.zeros(6, np.int64))
     for s in args.scenes:
         name = os.path.basename(s)

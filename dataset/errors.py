@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 # The exit statuses of every ``esuav`` command.
 EXIT_OK = 0
@@ -64,8 +65,6 @@ def run_main(main) -> int:
     """The exit status of a script's ``main()`` (0 for None); an :class:`EsuavError` inside it is printed as one
     line, ``SCRIPT: error: MESSAGE`` on stderr, and gives ``EXIT_BAD_INPUT``, Ctrl-C gives ``EXIT_INTERRUPTED``.
     The entry point of the scripts in ``benchmarks/`` (``raise SystemExit(run_main(main))``)."""
-    import sys
-
     name = os.path.basename(sys.argv[0] or "script")
     try:
         return int(main() or 0)

@@ -42,6 +42,8 @@ def test_run_main_lets_other_errors_through():
     ("candidate_fates.py", ["{missing}"]),
     ("trigger_discrimination.py", ["{missing}"]),
     ("drone_latency.py", ["{garbage}"]),
+    ("faint_discrimination.py", ["{garbage}"]),
+    ("label_gap.py", ["--scenes", "{missing}", "--a", "{missing}", "--b", "{missing}"]),
 ])
 def test_diagnostic_scripts_refuse_bad_scenes_in_one_line(tmp_path, script, args):
     garbage = tmp_path / "garbage.h5"
@@ -54,6 +56,6 @@ def test_diagnostic_scripts_refuse_bad_scenes_in_one_line(tmp_path, script, args
     assert r.returncode == EXIT_BAD_INPUT, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"{script}: error: "), r.stderr
-    assert str(missing if "{missing}" in args[0] else garbage) in lines[0]
+    assert str(missing if any("{missing}" in a for a in args) else garbage) in lines[0]
     assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["garbage.h5"]   # nothing written
